@@ -1,0 +1,123 @@
+"""Strict conversion between frozen dataclasses and plain dicts of builtins.
+
+Scenes are declared as nested frozen dataclasses.  ``from_dict`` builds one from a dict (as read
+from TOML or JSON), refusing unknown keys (with the nearest valid key suggested) and wrong types
+(naming the field and the expected type).  ``to_dict`` is its inverse and gives only builtins,
+so that a scene can be hashed and written into a results file.
+"""
+
+import dataclasses
+import difflib
+import math
+import typing
+
+from .errors import SceneError
+
+_TYPE_WORDS = {int: "an integer", float: "a number", str: "a string", bool: "true or false"}
+
+
+def _describe(tp):
+    origin = typing.get_origin(tp)
+    if origin is typing.Union:
+        return " or ".join(_describe(a) for a in typing.get_args(tp) if a is not type(None)) + " (or omitted)"
+    if origin in (tuple, list):
+        return "a list"
+    if dataclasses.is_dataclass(tp):
+        return "a table of fields"
+    return _TYPE_WORDS.get(tp, getattr(tp, "__name__", str(tp)))
+
+
+def _convert(tp, value, path):
+    origin = typing.get_origin(tp)
+    if origin is typing.Union:
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None or value is False:  # TOML has no null: `= false` switches it off
+            return None
+        return _convert(args[0], value, path)
+    if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, dict):
+            raise SceneError(path, value, f"expected {_describe(tp)}", f"write {path} as a table of its fields")
+        return from_dict(tp, value, path)
+    if origin in (tuple, list):
+        (item_tp, *rest) = typing.get_args(tp) or (object,)
+        if not isinstance(value, (list, tuple)):
+            raise SceneError(path, value, "expected a list", f"write {path} as a list, e.g. [{value!r}]")
+        return tuple(_convert(item_tp, v, f"{path}[{k}]") for k, v in enumerate(value))
+    if tp is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, int) and value in (0, 1):
+            return bool(value)
+        raise SceneError(path, value, "expected true or false", f"set {path} = true or false")
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SceneError(path, value, "expected an integer", f"set {path} to a whole number")
+        if isinstance(value, float) and not value.is_integer():
+            raise SceneError(path, value, "expected an integer", f"set {path} to a whole number")
+        return int(value)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SceneError(path, value, "expected a number", f"set {path} to a number")
+        value = float(value)
+        if not math.isfinite(value):
+            raise SceneError(path, value, "must be finite", f"set {path} to a finite number")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise SceneError(path, value, "expected a string", f'set {path} = "..." (quoted)')
+        return value
+    return value
+
+
+def from_dict(cls, data, path=""):
+    """Build dataclass ``cls`` from ``data``; unknown keys and wrong types raise SceneError."""
+    if not isinstance(data, dict):
+        raise SceneError(path or cls.__name__, data, "expected a table", "write it as a table of fields")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls) if f.init]
+    kwargs = {}
+    for key, value in data.items():
+        where = f"{path}.{key}" if path else key
+        if key not in names:
+            close = difflib.get_close_matches(str(key), names, n=1, cutoff=0.5)
+            fix = f"did you mean '{close[0]}'?" if close else f"valid keys here are: {', '.join(names)}"
+            raise SceneError(where, value, "unknown key", fix)
+        kwargs[key] = _convert(hints[key], value, where)
+    try:
+        return cls(**kwargs)
+    except SceneError as err:
+        if path and not err.field.startswith(path):
+            raise SceneError(f"{path}.{err.field}", err.value, err.problem, err.fix) from None
+        raise
+
+
+def to_dict(obj):
+    """The inverse of :func:`from_dict`: a dict of builtins (tuples become lists)."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
+    if isinstance(obj, (list, tuple)):
+        return [to_dict(v) for v in obj]
+    return obj
+
+
+def field_paths(cls, prefix=""):
+    """Every settable dotted path of a (nested) dataclass, for suggestions in error messages."""
+    hints = typing.get_type_hints(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        p = f"{prefix}{f.name}"
+        tp = hints[f.name]
+        if typing.get_origin(tp) is typing.Union:
+            tp = [a for a in typing.get_args(tp) if a is not type(None)][0]
+        if dataclasses.is_dataclass(tp):
+            out.extend(field_paths(tp, p + "."))
+        else:
+            out.append(p)
+    return out
+
+
+def require(cond, field, value, problem, fix, error=SceneError):
+    if not cond:
+        raise error(field, value, problem, fix)

@@ -1,0 +1,332 @@
+"""Preparation of a packing: chains placed first, monomers at random around them, relaxed by FIRE.
+
+Particle order: the beads of chain 0, chain 1, ..., then the monomers.  Everything is
+reproducible from the scene's seed (numpy's default_rng).
+
+Chain placement.  Chain c is a straight line of beads 2 * bead_radius apart (the bond rest
+length) at ``orientation`` from x, centred at height ``y_center * Ly``; several chains are
+evenly spaced across the box (in x for chains steeper than 45 degrees, in y otherwise).  A chain
+longer than the box is tall would touch its own periodic image; it is then laid as a helix on
+the torus: tilted so that each wrap around y is shifted by ``wrap_spacing`` in x (the slope
+keeps the sign of cos(orientation), + for 90 degrees).  If beads of the placed chains still come
+closer than a bead diameter (other than bonded neighbours) the packing is refused.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .errors import PlacementError, SceneError
+from .integrate import compute_forces, rebuild
+from .partition import NeighborList, grid_shape, is_stale
+from .space import wrap_particles
+
+
+def composition(scene):
+    """Radii of all N particles: chain beads first, then the monomers (unshuffled).
+
+    Beads of the small (large) radius count against the small (large) share, so that the
+    overall composition -- and with it the box -- does not depend on the chain length."""
+    n = scene.n_particles
+    r_small, r_large = scene.radii
+    ch = scene.chains
+    nb = ch.count * ch.length if ch.active else 0
+    n_mono = n - nb
+    n_small = int(round(n * scene.small_fraction))
+    if nb and math.isclose(ch.bead_radius, r_small):
+        ns = n_small - nb
+    elif nb and math.isclose(ch.bead_radius, r_large):
+        ns = n_small
+    else:
+        ns = int(round(n_mono * scene.small_fraction))
+    ns = min(max(ns, 0), n_mono)
+    return np.concatenate([np.full(nb, ch.bead_radius), np.full(ns, r_small), np.full(n_mono - ns, r_large)])
+
+
+def chain_beads(scene, Lx, Ly):
+    """Bead positions (wrapped into the box) of every chain and whether the helix was used."""
+    ch = scene.chains
+    b = 2.0 * ch.bead_radius
+    theta = math.radians(ch.orientation)
+    u = np.array([math.cos(theta), math.sin(theta)])
+    steep = abs(u[1]) >= abs(u[0])
+
+    def lay(direction):
+        out = []
+        for c in range(ch.count):
+            if steep:
+                centre = np.array([(c + 0.5) * Lx / ch.count, ch.y_center * Ly])
+            else:
+                centre = np.array([0.5 * Lx, (ch.y_center + c / ch.count) * Ly % Ly])
+            s = (np.arange(ch.length) - 0.5 * (ch.length - 1)) * b
+            pts = centre[None, :] + s[:, None] * direction[None, :]
+            pts[:, 0] %= Lx
+            pts[:, 1] %= Ly
+            out.append(pts)
+        return np.concatenate(out)
+
+    pts = lay(u)
+    helix = False
+    if _closest_nonbonded(pts, ch.count, ch.length, Lx, Ly) < 0.99 * b:
+        helix = True
+        if steep:
+            sx = ch.wrap_spacing * (1.0 if u[0] >= -1e-12 else -1.0)
+            d = np.array([sx, Ly]) * (1.0 if u[1] > 0 else -1.0)
+        else:
+            sy = ch.wrap_spacing * (1.0 if u[1] >= -1e-12 else -1.0)
+            d = np.array([Lx, sy]) * (1.0 if u[0] > 0 else -1.0)
+        pts = lay(d / np.linalg.norm(d))
+    return pts, helix
+
+
+def _closest_nonbonded(pts, count, length, Lx, Ly):
+    n = pts.shape[0]
+    if n < 2:
+        return np.inf
+    d = pts[:, None, :] - pts[None, :, :]
+    d[..., 0] -= Lx * np.round(d[..., 0] / Lx)
+    d[..., 1] -= Ly * np.round(d[..., 1] / Ly)
+    r = np.sqrt((d**2).sum(-1))
+    idx = np.arange(n)
+    same = (idx[:, None] // length) == (idx[None, :] // length)
+    near = np.abs(idx[:, None] - idx[None, :]) <= 1
+    r[same & near] = np.inf
+    return float(r.min())
+
+
+def check_placement(scene):
+    """Refuse, before anything runs, a packing that cannot be built."""
+    L = scene.box_length
+    r_max = max(max(scene.radii), scene.chains.bead_radius if scene.chains.active else 0.0)
+    ncx, ncy = grid_shape(L, L, r_max, scene.numerics.skin)
+    if ncx < 3 or ncy < 3:
+        need = 3 * (2 * r_max + scene.numerics.skin)
+        raise SceneError("n_particles", scene.n_particles,
+                         f"the box ({L:.3g} wide) is too small for the neighbour-list cut-off "
+                         f"(needs at least 3 cells of 2 r_max + skin = {need / 3:.3g})",
+                         f"use more particles (box >= {need:.3g}) or a smaller numerics.skin")
+    if not scene.chains.active:
+        return
+    ch = scene.chains
+    pts, helix = chain_beads(scene, L, L)
+    if _closest_nonbonded(pts, ch.count, ch.length, L, L) < 0.99 * 2 * ch.bead_radius:
+        raise PlacementError("chains.length", ch.length,
+                             f"{ch.count} chain(s) of {ch.length} beads at {ch.orientation} degrees do not fit "
+                             f"in a {L:.4g} x {L:.4g} box without touching themselves or each other"
+                             + (" even as a helix" if helix else ""),
+                             "use shorter or fewer chains, a larger chains.wrap_spacing, or more n_particles")
+    if helix:
+        wraps = math.ceil((ch.length - 1) * 2 * ch.bead_radius / L)
+        if wraps * ch.count * ch.wrap_spacing >= L:
+            raise PlacementError("chains.wrap_spacing", ch.wrap_spacing,
+                                 f"{wraps} wraps of {ch.count} chain(s) {ch.wrap_spacing} apart exceed the box width {L:.4g}",
+                                 "use a smaller wrap_spacing, shorter chains or more n_particles")
+
+
+@dataclass
+class Packing:
+    """A prepared, relaxed sample.  Arrays in simulation units; reusable by many runs."""
+
+    pos: np.ndarray          # (N, 2) positions in [0, Lx) x [0, Ly)
+    rad: np.ndarray          # (N,) radii
+    box: tuple               # (Lx, Ly)
+    chain_start: np.ndarray  # (n_chains,) index of each chain's first bead
+    chain_len: np.ndarray    # (n_chains,) beads per chain
+    fire_steps: int = 0
+    max_force: float = 0.0
+    helix: bool = False
+
+    @property
+    def n(self):
+        return self.pos.shape[0]
+
+    def bonds(self):
+        """(bi, bj, rest) of all chain bonds, or None for a chain-free packing."""
+        if self.chain_start.size == 0:
+            return None
+        bi = np.concatenate([np.arange(s, s + L - 1) for s, L in zip(self.chain_start, self.chain_len)])
+        bi = bi.astype(np.int32)
+        bj = (bi + 1).astype(np.int32)
+        return bi, bj, self.rad[bi] + self.rad[bj]
+
+    def exclusions(self):
+        """Each particle's bonded partners (-1: none), or None when there are no bonds."""
+        bonds = self.bonds()
+        if bonds is None:
+            return None
+        prev = np.full(self.n, -1, dtype=np.int32)
+        nxt = np.full(self.n, -1, dtype=np.int32)
+        bi, bj, _ = bonds
+        nxt[bi] = bj
+        prev[bj] = bi
+        return prev, nxt
+
+    def to_arrays(self):
+        return {
+            "pos": self.pos, "rad": self.rad, "box": np.array(self.box),
+            "chain_start": self.chain_start, "chain_len": self.chain_len,
+            "fire_steps": np.array(self.fire_steps), "max_force": np.array(self.max_force),
+            "helix": np.array(int(self.helix)),
+        }
+
+    @classmethod
+    def from_arrays(cls, a):
+        return cls(pos=np.array(a["pos"], dtype=np.float64), rad=np.array(a["rad"], dtype=np.float64),
+                   box=tuple(float(v) for v in a["box"]),
+                   chain_start=np.array(a["chain_start"], dtype=np.int64),
+                   chain_len=np.array(a["chain_len"], dtype=np.int64),
+                   fire_steps=int(a["fire_steps"]), max_force=float(a["max_force"]),
+                   helix=bool(int(a["helix"])))
+
+
+@njit(cache=True, nogil=True)
+def fire(pos, rad, mobile, mass, Lx, Ly, kg, bi, bj, brest, kb, excl_prev, excl_next,
+         skin, r_max, ncx, ncy, head, nxt, pi, pj, ref_pos, ref_row, ref_strain,
+         row_sum, row_cnt, row_dev, disp, dt_max, ftol, max_steps, max_move):
+    """FIRE minimisation of the potential energy (box fixed, no shear).  Particles with
+    ``mobile`` false stay put.  Returns (status, steps, largest force); status 0 converged,
+    1 not converged, 4 neighbour list too small."""
+    n = pos.shape[0]
+    vel = np.zeros_like(pos)
+    force = np.zeros_like(pos)
+    dt = 0.1 * dt_max
+    alpha = 0.1
+    npos = 0
+    npairs = rebuild(pos, rad, Lx, Ly, 0.0, 0.0, skin, ncx, ncy, head, nxt, excl_prev, excl_next,
+                     pi, pj, ref_pos, ref_row, ref_strain)
+    if npairs > pi.shape[0]:
+        return 4, 0, np.inf
+    fmax = np.inf
+    for step in range(max_steps):
+        compute_forces(pos, rad, pi, pj, npairs, Lx, Ly, 0.0, kg, bi, bj, brest, kb, force)
+        fmax2 = 0.0
+        p = 0.0
+        vn = 0.0
+        fn = 0.0
+        for i in range(n):
+            if not mobile[i]:
+                force[i, 0] = 0.0
+                force[i, 1] = 0.0
+                vel[i, 0] = 0.0
+                vel[i, 1] = 0.0
+            f2 = force[i, 0] ** 2 + force[i, 1] ** 2
+            if f2 > fmax2:
+                fmax2 = f2
+            p += force[i, 0] * vel[i, 0] + force[i, 1] * vel[i, 1]
+            vn += vel[i, 0] ** 2 + vel[i, 1] ** 2
+            fn += f2
+        fmax = np.sqrt(fmax2)
+        if fmax < ftol:
+            return 0, step, fmax
+        if p > 0.0:
+            mix = alpha * np.sqrt(vn / fn) if fn > 0 else 0.0
+            for i in range(n):
+                vel[i, 0] = (1.0 - alpha) * vel[i, 0] + mix * force[i, 0]
+                vel[i, 1] = (1.0 - alpha) * vel[i, 1] + mix * force[i, 1]
+            if npos > 5:
+                dt = min(dt * 1.1, dt_max)
+                alpha *= 0.99
+            npos += 1
+        else:
+            dt *= 0.5
+            alpha = 0.1
+            npos = 0
+            vel[:, :] = 0.0
+        for i in range(n):
+            vel[i, 0] += dt * force[i, 0] / mass
+            vel[i, 1] += dt * force[i, 1] / mass
+            mx = dt * vel[i, 0]
+            my = dt * vel[i, 1]
+            m = np.sqrt(mx * mx + my * my)
+            if m > max_move:
+                mx *= max_move / m
+                my *= max_move / m
+                vel[i, 0] = mx / dt
+                vel[i, 1] = my / dt
+            pos[i, 0] += mx
+            pos[i, 1] += my
+        wrap_particles(pos, vel, Lx, Ly, 0.0, 0.0)
+        if is_stale(pos, ref_pos, ref_row, ref_strain, 0.0, Lx, Ly, 0.0, skin, r_max, row_sum, row_cnt, row_dev, disp):
+            npairs = rebuild(pos, rad, Lx, Ly, 0.0, 0.0, skin, ncx, ncy, head, nxt, excl_prev, excl_next,
+                             pi, pj, ref_pos, ref_row, ref_strain)
+            if npairs > pi.shape[0]:
+                return 4, step, fmax
+    return 1, max_steps, fmax
+
+
+def relax(scene, pos, rad, chain_start, chain_len, mobile, kb):
+    """Run FIRE on ``pos`` in place (growing the neighbour list as needed)."""
+    from .stability import dt_bound
+
+    L = float(scene.box_length)
+    pk = Packing(pos, rad, (L, L), chain_start, chain_len)
+    bonds = pk.bonds()
+    excl = pk.exclusions() if not scene.chains.bonded_contacts else None
+    bi, bj, brest = bonds if bonds is not None else (None, None, None)
+    ep, en = excl if excl is not None else (None, None)
+    r_max = float(rad.max())
+    nl = NeighborList(pos.shape[0], L, L, r_max, scene.numerics.skin)
+    dtm = scene.relax.dt_max * dt_bound(scene)
+    while True:
+        status, steps, fmax = fire(pos, rad, mobile, scene.mass, L, L, scene.contact_stiffness,
+                                   bi, bj, brest, kb, ep, en, nl.skin, r_max, nl.ncx, nl.ncy, nl.head,
+                                   nl.nxt, nl.pi, nl.pj, nl.ref_pos, nl.ref_row, nl.ref_strain,
+                                   nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp, dtm, scene.relax.ftol,
+                                   scene.relax.max_steps, 0.1)
+        if status != 4:
+            return status, steps, fmax
+        nl.grow(nl.pi.shape[0] * 2)
+
+
+def _spatial_order(pos, rad, nb, L):
+    """Renumber the monomers row by row (cells of 4 length units) so that neighbours are near
+    in memory; a pure relabelling that speeds up the pair loops at large N."""
+    c = 4.0
+    ncol = int(L // c) + 1
+    key = np.floor(pos[nb:, 1] / c) * ncol + np.floor(pos[nb:, 0] / c)
+    order = np.concatenate([np.arange(nb), nb + np.argsort(key, kind="stable")])
+    return pos[order].copy(), rad[order].copy()
+
+
+def prepare(scene):
+    """Build and relax the packing a scene declares.  Deterministic in ``scene.seed``."""
+    rng = np.random.default_rng([scene.seed, 0x5EED])
+    L = float(scene.box_length)
+    rad = composition(scene)
+    ch = scene.chains
+    nb = ch.count * ch.length if ch.active else 0
+    mono = rad[nb:].copy()
+    rng.shuffle(mono)
+    rad = np.concatenate([rad[:nb], mono])
+    pos = rng.uniform(0.0, L, size=(scene.n_particles, 2))
+    helix = False
+    if nb:
+        beads, helix = chain_beads(scene, L, L)
+        pos[:nb] = beads
+        chain_start = np.arange(ch.count, dtype=np.int64) * ch.length
+        chain_len = np.full(ch.count, ch.length, dtype=np.int64)
+    else:
+        chain_start = np.zeros(0, dtype=np.int64)
+        chain_len = np.zeros(0, dtype=np.int64)
+    pos[:, 0] %= L
+    pos[:, 1] %= L
+    kb = ch.stiffness * scene.contact_stiffness
+    steps = 0
+    if nb:
+        mobile = np.ones(scene.n_particles, dtype=np.bool_)
+        mobile[:nb] = False
+        status, s1, fmax = relax(scene, pos, rad, chain_start, chain_len, mobile, kb)
+        steps += s1
+    mobile = np.ones(scene.n_particles, dtype=np.bool_)
+    status, s2, fmax = relax(scene, pos, rad, chain_start, chain_len, mobile, kb)
+    steps += s2
+    if status == 0:
+        pos, rad = _spatial_order(pos, rad, nb, L)
+    if status != 0:
+        raise PlacementError("relax.max_steps", scene.relax.max_steps,
+                             f"FIRE did not reach max force < {scene.relax.ftol} (reached {fmax:.3g})",
+                             "raise relax.max_steps or relax.ftol")
+    return Packing(pos, rad, (L, L), chain_start, chain_len, fire_steps=steps, max_force=float(fmax),
+                   helix=helix)

@@ -1,0 +1,356 @@
+"""Scenes: immutable, validated descriptions of one run.
+
+A scene declares everything a run does -- the particles, the chains, the force terms, the drive,
+the protocol, the observables with their cadences, the numerics and the seed -- and nothing the
+scene does not declare is ever computed.  Scenes round-trip through plain dicts of builtins
+(:meth:`Scene.to_dict`, :meth:`Scene.from_dict`), which is what the pipeline hashes and stores.
+
+Units (simulation units, as in the paper): length in units of the small-disk radius (r = 1.0),
+mass in units of the disk mass (m = 1), time such that the contact spring constant is k_g = 300
+in force per length.  Strain and strain rate are dimensionless and 1/time.
+
+Every choice the paper leaves open is a field here with a documented default and the reason for
+it (see ``docs`` in each field's comment and README "Model choices").
+"""
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+from . import fields as _f
+from .errors import SceneError
+from .fields import require
+
+# ----------------------------------------------------------------------------------------------
+# Pieces of a scene
+
+
+@dataclass(frozen=True)
+class Chains:
+    """Flexible chains of bonded disks, placed before the monomers.
+
+    count          number of chains (0: a chain-free packing; no bond code is ever run).
+    length         beads per chain, L (the paper's chain length, in beads).
+    stiffness      k_c: bonds are springs of constant k_c * k_g (dimensionless multiplier).
+                   Default 10: the middle of the paper's Fig. 4 range (2.5 ... 20); the paper does
+                   not give the value used for Figs. 1-3.
+    bead_radius    radius of a chain bead.  Default 1.0, the small disk: then a chain of L = W
+                   beads (W = sqrt(N)) spans the box height 2W almost exactly at phi = 1.1624,
+                   which is how the paper's "L = W" reads.  Beads of the small radius count
+                   against the small-disk half, so the box is the same for every L.
+    orientation    angle of the chain from the flow direction x, degrees.  90 = perpendicular
+                   to the shear (the paper's case), 0 = aligned with the flow.
+    y_center       height of the chain centre as a fraction of the box height.  Default 0.0:
+                   on the sliding (Lees-Edwards) plane, so the chain crosses the boundary where
+                   the shear band forms and the band must stretch it; this is the placement
+                   that gives the paper's overshoot.  0.5 centres it in the box (its free ends
+                   then meet at the sliding plane and it barely changes the stress).
+    wrap_spacing   a chain longer than the box is tall is laid as a helix on the torus: each
+                   wrap around y is shifted by this distance in x (length units).  Default 8.0
+                   (four bead diameters): room for about two monomers between wraps, and the
+                   chain stays within 4 degrees of perpendicular.
+    bonded_contacts  whether directly bonded beads also feel the contact force.  Default false:
+                   the paper says chain beads have the contact force with the "surrounding"
+                   disks plus the bond force with their chain neighbours; with false the bond
+                   is a symmetric harmonic spring of constant k_c k_g about r_i + r_k.
+    """
+
+    count: int = 0
+    length: int = 0
+    stiffness: float = 10.0
+    bead_radius: float = 1.0
+    orientation: float = 90.0
+    y_center: float = 0.0
+    wrap_spacing: float = 8.0
+    bonded_contacts: bool = False
+
+    def __post_init__(self):
+        require(self.count >= 0, "count", self.count, "must be >= 0", "use 0 for a chain-free packing")
+        require(self.length >= 0, "length", self.length, "must be >= 0", "give the number of beads per chain")
+        if self.count > 0:
+            require(self.length >= 2, "length", self.length, "a chain needs at least 2 beads",
+                    "set length >= 2, or count = 0 for no chain")
+        require(self.stiffness > 0, "stiffness", self.stiffness, "must be > 0", "the paper uses 2.5 ... 20")
+        require(self.bead_radius > 0, "bead_radius", self.bead_radius, "must be > 0", "use 1.0 (small disk)")
+        require(0.0 <= self.y_center < 1.0, "y_center", self.y_center, "must be in [0, 1)",
+                "0.0 puts the chain on the sliding plane, 0.5 in the box centre")
+        require(self.wrap_spacing > 0, "wrap_spacing", self.wrap_spacing, "must be > 0", "use e.g. 8.0")
+
+    @property
+    def active(self):
+        return self.count > 0 and self.length >= 2
+
+
+@dataclass(frozen=True)
+class Relax:
+    """FIRE energy minimisation used to prepare the packing (chain held fixed, then all free).
+
+    The paper "compresses" to phi = 1.1624 without saying how; we quench: disks are placed
+    uniformly at random in the final box and the overlaps are relaxed by FIRE (Bitzek et al.
+    2006), first with the chains held straight, then with everything free.  For soft harmonic
+    disks this reaches the same kind of jammed state as a slow compression.
+    ftol        stop when the largest force on any disk is below this (force units).
+    max_steps   FIRE iterations per stage; not converging is an error, not a silent result.
+    dt_max      largest FIRE step, as a fraction of the integrator's stability bound.
+    """
+
+    ftol: float = 1e-3
+    max_steps: int = 200_000
+    dt_max: float = 0.5
+
+    def __post_init__(self):
+        require(self.ftol > 0, "ftol", self.ftol, "must be > 0", "use e.g. 1e-3")
+        require(self.max_steps > 0, "max_steps", self.max_steps, "must be > 0", "use e.g. 200000")
+        require(0 < self.dt_max <= 1, "dt_max", self.dt_max, "must be in (0, 1]", "use 0.5")
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """How the strain is applied.
+
+    kind       "steady": constant rate up to ``strain``.
+               "cyclic": triangular strain wave 0 -> +amplitude -> -amplitude -> 0, ``cycles``
+               times, at constant |rate| (Fig. 3b).
+    rate       strain rate gamma-dot (1/time), > 0.  The paper uses 1e-3 ... 5e-2.
+    strain     final strain of a steady run.
+    amplitude  strain amplitude of a cyclic run.
+    cycles     number of full cycles of a cyclic run.
+    """
+
+    kind: str = "steady"
+    rate: float = 0.05
+    strain: float = 4.0
+    amplitude: float = 1.0
+    cycles: int = 3
+
+    def __post_init__(self):
+        require(self.kind in ("steady", "cyclic"), "kind", self.kind, "unknown protocol",
+                'use "steady" or "cyclic"')
+        require(self.rate > 0, "rate", self.rate, "the strain rate must be positive",
+                "give a rate between 1e-4 and 0.5 (shear direction is fixed: +x at the top)")
+        require(self.rate <= 1.0, "rate", self.rate, "rates above 1 are outside the model's range",
+                "use a rate <= 0.5 as in the tested range")
+        require(self.strain > 0, "strain", self.strain, "must be > 0", "give the final strain, e.g. 4.0")
+        require(self.amplitude > 0, "amplitude", self.amplitude, "must be > 0", "e.g. 1.0")
+        require(self.cycles >= 1, "cycles", self.cycles, "must be >= 1", "e.g. 3")
+
+    @property
+    def strain_path(self):
+        """Total accumulated |strain| of the run."""
+        return self.strain if self.kind == "steady" else 4.0 * self.amplitude * self.cycles
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """When an observable is recorded: ``every`` strain units (0 = not periodically) and/or
+    ``at`` a list of strains.  For cyclic runs strains are measured along the strain path
+    (accumulated |strain|), so that cadences mean the same at every rate and protocol."""
+
+    every: float = 0.0
+    at: tuple[float, ...] = ()
+
+    def __post_init__(self):
+        require(self.every >= 0, "every", self.every, "must be >= 0", "give a cadence in strain units, e.g. 0.01")
+        require(self.every > 0 or len(self.at) > 0, "every", self.every, "nothing would be recorded",
+                "give every > 0 or a list at = [...], or switch the observable off with = false")
+        for a in self.at:
+            require(a >= 0, "at", self.at, "strains must be >= 0", "list non-negative strains")
+
+
+@dataclass(frozen=True)
+class StressSampling(Sampling):
+    """Stress from the virial, sigma_xy = -(1/A) sum_pairs x_ij F_ij,y (contacts and bonds),
+    positive under positive shear.  ``kinetic`` adds the kinetic term -(1/A) sum m v_x v_y (lab
+    frame); default false, as the paper's overdamped dynamics makes it negligible and the paper
+    reports the configurational stress."""
+
+    kinetic: bool = False
+
+
+@dataclass(frozen=True)
+class ProfileSampling(Sampling):
+    """Velocity profile <v_x>(y) in ``bins`` equal slabs of the box height, instantaneous."""
+
+    bins: int = 64
+
+    def __post_init__(self):
+        super().__post_init__()
+        require(self.bins >= 2, "bins", self.bins, "must be >= 2", "use e.g. 64")
+
+
+@dataclass(frozen=True)
+class Observables:
+    """Observables, each off (omitted or ``= false``) or a sampling.  Chain observables are
+    recorded only when the scene has chains."""
+
+    sigma_xy: Optional[StressSampling] = field(default_factory=lambda: StressSampling(every=0.01))
+    pressure: Optional[Sampling] = None
+    energy: Optional[Sampling] = None
+    velocity_profile: Optional[ProfileSampling] = None
+    f_perp: Optional[Sampling] = None
+    chain_com: Optional[Sampling] = None
+    snapshot: Optional[Sampling] = None
+
+    def active(self, has_chains):
+        out = {}
+        for f in dataclasses.fields(self):
+            s = getattr(self, f.name)
+            if s is None:
+                continue
+            if f.name in ("f_perp", "chain_com") and not has_chains:
+                continue
+            out[f.name] = s
+        return out
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """Integration settings.
+
+    dt           leap-frog time step.  Default 0.005: below 0.9 of the stability bound for every
+                 chain stiffness up to k_c = 100 (see ``engine.stability``); the accuracy-cost
+                 study (studies/accuracy_cost.toml) measures what it costs and gains.
+    dt_safety    a scene is refused when dt > dt_safety * stability bound.
+    allow_unstable_dt  expert override of that refusal (blow-up detection still runs).
+    skin         neighbour-list skin (length units).  1.0 was the fastest in LAMMPS on this
+                 model; results do not depend on it beyond round-off.
+    z_contact    coordination used in the static stability bound (contacts per disk).
+    max_overlap  blow-up when any overlap exceeds this multiple of the smallest radius.  At
+                 phi = 1.1624 the relaxed packing's largest overlap is ~0.6 and shear takes it
+                 to ~0.9; 1.5 (a disk pushed most of the way through another) is a blow-up.
+    max_speed    blow-up when any speed exceeds this multiple of max(rate * Ly, 1).
+    """
+
+    dt: float = 0.005
+    dt_safety: float = 0.9
+    allow_unstable_dt: bool = False
+    skin: float = 1.0
+    z_contact: int = 6
+    max_overlap: float = 1.5
+    max_speed: float = 20.0
+
+    def __post_init__(self):
+        require(self.dt > 0, "dt", self.dt, "must be > 0", "use the default 0.005")
+        require(0 < self.dt_safety <= 1, "dt_safety", self.dt_safety, "must be in (0, 1]", "use 0.9")
+        require(self.skin > 0, "skin", self.skin, "must be > 0", "use 1.0")
+        require(self.z_contact >= 1, "z_contact", self.z_contact, "must be >= 1", "use 6")
+        require(0 < self.max_overlap <= 2, "max_overlap", self.max_overlap, "must be in (0, 2]", "use 1.5")
+        require(self.max_speed > 0, "max_speed", self.max_speed, "must be > 0", "use 20")
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One sheared disk-chain packing run.
+
+    n_particles        N, all disks including chain beads (the paper: N = 1024, 4096).
+    phi                packing fraction (sum of disk areas / box area), 1.1624 in the paper.
+    radii              the two disk radii, (1.0, 1.4).
+    small_fraction     fraction of all disks with the small radius, 0.5.
+    contact_stiffness  k_g of the harmonic contact F = k_g (r_i + r_j - R_ij), 300.
+    damping            eta of the drag -eta v, 10.
+    mass               disk mass m, 1.
+    drive              "boundary" (default): Lees-Edwards images slide at rate * Ly, damping acts
+                       against the lab frame, so shear enters at the sliding plane and decays
+                       into the bulk -- the paper's shear band and exponential profile.
+                       "affine": the damping acts relative to the streaming profile
+                       rate * (y - Ly/2), shearing the bulk homogeneously (an alternative).
+    """
+
+    n_particles: int = 1024
+    phi: float = 1.1624
+    radii: tuple[float, float] = (1.0, 1.4)
+    small_fraction: float = 0.5
+    chains: Chains = field(default_factory=Chains)
+    contact_stiffness: float = 300.0
+    damping: float = 10.0
+    mass: float = 1.0
+    drive: str = "boundary"
+    protocol: Protocol = field(default_factory=Protocol)
+    observables: Observables = field(default_factory=Observables)
+    numerics: Numerics = field(default_factory=Numerics)
+    relax: Relax = field(default_factory=Relax)
+    seed: int = 0
+
+    kind = "sheared_packing"
+
+    def __post_init__(self):
+        require(self.n_particles >= 16, "n_particles", self.n_particles, "too few disks",
+                "use at least 16 (the paper uses 1024 and 4096)")
+        require(0.1 <= self.phi <= 2.0, "phi", self.phi, "outside the range this packing can reach",
+                "use 0.85 ... 1.2 (the paper: 1.1624; jamming is at 0.844)")
+        require(len(self.radii) == 2 and min(self.radii) > 0, "radii", self.radii,
+                "need two positive radii", "use [1.0, 1.4]")
+        require(0 <= self.small_fraction <= 1, "small_fraction", self.small_fraction, "must be in [0, 1]", "use 0.5")
+        require(self.contact_stiffness > 0, "contact_stiffness", self.contact_stiffness, "must be > 0", "use 300")
+        require(self.damping >= 0, "damping", self.damping, "must be >= 0", "use 10 (0 gives NVE)")
+        require(self.mass > 0, "mass", self.mass, "must be > 0", "use 1")
+        require(self.drive in ("boundary", "affine"), "drive", self.drive, "unknown drive",
+                'use "boundary" or "affine"')
+        require(self.seed >= 0, "seed", self.seed, "must be >= 0", "use a non-negative integer")
+        if self.chains.active:
+            require(self.chains.count * self.chains.length <= self.n_particles // 2, "chains.length",
+                    self.chains.length, "chains would take more than half of the disks",
+                    "use fewer or shorter chains, or more n_particles")
+        from . import stability  # late import: stability reads scenes
+
+        stability.check_scene(self)
+        from .packing import check_placement
+
+        check_placement(self)
+
+    # -- dict round trip ------------------------------------------------------------------------
+    def to_dict(self):
+        d = _f.to_dict(self)
+        d["kind"] = self.kind
+        return d
+
+    @classmethod
+    def from_dict(cls, data):
+        data = dict(data)
+        kind = data.pop("kind", cls.kind)
+        if kind != cls.kind:
+            raise SceneError("kind", kind, f"this is not a {cls.kind} scene", f'use kind = "{cls.kind}"')
+        return _f.from_dict(cls, data)
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+    # -- what determines the prepared sample ----------------------------------------------------
+    def packing_dict(self):
+        """The fields that determine the prepared packing.  Runs that differ only in anything else
+        (rate, protocol, drive, damping, observables, dt) start from the same sample."""
+        d = self.to_dict()
+        return {
+            "kind": "packing",
+            "n_particles": d["n_particles"],
+            "phi": d["phi"],
+            "radii": d["radii"],
+            "small_fraction": d["small_fraction"],
+            "chains": d["chains"] if self.chains.active else None,
+            "relax": d["relax"],
+            "seed": d["seed"],
+        }
+
+    # -- derived quantities ---------------------------------------------------------------------
+    @property
+    def box_length(self):
+        from .packing import composition
+
+        radii = composition(self)
+        area = float(sum(math.pi * r * r for r in radii))
+        return math.sqrt(area / self.phi)
+
+
+def scene_from_dict(data):
+    """Build the right kind of scene from a dict (``kind`` selects it)."""
+    kind = data.get("kind", Scene.kind)
+    from .pulled import PulledChainScene
+
+    for cls in (Scene, PulledChainScene):
+        if kind == cls.kind:
+            return cls.from_dict(data)
+    raise SceneError("kind", kind, "unknown scene kind", f'use "{Scene.kind}" or "{PulledChainScene.kind}"')

@@ -1,0 +1,78 @@
+"""Space: the sheared periodic box (Lees-Edwards boundary conditions).
+
+The box is [0, Lx) x [0, Ly), periodic in x; in y the images above slide by ``offset`` in +x
+(and the images below by -offset).  Flow is along x, the gradient along y.  ``offset`` is
+strain * Ly wrapped modulo Lx, so long runs lose no precision.
+All functions are small pure numba kernels.
+"""
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def wrapped_offset(strain, Lx, Ly):
+    """Image offset (length) for a strain: strain * Ly modulo Lx, in [0, Lx)."""
+    d = strain * Ly
+    return d - Lx * math.floor(d / Lx)
+
+
+@njit(cache=True, nogil=True)
+def displacement(xi, yi, xj, yj, Lx, Ly, offset):
+    """Minimum-image vector r_i - r_j under Lees-Edwards boundaries (inputs in the box).
+
+    Conditional subtractions instead of floor(): this is the innermost operation of every
+    pair loop, and it is measurably faster."""
+    dx = xi - xj
+    dy = yi - yj
+    if dy > 0.5 * Ly:
+        dy -= Ly
+        dx -= offset
+    elif dy < -0.5 * Ly:
+        dy += Ly
+        dx += offset
+    while dx > 0.5 * Lx:
+        dx -= Lx
+    while dx < -0.5 * Lx:
+        dx += Lx
+    return dx, dy
+
+
+@njit(cache=True, nogil=True)
+def wrap_particles(pos, vel, Lx, Ly, offset, image_velocity):
+    """Fold particles back into the box.  A particle leaving through the top re-enters at the
+    bottom shifted by -offset in x and -image_velocity in v_x (and the reverse at the bottom);
+    ``image_velocity`` is rate * Ly, the velocity of the images above relative to the box."""
+    for i in range(pos.shape[0]):
+        y = pos[i, 1]
+        if y >= Ly:
+            pos[i, 1] = y - Ly
+            pos[i, 0] -= offset
+            vel[i, 0] -= image_velocity
+        elif y < 0.0:
+            pos[i, 1] = y + Ly
+            pos[i, 0] += offset
+            vel[i, 0] += image_velocity
+        x = pos[i, 0]
+        x -= Lx * math.floor(x / Lx)
+        if x >= Lx:  # round-off of a tiny negative x
+            x -= Lx
+        pos[i, 0] = x
+        if pos[i, 1] >= Ly:
+            pos[i, 1] -= Ly
+
+
+@njit(cache=True, nogil=True)
+def strain_and_rate(t, kind, rate, amplitude):
+    """Strain and strain rate at time t.  kind 0: steady; kind 1: triangular wave
+    0 -> +A -> -A -> 0 of amplitude A at |rate|."""
+    if kind == 0:
+        return rate * t, rate
+    period = 4.0 * amplitude / rate
+    s = (t - period * math.floor(t / period)) * rate
+    if s < amplitude:
+        return s, rate
+    if s < 3.0 * amplitude:
+        return 2.0 * amplitude - s, -rate
+    return s - 4.0 * amplitude, rate

@@ -1,0 +1,54 @@
+"""The time-step stability bound, and the refusal of scenes that exceed it.
+
+Leap-frog (with the damping taken at mid-step) is stable for dt < 2 / omega_max, where
+omega_max^2 is the largest eigenvalue of the stiffness matrix divided by the mass.  By
+Gershgorin's theorem that eigenvalue is at most the largest row sum, 2 * sum_s k_s over the
+springs s touching one particle.  So
+
+    contacts only:   omega_max^2 <= 2 * z * k_g / m
+    chain bead:      omega_max^2 <= 2 * (2 * k_c * k_g + z_b * k_g) / m
+
+with z the contact number (``numerics.z_contact``, default 6, a dense 2D packing's typical
+maximum) and z_b = z - 2 contacts besides its two bonds (with bonded contacts on, each bond
+adds k_g in compression).  For an infinite chain the bond term is exact (its highest mode has
+omega^2 = 4 k / m).  Measured in LAMMPS on this model (field notes): no chain stable to
+dt ~ 0.045 (our bound 0.033); k_c = 10 to ~0.0175 (bound 0.0178); k_c = 20 to ~0.0125 (bound
+0.0126).  The bound is therefore a safe, slightly conservative limit.
+"""
+
+import math
+
+from .errors import SceneError
+
+
+def omega_max(scene):
+    """Upper bound of the highest vibration frequency (1/time) of a sheared packing scene."""
+    kg = scene.contact_stiffness
+    z = scene.numerics.z_contact
+    w2 = 2.0 * z * kg / scene.mass
+    ch = scene.chains
+    if ch.active:
+        kb = ch.stiffness * kg + (kg if ch.bonded_contacts else 0.0)
+        w2 = max(w2, 2.0 * (2.0 * kb + max(z - 2, 0) * kg) / scene.mass)
+    return math.sqrt(w2)
+
+
+def dt_bound(scene):
+    """Largest stable leap-frog step (time units) for ``scene``: 2 / omega_max."""
+    return 2.0 / scene.omega_max() if hasattr(scene, "omega_max") else 2.0 / omega_max(scene)
+
+
+def check_scene(scene):
+    """Refuse a scene whose dt exceeds ``dt_safety`` times the bound (unless overridden)."""
+    num = scene.numerics
+    bound = dt_bound(scene)
+    limit = num.dt_safety * bound
+    if num.dt > limit and not num.allow_unstable_dt:
+        raise SceneError(
+            "numerics.dt",
+            num.dt,
+            f"above the stability limit {limit:.4g} (= {num.dt_safety} x bound {bound:.4g} from the "
+            f"stiffest spring)",
+            f"use numerics.dt <= {limit:.4g}, or set numerics.allow_unstable_dt = true if you know why",
+        )
+    return bound
