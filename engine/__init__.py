@@ -17,6 +17,7 @@ from .errors import InstabilityError, PlacementError, SceneError
 from .packing import Packing, prepare
 from .scene import (Chains, Numerics, Observables, ProfileSampling, Protocol, Relax, Sampling, Scene,
                     StressSampling, scene_from_dict)
+from .pulled import PulledChainScene, PulledObservables
 from .simulate import Result, Simulation, run
 from .stability import dt_bound
 
@@ -24,6 +25,6 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Chains", "InstabilityError", "Numerics", "Observables", "Packing", "PlacementError", "ProfileSampling",
-    "Protocol", "Relax", "Result", "Sampling", "Scene", "SceneError", "Simulation", "StressSampling",
+    "Protocol", "PulledChainScene", "PulledObservables", "Relax", "Result", "Sampling", "Scene", "SceneError", "Simulation", "StressSampling",
     "dt_bound", "prepare", "run", "scene_from_dict",
 ]

@@ -20,9 +20,10 @@ from .space import displacement
 
 
 @njit(cache=True, nogil=True)
-def contact_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, force):
-    """Add contact forces to ``force``; return the largest overlap r_i + r_j - R_ij."""
-    worst = 0.0
+def contact_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, force, close=0.0):
+    """Add contact forces to ``force``.  Returns how many pairs are closer than
+    ``close`` x (r_i + r_j) (the blow-up alarm; 0 disables it)."""
+    worst = 0
     for p in range(npairs):
         i = pi[p]
         j = pj[p]
@@ -41,8 +42,8 @@ def contact_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, force):
             force[i, 1] += fy
             force[j, 0] -= fx
             force[j, 1] -= fy
-            if s - r > worst:
-                worst = s - r
+            if r < close * s:
+                worst += 1
     return worst
 
 

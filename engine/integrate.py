@@ -27,16 +27,17 @@ from .space import strain_and_rate, wrap_particles, wrapped_offset
 OK, NONFINITE, OVERLAP, SPEED, LIST_FULL = 0, 1, 2, 3, 4
 STATUS_TEXT = {
     NONFINITE: "non-finite positions or velocities",
-    OVERLAP: "an overlap beyond numerics.max_overlap x the smallest radius",
+    OVERLAP: "two disks closer than (1 - numerics.max_overlap) x their contact distance",
     SPEED: "a speed beyond numerics.max_speed x max(rate*Ly, 1)",
 }
 
 
 @njit(cache=True, nogil=True)
-def compute_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, bi, bj, brest, kb, force):
-    """All forces of the scene's terms at the current positions; returns the worst overlap."""
+def compute_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, bi, bj, brest, kb, force, close=0.0):
+    """All forces of the scene's terms at the current positions; returns the number of pairs
+    closer than ``close`` x contact distance."""
     force[:, :] = 0.0
-    worst = contact_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, force)
+    worst = contact_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, force, close)
     if bi is not None:
         bond_forces(pos, bi, bj, brest, kb, Lx, Ly, offset, force)
     return worst
@@ -57,7 +58,7 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
             skin, r_max, ncx, ncy, head, nxt, pi, pj, npairs,
             ref_pos, ref_row, ref_strain, row_sum, row_cnt, row_dev, disp,
             bi, bj, brest, kb, excl_prev, excl_next,
-            overlap_limit, vmax):
+            close, vmax):
     """Advance from step ``step0`` by ``nsteps``.  Returns (status, steps_done, npairs, builds)."""
     n = pos.shape[0]
     c = eta * dt / (2.0 * mass)
@@ -76,8 +77,8 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
             builds += 1
             if npairs > pi.shape[0]:
                 return LIST_FULL, k, npairs, builds
-        worst = compute_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, bi, bj, brest, kb, force)
-        if worst > overlap_limit:
+        worst = compute_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, bi, bj, brest, kb, force, close)
+        if worst > 0:
             return OVERLAP, k, npairs, builds
         bad = False
         fast = False

@@ -216,9 +216,11 @@ class Numerics:
     skin         neighbour-list skin (length units).  1.0 was the fastest in LAMMPS on this
                  model; results do not depend on it beyond round-off.
     z_contact    coordination used in the static stability bound (contacts per disk).
-    max_overlap  blow-up when any overlap exceeds this multiple of the smallest radius.  At
-                 phi = 1.1624 the relaxed packing's largest overlap is ~0.6 and shear takes it
-                 to ~0.9; 1.5 (a disk pushed most of the way through another) is a blow-up.
+    max_overlap  blow-up when an overlap exceeds this fraction of the pair's contact distance
+                 r_i + r_j (1 = coincident centres; 1.0 switches the alarm off).  At
+                 phi = 1.1624 the relaxed packing's largest overlap is ~0.3 of it and shear
+                 takes it to ~0.5 (more in the start-up shock of large boxes, where the images
+                 hit the resting packing at rate * Ly); 0.9 is a disk through another.
     max_speed    blow-up when any speed exceeds this multiple of max(rate * Ly, 1).
     """
 
@@ -227,7 +229,7 @@ class Numerics:
     allow_unstable_dt: bool = False
     skin: float = 1.0
     z_contact: int = 6
-    max_overlap: float = 1.5
+    max_overlap: float = 0.9
     max_speed: float = 20.0
 
     def __post_init__(self):
@@ -235,7 +237,7 @@ class Numerics:
         require(0 < self.dt_safety <= 1, "dt_safety", self.dt_safety, "must be in (0, 1]", "use 0.9")
         require(self.skin > 0, "skin", self.skin, "must be > 0", "use 1.0")
         require(self.z_contact >= 1, "z_contact", self.z_contact, "must be >= 1", "use 6")
-        require(0 < self.max_overlap <= 2, "max_overlap", self.max_overlap, "must be in (0, 2]", "use 1.5")
+        require(0 < self.max_overlap <= 1, "max_overlap", self.max_overlap, "must be in (0, 1]", "use 0.9")
         require(self.max_speed > 0, "max_speed", self.max_speed, "must be > 0", "use 20")
 
 

@@ -79,7 +79,7 @@ class Simulation:
                 nl.skin, self.r_max, nl.ncx, nl.ncy, nl.head, nl.nxt, nl.pi, nl.pj, nl.npairs,
                 nl.ref_pos, nl.ref_row, nl.ref_strain, nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp,
                 self.bi, self.bj, self.brest, self.kb, self.excl_prev, self.excl_next,
-                num.max_overlap * float(self.rad.min()), self.vmax)
+                1.0 - num.max_overlap, self.vmax)
             self.step += done
             nsteps -= done
             self.n_builds += builds
@@ -212,10 +212,16 @@ class Result:
 def run(scene, packing=None, checkpoint=None, on_checkpoint=None, checkpoint_every=None):
     """Run ``scene`` and return a :class:`Result`.
 
-    packing           a prepared :class:`~engine.prepare.Packing` (default: prepared here).
+    scene             a :class:`~engine.scene.Scene` or a :class:`~engine.pulled.PulledChainScene`.
+    packing           a prepared :class:`~engine.packing.Packing` (default: prepared here).
     checkpoint        a dict from ``on_checkpoint`` to continue from.
     on_checkpoint     called with a dict of arrays at every ``checkpoint_every`` strain units.
     """
+    if scene.kind == "pulled_chain":
+        from .pulled import run_pulled
+
+        return run_pulled(scene, checkpoint=checkpoint, on_checkpoint=on_checkpoint,
+                          checkpoint_every=checkpoint_every)
     t0 = time.perf_counter()
     if packing is None:
         packing = prepare(scene)

@@ -1,0 +1,286 @@
+"""The pulled-chain model (paper, last results paragraph; Figs. 3d, 4c, 4d).
+
+L point particles of mass m joined in sequence by springs of constant k_c and rest length r_0.
+Particle 0 is the driven bead: held at height y = W and moved at constant velocity v_x along
+x (it stands for the chain end caught in the shear band).  Every other particle i feels
+
+    f_drag,i = -c |y_i - y_{i+1}| v_x,i  e_x     (drag of the medium: proportional to the
+                                                 vertical extent of the segment below it and
+                                                 to its horizontal velocity, opposing motion)
+    f_damp,i = -eta v_i                          (uniform damping)
+
+plus its spring forces.  There is no contact search and no Lees-Edwards box in this scene.
+
+Model choices the paper leaves open, with their defaults:
+  * drag law ``c |dy| v_x`` linear in both (the paper writes f ∝ dy v_x); ``drag`` = c.
+    ``drag_law = "isotropic"`` applies the same coefficient to v_y too (the medium resists
+    the chain's rise as well); default "horizontal", the literal reading.
+  * the bottom particle has no lower neighbour: by default it feels no drag term
+    (``bottom_drag = "none"``); ``"upper"`` uses the segment above it instead.
+  * initial shape: hanging straight down from the driven bead at rest length (the natural
+    reading of "the top is pulled"), bottom particle at y = W - (L-1) r_0.
+  * W defaults to (L-1) r_0 so the bottom bead starts at y = 0; W only shifts coordinates.
+  * F_tot is the force the driven bead exerts on the chain, i.e. the force of the first
+    spring on particle 1 (its magnitude and x component are recorded).
+  * integration: leap-frog with the damping and drag taken at mid-step (implicitly), as in
+    the main engine; stable for dt < 2 / sqrt(4 k_c / m).
+
+Defaults (drag c = 1, eta = 0.1, v_x = 0.1, dt = 0.05, t = 4000) were chosen from a scan of
+eta in [0.02, 0.3], v_x in [0.1, 1], c in [0.3, 3] as the overdamped corner in which F_tot rises,
+peaks and drops as the chain swings behind the driven bead, then settles exactly to the drag of
+the aligned chain eta v_x (L-1); the peak grows and comes later for longer chains (L = 10, 20,
+30) and comes later for softer chains (k_c = 0.3, 0.2, 0.1), as in the paper.  What this model
+does NOT reproduce, at any point of that scan and with either drag law: the paper's higher
+peak for softer chains -- the peak height is nearly independent of k_c (softer is 2-6% lower).
+See the reproduction report; tests/engine/test_pulled.py pins both findings.
+Units: the model's own (r_0 = 1, m = 1); time in those units.
+"""
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+from numba import njit
+
+from . import fields as _f
+from .errors import InstabilityError, SceneError
+from .fields import require
+from .scene import Sampling
+
+
+@dataclass(frozen=True)
+class PulledObservables:
+    """Observables of the pulled-chain model; cadences in time units."""
+
+    force: Optional[Sampling] = field(default_factory=lambda: Sampling(every=2.0))
+    f_perp: Optional[Sampling] = field(default_factory=lambda: Sampling(every=2.0))
+    configuration: Optional[Sampling] = None
+
+
+@dataclass(frozen=True)
+class PulledChainScene:
+    """A single chain dragged by one end through a viscous medium.
+
+    length       number of particles L (the paper: 10, 20, 30).
+    stiffness    spring constant k_c (the paper: 0.1 ... 0.3).
+    rest_length  r_0 = 1.
+    drag         prefactor c of the drag c |dy| v_x.
+    damping      uniform damping eta.
+    velocity     v_x of the driven bead.
+    height       W, the driven bead's height (None: (L-1) r_0).
+    bottom_drag  "none" or "upper" (see module docs).
+    mass         particle mass, 1.
+    duration     simulated time.
+    dt           time step; refused above dt_safety x 2 / sqrt(4 k_c / m).
+    """
+
+    length: int = 30
+    stiffness: float = 0.3
+    rest_length: float = 1.0
+    drag: float = 1.0
+    damping: float = 0.1
+    velocity: float = 0.1
+    height: Optional[float] = None
+    bottom_drag: str = "none"
+    drag_law: str = "horizontal"
+    mass: float = 1.0
+    duration: float = 4000.0
+    dt: float = 0.05
+    dt_safety: float = 0.9
+    allow_unstable_dt: bool = False
+    observables: PulledObservables = field(default_factory=PulledObservables)
+    seed: int = 0
+
+    kind = "pulled_chain"
+
+    def __post_init__(self):
+        require(self.length >= 2, "length", self.length, "a chain needs at least 2 particles", "use e.g. 30")
+        require(self.stiffness > 0, "stiffness", self.stiffness, "must be > 0", "the paper uses 0.1 ... 0.3")
+        require(self.rest_length > 0, "rest_length", self.rest_length, "must be > 0", "use 1.0")
+        require(self.drag >= 0, "drag", self.drag, "must be >= 0", "use 1.0")
+        require(self.damping >= 0, "damping", self.damping, "must be >= 0", "use 0.1")
+        require(self.velocity > 0, "velocity", self.velocity, "must be > 0", "use e.g. 0.1")
+        require(self.bottom_drag in ("none", "upper"), "bottom_drag", self.bottom_drag, "unknown choice",
+                'use "none" or "upper"')
+        require(self.drag_law in ("horizontal", "isotropic"), "drag_law", self.drag_law, "unknown drag law",
+                'use "horizontal" or "isotropic"')
+        require(self.mass > 0, "mass", self.mass, "must be > 0", "use 1")
+        require(self.duration > 0, "duration", self.duration, "must be > 0", "e.g. 4000")
+        require(self.dt > 0, "dt", self.dt, "must be > 0", "use 0.05")
+        bound = 2.0 / self.omega_max()
+        if self.dt > self.dt_safety * bound and not self.allow_unstable_dt:
+            raise SceneError("dt", self.dt,
+                             f"above the stability limit {self.dt_safety * bound:.4g} (= {self.dt_safety} x "
+                             f"bound {bound:.4g} from k_c = {self.stiffness})",
+                             f"use dt <= {self.dt_safety * bound:.4g}, or allow_unstable_dt = true")
+
+    def omega_max(self):
+        return math.sqrt(4.0 * self.stiffness / self.mass)
+
+    @property
+    def W(self):
+        return (self.length - 1) * self.rest_length if self.height is None else self.height
+
+    def to_dict(self):
+        d = _f.to_dict(self)
+        d["kind"] = self.kind
+        return d
+
+    @classmethod
+    def from_dict(cls, data):
+        data = dict(data)
+        kind = data.pop("kind", cls.kind)
+        if kind != cls.kind:
+            raise SceneError("kind", kind, f"this is not a {cls.kind} scene", f'use kind = "{cls.kind}"')
+        return _f.from_dict(cls, data)
+
+    def packing_dict(self):
+        return None
+
+
+PULLED_CATALOGUE = {
+    "force": {
+        "F_tot": ("force", "magnitude of the force the driven bead exerts on the chain", ()),
+        "F_x": ("force", "x component of the force the driven bead exerts on the chain", ()),
+    },
+    "f_perp": {"f_perp": ("1", "fraction of chain length perpendicular to the pulling, sum|dy| / sum|dr|", ())},
+    "configuration": {
+        "bead_x": ("length", "bead position x", ("bead",)),
+        "bead_y": ("length", "bead position y", ("bead",)),
+    },
+}
+
+
+@njit(cache=True, nogil=True)
+def pulled_advance(pos, vel, step0, nsteps, dt, mass, k, r0, c, eta, v_drive, W, bottom_upper, isotropic):
+    """Advance the pulled chain.  Returns 0, or 1 when a value became non-finite."""
+    n = pos.shape[0]
+    f = np.zeros((n, 2))
+    for s in range(nsteps):
+        t = (step0 + s) * dt
+        pos[0, 0] = v_drive * t
+        pos[0, 1] = W
+        f[:, :] = 0.0
+        for b in range(n - 1):
+            dx = pos[b + 1, 0] - pos[b, 0]
+            dy = pos[b + 1, 1] - pos[b, 1]
+            r = math.sqrt(dx * dx + dy * dy)
+            g = k * (r - r0) / r
+            f[b, 0] += g * dx
+            f[b, 1] += g * dy
+            f[b + 1, 0] -= g * dx
+            f[b + 1, 1] -= g * dy
+        bad = False
+        for i in range(1, n):
+            if i < n - 1:
+                ext = abs(pos[i, 1] - pos[i + 1, 1])
+            elif bottom_upper:
+                ext = abs(pos[i - 1, 1] - pos[i, 1])
+            else:
+                ext = 0.0
+            gx = (eta + c * ext) * dt / (2.0 * mass)
+            gy = (eta + (c * ext if isotropic else 0.0)) * dt / (2.0 * mass)
+            vel[i, 0] = (vel[i, 0] * (1.0 - gx) + dt * f[i, 0] / mass) / (1.0 + gx)
+            vel[i, 1] = (vel[i, 1] * (1.0 - gy) + dt * f[i, 1] / mass) / (1.0 + gy)
+            pos[i, 0] += dt * vel[i, 0]
+            pos[i, 1] += dt * vel[i, 1]
+            if not (math.isfinite(pos[i, 0]) and math.isfinite(pos[i, 1])):
+                bad = True
+        if bad:
+            return 1
+    t = (step0 + nsteps) * dt
+    pos[0, 0] = v_drive * t
+    pos[0, 1] = W
+    vel[0, 0] = v_drive
+    vel[0, 1] = 0.0
+    return 0
+
+
+def _measure(name, pos, scene):
+    if name == "force":
+        d = pos[1] - pos[0]
+        r = float(np.hypot(*d))
+        g = scene.stiffness * (r - scene.rest_length) / r
+        fx, fy = -g * d  # force of the first spring on particle 1
+        return {"F_tot": np.array(math.hypot(fx, fy)), "F_x": np.array(fx)}
+    if name == "f_perp":
+        d = np.diff(pos, axis=0)
+        return {"f_perp": np.array(np.abs(d[:, 1]).sum() / np.hypot(d[:, 0], d[:, 1]).sum())}
+    if name == "configuration":
+        return {"bead_x": pos[:, 0].copy(), "bead_y": pos[:, 1].copy()}
+    raise KeyError(name)
+
+
+def run_pulled(scene, checkpoint=None, on_checkpoint=None, checkpoint_every=None):
+    """Run a :class:`PulledChainScene`; returns an :class:`engine.simulate.Result` whose sample
+    grids are in time (``strain`` and ``strain_path`` hold the driven bead's displacement)."""
+    from .simulate import Result
+
+    t0 = time.perf_counter()
+    n = scene.length
+    pos = np.zeros((n, 2))
+    pos[:, 1] = scene.W - np.arange(n) * scene.rest_length
+    vel = np.zeros((n, 2))
+    vel[0, 0] = scene.velocity
+    total = int(round(scene.duration / scene.dt))
+    sched = {}
+    for name in ("force", "f_perp", "configuration"):
+        spec = getattr(scene.observables, name)
+        if spec is None:
+            continue
+        times = list(spec.at)
+        if spec.every > 0:
+            times += [i * spec.every for i in range(int(math.floor(scene.duration / spec.every + 1e-9)) + 1)]
+        sched[name] = np.array(sorted({min(int(round(t / scene.dt)), total) for t in times if t <= scene.duration}),
+                               dtype=np.int64)
+    records = {name: {} for name in sched}
+    done = {name: 0 for name in sched}
+    step = 0
+    if checkpoint is not None:
+        pos[:] = checkpoint["pos"]
+        vel[:] = checkpoint["vel"]
+        step = int(checkpoint["step"])
+        for name in sched:
+            done[name] = int(checkpoint[f"n_{name}"])
+            for var in PULLED_CATALOGUE[name]:
+                if f"rec_{var}" in checkpoint:
+                    records[name][var] = list(np.asarray(checkpoint[f"rec_{var}"]))
+    ckpt = set()
+    if checkpoint_every:
+        kk = max(1, int(round(checkpoint_every / scene.dt)))
+        ckpt = set(range(kk, total, kk))
+    events = sorted(set().union(*[set(v.tolist()) for v in sched.values()], ckpt, {total}))
+    for e in events:
+        if e < step:
+            continue
+        if e > step:
+            st = pulled_advance(pos, vel, step, e - step, scene.dt, scene.mass, scene.stiffness, scene.rest_length,
+                                scene.drag, scene.damping, scene.velocity, scene.W, scene.bottom_drag == "upper",
+                                scene.drag_law == "isotropic")
+            if st != 0:
+                raise InstabilityError("non-finite positions", e, e * scene.dt * scene.velocity, scene.dt, scene.dt / 2)
+            step = e
+        for name, steps in sched.items():
+            if done[name] < len(steps) and steps[done[name]] == e:
+                for var, val in _measure(name, pos, scene).items():
+                    records[name].setdefault(var, []).append(val)
+                done[name] += 1
+        if e in ckpt and on_checkpoint is not None:
+            state = {"pos": pos.copy(), "vel": vel.copy(), "step": np.array(step)}
+            for name in sched:
+                state[f"n_{name}"] = np.array(done[name])
+                for var, vals in records[name].items():
+                    state[f"rec_{var}"] = np.array(vals)
+            on_checkpoint(state)
+    samples, data, meta = {}, {}, {}
+    for name, steps in sched.items():
+        t = steps * scene.dt
+        samples[name] = {"step": steps, "time": t, "strain": t * scene.velocity, "strain_path": t * scene.velocity}
+        for var, (units, long_name, dims) in PULLED_CATALOGUE[name].items():
+            data[var] = np.array(records[name].get(var, []), dtype=np.float64)
+            meta[var] = (name, dims, units, long_name)
+    return Result(scene=scene, samples=samples, data=data, meta=meta, n_steps=total,
+                  wall_time=time.perf_counter() - t0, n_builds=0, box=(np.nan, np.nan),
+                  extra_coords={})

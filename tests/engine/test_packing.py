@@ -1,0 +1,73 @@
+"""Preparation: composition, chain placement (straight, helix, on or off the sliding plane)."""
+
+import numpy as np
+import pytest
+
+from engine import Chains, PlacementError, Scene, SceneError, prepare
+from engine.packing import chain_beads, composition
+
+
+def test_composition_keeps_half_small_and_the_box_independent_of_chain_length():
+    a = Scene(n_particles=4096)
+    b = Scene(n_particles=4096, chains=Chains(count=1, length=128))
+    ra, rb = composition(a), composition(b)
+    assert (ra == 1.0).sum() == 2048 == (rb == 1.0).sum()
+    assert a.box_length == pytest.approx(b.box_length) == pytest.approx(128.0, abs=0.01)
+
+
+def test_prepare_is_deterministic_and_relaxed(chain_scene):
+    p1, p2 = prepare(chain_scene), prepare(chain_scene)
+    assert np.array_equal(p1.pos, p2.pos) and np.array_equal(p1.rad, p2.rad)
+    assert p1.max_force < chain_scene.relax.ftol
+    p3 = prepare(chain_scene.replace(seed=5))
+    assert not np.array_equal(p1.pos, p3.pos)
+
+
+def test_perpendicular_chain_of_length_W_is_straight_and_crosses_the_sliding_plane():
+    s = Scene(n_particles=1024, chains=Chains(count=1, length=32))
+    pts, helix = chain_beads(s, s.box_length, s.box_length)
+    assert not helix
+    assert np.allclose(pts[:, 0], pts[0, 0])  # vertical
+    y = pts[:, 1]
+    assert y.min() < 1.5 and y.max() > s.box_length - 1.5  # centred on y = 0 = Ly
+
+
+def test_chain_centred_in_box_option():
+    s = Scene(n_particles=1024, chains=Chains(count=1, length=16, y_center=0.5))
+    pts, _ = chain_beads(s, s.box_length, s.box_length)
+    assert pts[:, 1].mean() == pytest.approx(0.5 * s.box_length)
+    assert pts[:, 1].min() > 10  # far from the sliding plane
+
+
+def test_long_chain_becomes_a_helix_with_the_documented_shift():
+    s = Scene(n_particles=1024, chains=Chains(count=1, length=64, wrap_spacing=8.0))
+    L = s.box_length
+    pts, helix = chain_beads(s, L, L)
+    assert helix
+    d = np.diff(pts, axis=0)
+    d -= L * np.round(d / L)
+    assert np.allclose(np.hypot(d[:, 0], d[:, 1]), 2.0)
+    assert np.allclose(d[:, 0] / d[:, 1], 8.0 / L)  # x shift of wrap_spacing per wrap around y
+
+
+def test_several_chains_evenly_spaced():
+    s = Scene(n_particles=1024, chains=Chains(count=2, length=20))
+    pts, _ = chain_beads(s, s.box_length, s.box_length)
+    assert pts[0, 0] == pytest.approx(s.box_length / 4) and pts[20, 0] == pytest.approx(3 * s.box_length / 4)
+
+
+def test_unplaceable_chain_is_refused_before_running():
+    with pytest.raises(PlacementError) as err:
+        Scene(n_particles=1024, chains=Chains(count=4, length=128, wrap_spacing=8.0))
+    assert "chains" in err.value.field
+    with pytest.raises(SceneError):
+        Scene(n_particles=1024, chains=Chains(count=1, length=1))
+
+
+def test_orientation_zero_lays_the_chain_along_the_flow():
+    s = Scene(n_particles=1024, chains=Chains(count=1, length=20, orientation=0.0))
+    pk = prepare(s)
+    d = np.diff(pk.pos[:20], axis=0)
+    d -= np.array(pk.box) * np.round(d / np.array(pk.box))
+    # relaxation among the monomers makes it meander a little (f_perp ~0.15, vs 1 when perpendicular)
+    assert np.abs(d[:, 1]).sum() / np.hypot(d[:, 0], d[:, 1]).sum() < 0.25

@@ -1,0 +1,63 @@
+"""Neighbour lists against brute force, under sliding boundaries and during long sheared runs."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from engine import Chains, Protocol, Scene, prepare
+from engine.partition import NeighborList, brute_force_pairs, build
+from engine.simulate import Simulation
+from tests.conftest import random_config
+
+
+def _as_set(pi, pj, n):
+    return {(min(a, b), max(a, b)) for a, b in zip(pi[:n].tolist(), pj[:n].tolist())}
+
+
+def _list(pos, rad, L, offset, skin, excl=(None, None)):
+    nl = NeighborList(pos.shape[0], L, L, rad.max(), skin)
+    n = build(pos, rad, L, L, offset, skin, nl.ncx, nl.ncy, nl.head, nl.nxt, excl[0], excl[1], nl.pi, nl.pj)
+    assert n <= nl.pi.shape[0]
+    return nl.pi[:n], nl.pj[:n], n
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), frac=st.floats(0.0, 1.0, exclude_max=True), skin=st.sampled_from([0.3, 1.0, 2.0]))
+def test_list_equals_brute_force_at_random_offsets(seed, frac, skin):
+    L = 30.0
+    pos, rad = random_config(150, L, seed)
+    offset = frac * L
+    pi, pj, n = _list(pos, rad, L, offset, skin)
+    pairs = list(zip(pi.tolist(), pj.tolist()))
+    assert len(pairs) == len(set((min(a, b), max(a, b)) for a, b in pairs)), "a pair was found twice"
+    assert _as_set(pi, pj, n) == set(brute_force_pairs(pos, rad, L, L, offset, skin, None, None))
+
+
+def test_no_duplicates_at_zero_offset_and_exclusions_respected():
+    L = 24.0
+    pos, rad = random_config(80, L, 5)
+    prev = np.full(80, -1, dtype=np.int32)
+    nxt = np.full(80, -1, dtype=np.int32)
+    nxt[:9] = np.arange(1, 10)
+    prev[1:10] = np.arange(0, 9)
+    pi, pj, n = _list(pos, rad, L, 0.0, 1.0, (prev, nxt))
+    got = _as_set(pi, pj, n)
+    assert len(got) == n
+    assert got == set(brute_force_pairs(pos, rad, L, L, 0.0, 1.0, prev, nxt))
+    assert not any((k, k + 1) in got for k in range(9))
+
+
+def test_list_stays_complete_during_a_long_sheared_run():
+    """Every contact present after many steps (band moving, offset wrapping) is in the list."""
+    scene = Scene(n_particles=512, chains=Chains(count=1, length=22), protocol=Protocol(rate=0.2, strain=3.0))
+    sim = Simulation(scene, prepare(scene))
+    sim.ensure_list()
+    for _ in range(30):
+        sim.advance(97)
+        off = sim.offset_at(sim.step)
+        nl = sim.nl
+        listed = _as_set(nl.pi, nl.pj, nl.npairs)
+        contacts = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, 0.0, sim.excl_prev, sim.excl_next))
+        assert contacts <= listed
+    assert sim.n_builds > 5

@@ -1,0 +1,47 @@
+"""Scenes round-trip through dicts and refuse bad input with the field, the value and the fix."""
+
+import pytest
+
+from engine import Chains, Protocol, PulledChainScene, Scene, SceneError, scene_from_dict
+
+
+def test_round_trip_through_builtins():
+    s = Scene(n_particles=512, chains=Chains(count=1, length=10), protocol=Protocol(kind="cyclic", amplitude=0.3))
+    d = s.to_dict()
+    assert scene_from_dict(d) == s
+    import json
+
+    assert scene_from_dict(json.loads(json.dumps(d))) == s
+    p = PulledChainScene(length=10)
+    assert scene_from_dict(p.to_dict()) == p
+
+
+@pytest.mark.parametrize("data, field, hint", [
+    ({"protocl": {}}, "protocl", "protocol"),
+    ({"chains": {"lenght": 3}}, "chains.lenght", "length"),
+    ({"protocol": {"rate": -0.1}}, "protocol.rate", "positive"),
+    ({"protocol": {"rate": "fast"}}, "protocol.rate", "number"),
+    ({"n_particles": 10.5}, "n_particles", "whole number"),
+    ({"numerics": {"dt": 0.1}}, "numerics.dt", "stability"),
+    ({"drive": "sideways"}, "drive", "boundary"),
+    ({"observables": {"sigma_xy": {"every": 0}}}, "observables.sigma_xy.every", "nothing would be recorded"),
+    ({"kind": "pulled_chain", "stiffness": 400.0}, "dt", "stability"),
+])
+def test_bad_input_names_field_value_and_fix(data, field, hint):
+    with pytest.raises(SceneError) as err:
+        scene_from_dict(data)
+    assert err.value.field == field
+    assert hint in str(err.value)
+    assert "Fix:" in str(err.value)
+
+
+def test_observable_can_be_switched_off_with_false():
+    s = scene_from_dict({"observables": {"sigma_xy": False, "energy": {"every": 0.1}}})
+    assert s.observables.sigma_xy is None and s.observables.energy.every == 0.1
+
+
+def test_packing_dict_ignores_run_parameters():
+    a = Scene(chains=Chains(count=1, length=16))
+    b = a.replace(protocol=Protocol(rate=1e-3), damping=5.0)
+    assert a.packing_dict() == b.packing_dict()
+    assert a.packing_dict() != a.replace(seed=3).packing_dict()

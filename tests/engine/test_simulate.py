@@ -1,0 +1,103 @@
+"""Determinism, continuation from checkpoints, skin independence, and 'only what is declared'."""
+
+import numpy as np
+import pytest
+
+from engine import (Chains, Numerics, Observables, ProfileSampling, Protocol, Sampling, Scene, StressSampling,
+                    integrate, prepare, run)
+from engine.simulate import Simulation
+
+ALL_OBS = Observables(sigma_xy=StressSampling(every=0.05), pressure=Sampling(every=0.05),
+                      energy=Sampling(every=0.1), velocity_profile=ProfileSampling(every=0.1, bins=16),
+                      f_perp=Sampling(every=0.05), chain_com=Sampling(every=0.05), snapshot=Sampling(at=(0.0, 0.2)))
+
+
+def test_same_seed_is_bitwise_identical(chain_scene):
+    a = run(chain_scene)
+    b = run(chain_scene)
+    for var in a.data:
+        assert np.array_equal(a.data[var], b.data[var], equal_nan=True), var
+    c = run(chain_scene.replace(seed=1))
+    assert not np.array_equal(a.sigma_xy, c.sigma_xy)
+
+
+def test_continued_run_equals_uninterrupted(chain_scene, chain_packing):
+    scene = chain_scene.replace(observables=ALL_OBS)
+    full = run(scene, packing=chain_packing)
+    saved = []
+    run(scene, packing=chain_packing, on_checkpoint=saved.append, checkpoint_every=0.13)
+    assert len(saved) >= 3
+    cont = run(scene, packing=chain_packing, checkpoint=saved[1])
+    for var in full.data:
+        assert np.array_equal(full.data[var], cont.data[var], equal_nan=True), var
+    # checkpointing itself does not perturb the run
+    with_ckpt = run(scene, packing=chain_packing, on_checkpoint=lambda s: None, checkpoint_every=0.07)
+    assert np.array_equal(full.sigma_xy, with_ckpt.sigma_xy)
+
+
+def test_observing_does_not_perturb_the_trajectory(chain_scene, chain_packing):
+    plain = run(chain_scene, packing=chain_packing)
+    many = run(chain_scene.replace(observables=ALL_OBS), packing=chain_packing)
+    common = np.isin(plain.samples["sigma_xy"]["step"], many.samples["sigma_xy"]["step"])
+    sel = np.isin(many.samples["sigma_xy"]["step"], plain.samples["sigma_xy"]["step"])
+    assert np.array_equal(plain.sigma_xy[common], many.sigma_xy[sel])
+
+
+@pytest.mark.parametrize("skin", [0.4, 2.0])
+def test_results_do_not_depend_on_skin(chain_scene, chain_packing, skin):
+    """Only the summation order changes, so results agree to round-off over the early steps."""
+    base = chain_scene.replace(protocol=Protocol(rate=0.05, strain=0.05),
+                               observables=Observables(sigma_xy=StressSampling(every=0.005)))
+    a = run(base, packing=chain_packing)
+    b = run(base.replace(numerics=Numerics(skin=skin)), packing=chain_packing)
+    assert np.allclose(a.sigma_xy, b.sigma_xy, rtol=1e-8, atol=1e-10)
+
+
+def test_chain_free_scene_compiles_without_bond_code(small_scene):
+    sim = Simulation(small_scene, prepare(small_scene))
+    assert sim.bi is None and sim.excl_prev is None
+    sim.advance(3)
+    import inspect
+
+    k = list(inspect.signature(integrate.advance.py_func).parameters).index("bi")
+    none_sigs = [s for s in integrate.advance.signatures if str(s[k]) == "none"]
+    assert none_sigs, "advance was not specialised for a scene without bonds"
+
+
+def test_only_declared_observables_are_recorded(small_scene):
+    res = run(small_scene)
+    assert set(res.samples) == {"sigma_xy"}
+    assert "f_perp" not in res.samples  # no chain: chain observables are not even scheduled
+    res2 = run(small_scene.replace(observables=Observables(sigma_xy=None, energy=Sampling(every=0.25))))
+    assert set(res2.samples) == {"energy"}
+    assert res2.kinetic_energy.shape == (3,)
+
+
+def test_sample_grid_is_in_strain_units(chain_scene, chain_packing):
+    res = run(chain_scene.replace(observables=Observables(sigma_xy=StressSampling(every=0.1),
+                                                          snapshot=Sampling(at=(0.25,)))), packing=chain_packing)
+    assert res.samples["sigma_xy"]["strain"] == pytest.approx([0, 0.1, 0.2, 0.3, 0.4, 0.5])
+    assert res.samples["snapshot"]["strain"] == pytest.approx([0.25])
+    assert res.x.shape == (1, 1024)
+
+
+def test_cyclic_protocol_reverses_the_stress(small_scene):
+    scene = small_scene.replace(protocol=Protocol(kind="cyclic", rate=0.1, amplitude=0.25, cycles=1),
+                                observables=Observables(sigma_xy=StressSampling(every=0.05)))
+    res = run(scene)
+    g = res.samples["sigma_xy"]["strain"]
+    assert g.max() == pytest.approx(0.25) and g.min() == pytest.approx(-0.25)
+    s = res.sigma_xy
+    assert s[np.argmax(g)] > 0 > s[np.argmin(g)]
+
+
+def test_velocity_profile_shows_boundary_driven_shear():
+    scene = Scene(n_particles=1024, protocol=Protocol(rate=0.05, strain=0.3),
+                  observables=Observables(sigma_xy=None, velocity_profile=ProfileSampling(at=(0.3,), bins=16)))
+    res = run(scene)
+    v = res.v_x[0]
+    Ly = res.box[1]
+    # images above move at +rate*Ly: the top slab is dragged forward, the bottom one backward,
+    # the centre of the box is nearly at rest (damping against the lab frame)
+    assert v[-1] > 0.2 * 0.05 * Ly / 2 and v[0] < -0.2 * 0.05 * Ly / 2
+    assert abs(v[7]) + abs(v[8]) < 0.5 * (v[-1] - v[0])

@@ -1,0 +1,175 @@
+"""Hard cases stay numerically stable and correct; bad numerics are refused before running."""
+
+import numpy as np
+import pytest
+
+from engine import (Chains, InstabilityError, Numerics, Observables, Packing, Protocol, Relax, Sampling, Scene,
+                    SceneError, StressSampling, dt_bound, prepare, run)
+from engine.partition import brute_force_pairs
+from engine.simulate import Simulation
+
+
+def test_bound_matches_lammps_measurements():
+    """Field notes: LAMMPS is stable to ~0.045 (no chain), ~0.0175 (k_c=10), ~0.0125 (k_c=20)."""
+    assert dt_bound(Scene()) < 0.045
+    for kc, measured in [(10, 0.0175), (20, 0.0125)]:
+        b = dt_bound(Scene(chains=Chains(count=1, length=16, stiffness=kc)))
+        assert 0.9 * measured < b < 1.05 * measured
+
+
+def test_dt_above_bound_is_refused_with_the_bound_in_the_message():
+    ok = Scene(chains=Chains(count=1, length=16, stiffness=20))
+    limit = 0.9 * dt_bound(ok)
+    with pytest.raises(SceneError) as err:
+        ok.replace(numerics=Numerics(dt=0.02))
+    assert "numerics.dt" in str(err.value) and f"{limit:.4g}" in str(err.value)
+
+
+def test_override_runs_and_blow_up_is_detected_never_returned():
+    scene = Scene(n_particles=256, numerics=Numerics(dt=0.2, allow_unstable_dt=True),
+                  protocol=Protocol(rate=0.05, strain=1.0))
+    with pytest.raises(InstabilityError) as err:
+        run(scene)
+    e = err.value
+    assert e.step >= 0 and e.suggested_dt < 0.2 and "numerics.dt" in str(e)
+
+
+@pytest.mark.parametrize("kc", [20.0, 100.0])
+def test_stiffest_chains_at_default_dt(kc):
+    scene = Scene(n_particles=1024, chains=Chains(count=1, length=32, stiffness=kc),
+                  protocol=Protocol(rate=0.05, strain=1.0),
+                  observables=Observables(sigma_xy=StressSampling(every=0.05), f_perp=Sampling(every=0.05)))
+    res = run(scene)
+    assert np.all(np.isfinite(res.sigma_xy)) and np.all((res.f_perp >= 0) & (res.f_perp <= 1))
+    # a stiff chain keeps its bond lengths: f_perp stays a proper fraction and sigma bounded
+    assert np.abs(res.sigma_xy).max() < 50
+
+
+def test_highest_rate_is_stable():
+    res = run(Scene(n_particles=512, protocol=Protocol(rate=0.5, strain=2.0)))
+    assert np.all(np.isfinite(res.sigma_xy)) and res.sigma_xy[-20:].mean() > 0
+
+
+def test_very_large_strain_statistics_are_stationary():
+    """gamma = 50: the offset wraps 50 times and nothing drifts.
+
+    The second strain unit is not a steady-state reference in this model: the stress keeps
+    rising for ~5-10 strain units while the band broadens (measured: unit means 1.9, 2.8, 3.2
+    ... 3.9 at gamma = 5).  So the last strain unit is compared with the steady state after
+    gamma = 10, and the pressure, which is stationary from the start, with the second unit."""
+    scene = Scene(n_particles=512, protocol=Protocol(rate=0.2, strain=50.0),
+                  observables=Observables(sigma_xy=StressSampling(every=0.02), pressure=Sampling(every=0.02)))
+    res = run(scene)
+    g, s, p = res.strain, res.sigma_xy, res.pressure
+    assert np.all(np.isfinite(s)) and g[-1] == pytest.approx(50.0)
+    units = np.array([s[(g >= a) & (g < a + 1)].mean() for a in range(10, 49)])
+    last = s[g >= 49]
+    assert abs(last.mean() - units.mean()) < 3 * units.std() + 0.1
+    ref = s[(g >= 25) & (g < 26)]
+    assert 0.4 < last.std() / ref.std() < 2.5
+    p2, p50 = p[(g >= 1) & (g < 2)].mean(), p[g >= 49].mean()
+    assert abs(p50 - p2) < 0.01 * p2
+
+
+def test_random_overlaps_at_full_density_are_stable():
+    """Random disks at phi = 1.1624 overlap heavily (some centres almost coincide).
+
+    Preparation relaxes them to a proper packing; and integrating the unrelaxed state directly
+    at the default dt (with the overlap alarm widened, as the start is not a blow-up) stays
+    finite while the energy drains away."""
+    scene = Scene(n_particles=512, protocol=Protocol(rate=0.05, strain=0.2),
+                  numerics=Numerics(max_overlap=1.0))
+    pk = prepare(scene)
+    pairs = brute_force_pairs(pk.pos, pk.rad, *pk.box, 0.0, 0.0, None, None)
+    ov = max(pk.rad[i] + pk.rad[j] - np.hypot(*(pk.pos[i] - pk.pos[j] - np.round((pk.pos[i] - pk.pos[j]) / pk.box)
+                                                 * pk.box)) for i, j in pairs)
+    assert ov < 0.8 and pk.max_force < scene.relax.ftol
+    L = scene.box_length
+    rng = np.random.default_rng(3)
+    rad = np.where(np.arange(512) < 256, 1.0, 1.4)
+    raw = Packing(pos=rng.uniform(0, L, (512, 2)), rad=rad, box=(L, L), chain_start=np.zeros(0, np.int64),
+                  chain_len=np.zeros(0, np.int64))
+    sim = Simulation(scene, raw)
+    from engine.observe import potential_energy
+
+    def energy():
+        sim.ensure_list()
+        nl = sim.nl
+        return potential_energy(sim.pos, sim.rad, nl.pi, nl.pj, nl.npairs, sim.Lx, sim.Ly, sim.offset_at(sim.step),
+                                300.0, None, None, None, 0.0)
+
+    e0 = energy()
+    sim.advance(2000)
+    assert np.all(np.isfinite(sim.pos)) and energy() < 0.2 * e0
+
+
+def test_near_jamming():
+    res = run(Scene(n_particles=512, phi=0.85, protocol=Protocol(rate=0.05, strain=1.0)))
+    assert np.all(np.isfinite(res.sigma_xy))
+    assert abs(res.sigma_xy).max() < 1.0  # barely jammed: far weaker than at phi = 1.1624
+
+
+def test_box_too_small_for_cutoff_is_refused():
+    with pytest.raises(SceneError) as err:
+        Scene(n_particles=24)
+    assert "n_particles" in str(err.value) and "cut-off" in str(err.value)
+
+
+def test_nve_energy_is_conserved():
+    """eta = 0, no shear: leap-frog keeps E bounded with no drift over 1e5 steps."""
+    scene = Scene(n_particles=128, damping=0.0, protocol=Protocol(rate=1e-9, strain=1e-9),
+                  observables=Observables(sigma_xy=None))
+    pk = prepare(scene)
+    sim = Simulation(scene, pk)
+    sim.proto = (0, 0.0, 1.0)  # no shear at all
+    rng = np.random.default_rng(0)
+    sim.vel[:] = rng.normal(0, 0.3, sim.vel.shape)
+    sim.vel -= sim.vel.mean(axis=0)
+    from engine.observe import kinetic, potential_energy
+
+    def energy():
+        nl = sim.nl
+        sim.ensure_list()
+        # kinetic energy at integer steps from the half-step velocities' neighbours
+        v_prev = sim.vel.copy()
+        f = sim.forces()
+        v_now = v_prev + 0.5 * scene.numerics.dt * f / scene.mass
+        return kinetic(v_now, 1.0)[0] + potential_energy(sim.pos, sim.rad, nl.pi, nl.pj, nl.npairs, sim.Lx, sim.Ly,
+                                                        0.0, 300.0, None, None, None, 0.0)
+
+    e0 = energy()
+    es = []
+    for _ in range(50):
+        sim.advance(2000)
+        es.append(energy())
+    es = np.array(es)
+    assert sim.step == 100_000
+    assert np.abs(es - e0).max() < 1e-3 * abs(e0)
+    assert abs(es[-10:].mean() - es[:10].mean()) < 2e-4 * abs(e0)
+
+
+def test_several_chains_and_the_longest_chain():
+    W = 32
+    scene = Scene(n_particles=1024, chains=Chains(count=2, length=W), protocol=Protocol(rate=0.05, strain=0.5),
+                  observables=Observables(sigma_xy=StressSampling(every=0.05), f_perp=Sampling(every=0.05)))
+    res = run(scene)
+    assert res.f_perp.shape[1] == 2 and np.all(np.isfinite(res.f_perp))
+    longest = scene.replace(chains=Chains(count=1, length=2 * W))
+    pk = prepare(longest)
+    assert pk.helix  # 2W beads are twice the box height: laid as a helix
+    res = run(longest, packing=pk)
+    assert res.f_perp[0, 0] > 0.95  # nearly perpendicular at gamma = 0 (0.992 as laid, ~0.978 relaxed)
+    assert np.all(np.isfinite(res.sigma_xy))
+
+
+def test_chain_crossing_the_sliding_plane_keeps_its_bonds(chain_scene, chain_packing):
+    """Default placement crosses the Lees-Edwards boundary; bonds stay near rest length."""
+    sim = Simulation(chain_scene, chain_packing)
+    ys = chain_packing.pos[:32, 1]
+    assert ys.min() < 2.0 and ys.max() > chain_packing.box[1] - 2.0  # beads on both sides
+    sim.advance(4000)
+    off = sim.offset_at(sim.step)
+    from engine.space import displacement
+
+    lengths = [np.hypot(*displacement(*sim.pos[i], *sim.pos[i + 1], sim.Lx, sim.Ly, off)) for i in range(31)]
+    assert 1.5 < min(lengths) and max(lengths) < 2.5
