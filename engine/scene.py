@@ -31,7 +31,9 @@ class Chains:
     """Flexible chains of bonded disks, placed before the monomers.
 
     count          number of chains (0: a chain-free packing; no bond code is ever run).
-    length         beads per chain, L (the paper's chain length, in beads).
+                   Default 1, so that setting ``length`` is enough for the paper's one chain.
+    length         beads per chain, L (the paper's chain length, in beads).  Default 0: no
+                   chain; so a sweep over chain length can include the chain-free L = 0.
     stiffness      k_c: bonds are springs of constant k_c * k_g (dimensionless multiplier).
                    Default 10: the middle of the paper's Fig. 4 range (2.5 ... 20); the paper does
                    not give the value used for Figs. 1-3.
@@ -56,7 +58,7 @@ class Chains:
                    is a symmetric harmonic spring of constant k_c k_g about r_i + r_k.
     """
 
-    count: int = 0
+    count: int = 1
     length: int = 0
     stiffness: float = 10.0
     bead_radius: float = 1.0
@@ -68,9 +70,8 @@ class Chains:
     def __post_init__(self):
         require(self.count >= 0, "count", self.count, "must be >= 0", "use 0 for a chain-free packing")
         require(self.length >= 0, "length", self.length, "must be >= 0", "give the number of beads per chain")
-        if self.count > 0:
-            require(self.length >= 2, "length", self.length, "a chain needs at least 2 beads",
-                    "set length >= 2, or count = 0 for no chain")
+        require(self.length != 1, "length", self.length, "a chain needs at least 2 beads",
+                "set length >= 2, or length = 0 (or count = 0) for no chain")
         require(self.stiffness > 0, "stiffness", self.stiffness, "must be > 0", "the paper uses 2.5 ... 20")
         require(self.bead_radius > 0, "bead_radius", self.bead_radius, "must be > 0", "use 1.0 (small disk)")
         require(0.0 <= self.y_center < 1.0, "y_center", self.y_center, "must be in [0, 1)",

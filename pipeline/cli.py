@@ -1,0 +1,168 @@
+"""The ``chainshear`` command.
+
+    chainshear run STUDY.toml [...]     compute what is missing, write <out>/<study>.nc and figures
+    chainshear status STUDY.toml        done / partial / failed / pending, with the errors
+    chainshear validate STUDY.toml      check a study file (every task's scene) and stop
+    chainshear plot STUDY.toml          (re)draw the study's figures from its dataset
+    chainshear report [STUDY.toml ...]  the reproduction report (Markdown with figures)
+    chainshear bench                    engine speed figures (particle-steps per second)
+
+Exit codes: 0 success, 1 some task failed, 2 bad input (nothing was run or changed),
+3 the store is busy.
+"""
+
+import argparse
+import os
+import sys
+import textwrap
+
+DEFAULT_STORE = "results"
+
+
+def _err(msg):
+    print(textwrap.fill(msg, width=100, break_long_words=False, break_on_hyphens=False), file=sys.stderr)
+
+
+def _load(paths):
+    from .study import load_study
+
+    return [load_study(p) for p in paths]
+
+
+def cmd_run(args):
+    from .runner import run_study
+
+    studies = _load(args.study)  # every study is validated before anything runs
+    failed = 0
+    for st in studies:
+        summary = run_study(st, args.out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet,
+                            retry_failed=args.retry_failed, plot=not args.no_plot)
+        if summary["computed"] or summary["failed"]:
+            print(f"{st.name}: computed {summary['computed']}, reused {summary['skipped']}, "
+                  f"failed {len(summary['failed'])} of {summary['tasks']} tasks in {summary['elapsed']:.1f} s "
+                  f"-> {os.path.relpath(summary['dataset'])}")
+        for fig in summary.get("figures", []):
+            print(f"  figure {os.path.relpath(fig)}")
+        for f in summary["failed"]:
+            failed += 1
+            where = ", ".join(f"{k}={v}" for k, v in f["coords"].items())
+            print(f"  FAILED task {f['hash']} ({where}): {f['error']}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def cmd_status(args):
+    from .runner import study_status
+    from .store import Store
+
+    rc = 0
+    for st in _load(args.study):
+        store = Store(args.out)
+        status = study_status(st, store)
+        counts = {k: sum(1 for v in status.values() if v == k) for k in ("done", "partial", "failed", "pending")}
+        busy = " (a run is in progress on this store)" if store.is_locked() else ""
+        print(f"{st.name}: {counts['done']} done, {counts['partial']} partial (checkpointed), "
+              f"{counts['failed']} failed, {counts['pending']} pending of {len(st.tasks)}{busy}")
+        for t in st.tasks:
+            if status[t.hash] == "failed":
+                rec = store.failure(t.hash) or {}
+                where = ", ".join(f"{k}={v}" for k, v in t.coords.items())
+                print(f"  failed {t.hash} ({where}): {rec.get('error', '?')}")
+        if counts["failed"]:
+            rc = 1
+    return rc
+
+
+def cmd_validate(args):
+    for st in _load(args.study):
+        dims = " x ".join(f"{d}[{len(v)}]" for d, v in st.dims) or "a single scene"
+        print(f"{st.name}: OK, {len(st.tasks)} task(s) over {dims}")
+    return 0
+
+
+def cmd_plot(args):
+    from .plots import plot_study
+
+    for st in _load(args.study):
+        for fig in plot_study(st, args.out):
+            print(os.path.relpath(fig))
+    return 0
+
+
+def cmd_report(args):
+    from .report import write_report
+
+    path = write_report(args.study or None, args.out)
+    print(os.path.relpath(path))
+    return 0
+
+
+def cmd_bench(args):
+    from .bench import main as bench_main
+
+    return bench_main(quick=args.quick, sizes=args.sizes)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="chainshear", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--out", default=DEFAULT_STORE, help="results store directory (default: ./results)")
+
+    r = sub.add_parser("run", parents=[common], help="run studies (computes only what is missing)")
+    r.add_argument("study", nargs="+")
+    r.add_argument("--scheduler", default="local",
+                   help='"local" (default: a process per core), "threads", "sync", or a dask scheduler address')
+    r.add_argument("--workers", type=int, default=None, help="local workers (default: one per core)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--retry-failed", action="store_true", help="rerun tasks that failed before")
+    r.add_argument("--no-plot", action="store_true", help="do not draw the study's figures")
+    r.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("status", parents=[common], help="what a store holds of a study")
+    s.add_argument("study", nargs="+")
+    s.set_defaults(func=cmd_status)
+
+    v = sub.add_parser("validate", help="check study files without running anything")
+    v.add_argument("study", nargs="+")
+    v.set_defaults(func=cmd_validate)
+
+    pl = sub.add_parser("plot", parents=[common], help="draw a study's figures from its dataset")
+    pl.add_argument("study", nargs="+")
+    pl.set_defaults(func=cmd_plot)
+
+    rep = sub.add_parser("report", parents=[common], help="write the reproduction report")
+    rep.add_argument("study", nargs="*")
+    rep.set_defaults(func=cmd_report)
+
+    b = sub.add_parser("bench", help="print engine speed figures")
+    b.add_argument("--quick", action="store_true", help="fewer steps and sizes")
+    b.add_argument("--sizes", type=int, nargs="*", default=None, help="system sizes N")
+    b.set_defaults(func=cmd_bench)
+
+    args = p.parse_args(argv)
+    from engine import InstabilityError, SceneError
+
+    from .store import StoreBusy
+    from .study import StudyError
+
+    try:
+        return args.func(args)
+    except (StudyError, SceneError) as err:
+        _err(f"error: {err}")
+        return 2
+    except StoreBusy as err:
+        _err(f"error: {err}")
+        return 3
+    except InstabilityError as err:
+        _err(f"error: {err}")
+        return 1
+    except FileNotFoundError as err:
+        _err(f"error: {err.filename}: no such file. Fix: check the path")
+        return 2
+    except KeyboardInterrupt:
+        _err("interrupted: completed tasks are saved; run the same command again to resume")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

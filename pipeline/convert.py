@@ -1,0 +1,153 @@
+"""Engine results to labelled xarray datasets, and task datasets to one study dataset.
+
+The engine declares each variable's units, long name and extra dimensions; this module only
+names the sample dimensions and carries those declarations into CF attributes.
+
+Sample dimensions: observables recorded on the same steps share one dimension.  The main one
+is ``strain`` for steady shear, ``strain_path`` (accumulated |strain|, with ``strain`` as a
+coordinate along it) for cyclic shear and ``time`` for the pulled chain; the velocity profile
+gets ``profile_<main>``, snapshots ``snapshot_<main>``, and any scalar observable on a
+different cadence ``<observable>_<main>``.
+"""
+
+import json
+
+import numpy as np
+import xarray as xr
+
+PER_PARTICLE = ("snapshot",)
+SAMPLE_UNITS = {"strain": ("1", "shear strain"), "strain_path": ("1", "accumulated |shear strain|"),
+                "time": ("time", "time")}
+
+
+def _main_dim(scene):
+    if scene.kind == "pulled_chain":
+        return "time"
+    return "strain" if scene.protocol.kind == "steady" else "strain_path"
+
+
+def result_to_dataset(result, attrs=None):
+    """(task dataset, per-particle dataset or None) for one engine :class:`Result`."""
+    scene = result.scene
+    main = _main_dim(scene)
+    groups = {}
+    order = list(result.samples)
+    first_scalar = next((o for o in order if o not in PER_PARTICLE and o != "velocity_profile"), None)
+    for obs in order:
+        steps = result.samples[obs]["step"]
+        if obs in PER_PARTICLE:
+            dim = f"{obs}_{main}"
+        elif obs == "velocity_profile":
+            dim = f"profile_{main}"
+        elif first_scalar is not None and np.array_equal(steps, result.samples[first_scalar]["step"]):
+            dim = main
+        else:
+            dim = f"{obs}_{main}"
+        groups[obs] = dim
+    data_vars, coords = {}, {}
+    pvars, pcoords = {}, {}
+    for obs, dim in groups.items():
+        smp = result.samples[obs]
+        target_v, target_c = (pvars, pcoords) if obs in PER_PARTICLE else (data_vars, coords)
+        key = "strain_path" if main == "strain_path" else main
+        units, long_name = SAMPLE_UNITS[main]
+        target_c[dim] = xr.Variable(dim, smp[key], {"units": units, "long_name": long_name})
+        if main != "time" and dim == main:
+            target_c["time"] = xr.Variable(dim, smp["time"], {"units": "time", "long_name": "time"})
+        if main == "strain_path":
+            target_c[f"{dim}_strain" if dim != main else "strain"] = xr.Variable(
+                dim, smp["strain"], {"units": "1", "long_name": "shear strain"})
+    for var, (obs, extra_dims, units, long_name) in result.meta.items():
+        if obs not in groups:
+            continue
+        dims = (groups[obs],) + tuple(extra_dims)
+        target = pvars if obs in PER_PARTICLE else data_vars
+        target[var] = xr.Variable(dims, result.data[var], {"units": units, "long_name": long_name})
+    ex = result.extra_coords
+    if "y" in ex:
+        coords["y"] = xr.Variable("y", ex["y"], {"units": "length", "long_name": "height of the slab centre"})
+    if any("chain" in v.dims for v in data_vars.values()):
+        coords["chain"] = xr.Variable("chain", np.arange(len(ex.get("chain_start", []))), {"long_name": "chain index"})
+    if pvars:
+        rad = ex["particle_radius"]
+        pcoords["particle"] = xr.Variable("particle", np.arange(rad.size), {"long_name": "particle index"})
+        pvars["radius"] = xr.Variable("particle", rad, {"units": "length", "long_name": "disk radius"})
+        cid = np.full(rad.size, -1, dtype=np.int32)
+        for c, (s, L) in enumerate(zip(ex.get("chain_start", []), ex.get("chain_len", []))):
+            cid[s:s + L] = c
+        pvars["chain_id"] = xr.Variable("particle", cid, {"units": "1", "long_name": "chain of the particle (-1: monomer)"})
+    common = {
+        "scene_json": json.dumps(scene.to_dict(), sort_keys=True),
+        "wall_time": float(result.wall_time),
+        "n_steps": int(result.n_steps),
+        "n_builds": int(result.n_builds),
+        "box_x": float(result.box[0]),
+        "box_y": float(result.box[1]),
+    }
+    common.update(attrs or {})
+    ds = xr.Dataset(data_vars, coords=coords, attrs=dict(common))
+    pds = xr.Dataset(pvars, coords=pcoords, attrs=dict(common)) if pvars else None
+    return ds, pds
+
+
+def assemble(study, task_datasets, status, provenance):
+    """One dataset for a study: sweep dimensions first, NaN where a task is missing.
+
+    ``task_datasets``: {task hash: dataset}; ``status``: {task hash: 1 done, 0 missing,
+    -1 failed}.  Returns the dataset (never mixing in anything silently: the ``task_status``
+    variable says which points hold data)."""
+    dims = study.dims
+    shape = study.shape
+    parts = []
+    for t in study.tasks:
+        ds = task_datasets.get(t.hash)
+        if ds is None:
+            continue
+        ds = ds.copy(deep=False)
+        ds.attrs = {}
+        parts.append(ds.expand_dims({d: [t.coords[d]] for d, _ in dims}))
+    if parts:
+        merged = xr.merge(parts, join="outer", compat="no_conflicts", combine_attrs="drop_conflicts",
+                          fill_value=np.nan)
+        merged = merged.reindex({d: values for d, values in dims})
+    else:
+        merged = xr.Dataset(coords={d: values for d, values in dims})
+    if dims:
+        merged = merged.transpose(*[d for d, _ in dims], ...)
+    st = np.zeros(shape, dtype=np.int8)
+    wall = np.full(shape, np.nan)
+    steps = np.full(shape, np.nan)
+    hashes = np.empty(shape, dtype=object)
+    for t in study.tasks:
+        st[t.index] = status.get(t.hash, 0)
+        hashes[t.index] = t.hash
+        ds = task_datasets.get(t.hash)
+        if ds is not None:
+            wall[t.index] = ds.attrs.get("wall_time", np.nan)
+            steps[t.index] = ds.attrs.get("n_steps", np.nan)
+    sweep_dims = [d for d, _ in dims]
+    merged["task_status"] = xr.Variable(sweep_dims, st, {
+        "units": "1", "long_name": "task status", "flag_values": np.array([-1, 0, 1], dtype=np.int8),
+        "flag_meanings": "failed missing done"})
+    merged["wall_time"] = xr.Variable(sweep_dims, wall, {"units": "s", "long_name": "wall-clock time of the task"})
+    merged["n_steps"] = xr.Variable(sweep_dims, steps, {"units": "1", "long_name": "integration steps of the task"})
+    merged["task_hash"] = xr.Variable(sweep_dims, hashes.astype(str), {"long_name": "task identifier (scene hash)"})
+    for name, (dim, values) in study.extra_coords.items():
+        merged = merged.assign_coords({name: (dim, values)})
+    axis_units = {"chain_length": ("1", "beads per chain L"), "chain_stiffness": ("1", "bond stiffness k_c (x k_g)"),
+                  "rate": ("1/time", "shear rate"), "orientation": ("degree", "initial chain angle from the flow"),
+                  "n_chains": ("1", "number of chains"), "seed": ("1", "sample seed"), "dt": ("time", "time step"),
+                  "n_particles": ("1", "number of disks N"), "chain_position": ("1", "chain centre height / Ly"),
+                  "case": ("1", "case index")}
+    for d in list(sweep_dims) + list(study.extra_coords):
+        if d in merged.coords:
+            u, ln = axis_units.get(d, ("1", d.replace("_", " ")))
+            merged[d].attrs.setdefault("units", u)
+            merged[d].attrs.setdefault("long_name", ln)
+    merged.attrs = dict(provenance)
+    merged.attrs["Conventions"] = "CF-1.8"
+    merged.attrs["n_tasks"] = len(study.tasks)
+    merged.attrs["n_done"] = int((st == 1).sum())
+    merged.attrs["n_failed"] = int((st == -1).sum())
+    merged.attrs["complete"] = int((st == 1).all())
+    return merged

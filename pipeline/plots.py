@@ -1,0 +1,257 @@
+"""Figures from study datasets.  A study declares them in ``[[plot]]`` tables; each kind is a
+function here, and the same functions take any dataset in a notebook.
+
+Common keys: ``name`` (file name part), ``title``, ``sel`` (a table of dimension = value to
+select first), ``xlim``, ``ylim``, ``logx``, ``logy``.
+    kind = "lines"        y vs the sample dimension (``x``), one line per ``hue`` value, the mean
+                          over ``spread`` (e.g. seed) with a +-1 standard deviation band;
+                          ``col`` makes one panel per value of another dimension.
+    kind = "profile"      velocity profile |v_x| vs distance from the sliding plane at strain
+                          ``at``, per ``hue``, with exponential fits (Fig. 3c).
+    kind = "snapshots"    particle configurations (monomers open, chains filled, velocity
+                          arrows) at the snapshot strains of one task (Fig. 2); ``animate``
+                          also writes a GIF of all frames.
+    kind = "beads"        pulled-chain configurations at several times (Fig. 3d).
+Figures go to ``<store>/figures/<study>-<name>.png`` and ``.pdf``.
+"""
+
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import xarray as xr  # noqa: E402
+
+from . import analysis as an  # noqa: E402
+
+KINDS = {}
+
+
+def kind(name):
+    def deco(fn):
+        KINDS[name] = fn
+        return fn
+
+    return deco
+
+
+def _label(da):
+    u = da.attrs.get("units", "")
+    ln = da.attrs.get("long_name", da.name)
+    short = {"sigma_xy": r"$\sigma_{xy}$", "f_perp": r"$f_\perp$", "strain": r"$\gamma$", "F_tot": r"$F_{tot}$",
+             "time": "t", "strain_path": r"accumulated $|\gamma|$", "pressure": "P", "v_x": r"$v_x$"}
+    name = short.get(da.name, ln if len(str(ln)) < 30 else da.name)
+    return f"{name} [{u}]" if u and u != "1" else str(name)
+
+
+def _select(ds, sel):
+    for d, v in (sel or {}).items():
+        if d in ds.dims or d in ds.coords:
+            ds = ds.sel({d: v})
+    return ds
+
+
+def _finish(fig, ax, spec):
+    for a in np.atleast_1d(ax):
+        if "xlim" in spec:
+            a.set_xlim(*spec["xlim"])
+        if "ylim" in spec:
+            a.set_ylim(*spec["ylim"])
+        if spec.get("logx"):
+            a.set_xscale("log")
+        if spec.get("logy"):
+            a.set_yscale("log")
+    if "title" in spec:
+        fig.suptitle(spec["title"])
+    fig.tight_layout()
+
+
+@kind("lines")
+def lines(ds, spec, ax=None):
+    y = spec.get("y", "sigma_xy")
+    da = ds[y]
+    x = spec.get("x") or an.sample_dim(da)
+    hue = spec.get("hue")
+    spread = spec.get("spread")
+    col = spec.get("col")
+    cols = list(da[col].values) if col else [None]
+    if ax is None:
+        fig, axes = plt.subplots(1, len(cols), figsize=(5.5 * len(cols), 4.2), squeeze=False)
+        axes = axes[0]
+    else:
+        fig, axes = ax.figure, [ax]
+    for a, cv in zip(axes, cols):
+        sub = da.sel({col: cv}) if col else da
+        hues = list(sub[hue].values) if hue else [None]
+        colors = plt.cm.viridis(np.linspace(0, 0.9, max(len(hues), 1)))
+        for c, hv in zip(colors, hues):
+            line = sub.sel({hue: hv}) if hue else sub
+            if spread and spread in line.dims:
+                mean = line.mean(spread)
+                std = line.std(spread)
+                n = int(line.count(spread).max())
+            else:
+                mean, std, n = line, None, 1
+            extra = [d for d in mean.dims if d != x]
+            if extra:  # e.g. several chains: average them
+                mean = mean.mean(extra)
+                std = std.mean(extra) if std is not None else None
+            xs = mean[x].values
+            a.plot(xs, mean.values, color=c, lw=1.4, label=(f"{hue} = {hv:g}" if isinstance(hv, (int, float, np.number))
+                                                              else f"{hue} = {hv}") if hue else None)
+            if std is not None and n > 1:
+                a.fill_between(xs, (mean - std).values, (mean + std).values, color=c, alpha=0.2, lw=0)
+        a.set_xlabel(_label(da[x]))
+        a.set_ylabel(_label(da))
+        if col:
+            a.set_title(f"{col} = {cv}")
+        if hue:
+            a.legend(fontsize=8, title=(f"mean ± sd over {spread}" if spread else None), title_fontsize=7)
+        a.grid(alpha=0.3)
+    _finish(fig, axes, spec)
+    return fig
+
+
+@kind("profile")
+def profile(ds, spec, ax=None):
+    """|v_x| against the distance from the sliding plane, with exponential fits."""
+    v = ds["v_x"]
+    pdim = [d for d in v.dims if d.startswith("profile_")][0]
+    v = v.sel({pdim: spec.get("at", float(v[pdim].values[0]))}, method="nearest")
+    box_y = float(spec.get("box_y") or ds.attrs.get("box_y") or (2 * float(v["y"].max()) + float(v["y"].min()) * 0))
+    hue = spec.get("hue")
+    spread = spec.get("spread")
+    fig, a = (plt.subplots(figsize=(5.5, 4.2)) if ax is None else (ax.figure, ax))
+    hues = list(v[hue].values) if hue else [None]
+    colors = plt.cm.plasma(np.linspace(0, 0.8, len(hues)))
+    for c, hv in zip(colors, hues):
+        sub = v.sel({hue: hv}) if hue else v
+        prof = an.boundary_profile(sub, box_y)
+        if spread and spread in prof.dims:
+            prof = prof.mean(spread)
+        d = prof["distance"].values
+        a.plot(d, prof.values, "o", color=c, ms=4, label=f"{hue} = {hv}" if hue else "data")
+        fit = an.decay_length(sub.mean(spread) if spread and spread in sub.dims else sub, box_y,
+                              spec.get("fit_range"))
+        xi, r2 = float(fit.decay_length), float(fit.r2)
+        if np.isfinite(xi):
+            ok = (d <= (spec.get("fit_range") or (0, box_y / 4))[1]) & (prof.values > 0)
+            A = np.exp(np.mean(np.log(prof.values[ok]) + d[ok] / xi))
+            dd = np.linspace(0, d.max(), 200)
+            a.plot(dd, A * np.exp(-dd / xi), "-", color=c, lw=1, label=f"exp fit: ξ = {xi:.2f}, r² = {r2:.2f}")
+    a.set_yscale("log")
+    a.set_xlabel("distance from the sliding plane [length]")
+    a.set_ylabel(r"$|v_x|$ [length / time]")
+    a.legend(fontsize=8)
+    a.grid(alpha=0.3)
+    _finish(fig, a, spec)
+    return fig
+
+
+def _draw_frame(a, p, k, dim, arrows=True):
+    from matplotlib.collections import EllipseCollection
+
+    x, y = p["x"].isel({dim: k}).values, p["y"].isel({dim: k}).values
+    ok = np.isfinite(x)
+    r = p["radius"].values[ok]
+    chain = p["chain_id"].values[ok] >= 0
+    x, y = x[ok], y[ok]
+    a.add_collection(EllipseCollection(2 * r[~chain], 2 * r[~chain], 0, offsets=np.c_[x[~chain], y[~chain]],
+                                       units="x", offset_transform=a.transData, facecolors="none",
+                                       edgecolors="0.55", linewidths=0.4))
+    a.add_collection(EllipseCollection(2 * r[chain], 2 * r[chain], 0, offsets=np.c_[x[chain], y[chain]], units="x",
+                                       offset_transform=a.transData, facecolors="crimson", edgecolors="k",
+                                       linewidths=0.4))
+    if arrows and "vx" in p:
+        vx, vy = p["vx"].isel({dim: k}).values[ok], p["vy"].isel({dim: k}).values[ok]
+        step = max(1, x.size // 600)
+        a.quiver(x[::step], y[::step], vx[::step], vy[::step], color="tab:blue", width=0.002, scale=None)
+    Lx = float(np.nanmax(p["x"].values)) + 0.5
+    a.set_xlim(0, Lx)
+    a.set_ylim(0, Lx)
+    a.set_aspect("equal")
+    a.set_xticks([])
+    a.set_yticks([])
+    a.set_title(rf"$\gamma$ = {float(p[dim].values[k]):.3g}", fontsize=9)
+
+
+@kind("snapshots")
+def snapshots(ds, spec, ax=None, particles=None):
+    p = particles
+    if p is None:
+        raise ValueError("snapshots need the study's per-particle file")
+    dim = [d for d in p.dims if d.startswith("snapshot_")][0]
+    n = p.sizes[dim]
+    fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 3.8), squeeze=False)
+    for k in range(n):
+        _draw_frame(axes[0][k], p, k, dim)
+    _finish(fig, axes[0], spec)
+    return fig
+
+
+def animate(p, path, fps=8):
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    dim = [d for d in p.dims if d.startswith("snapshot_")][0]
+    fig, a = plt.subplots(figsize=(5, 5))
+
+    def draw(k):
+        a.clear()
+        _draw_frame(a, p, k, dim, arrows=False)
+
+    anim = FuncAnimation(fig, draw, frames=p.sizes[dim])
+    anim.save(path, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path
+
+
+@kind("beads")
+def beads(ds, spec, ax=None, particles=None):
+    p = particles if particles is not None and "bead_x" in particles else ds
+    dim = [d for d in p["bead_x"].dims if d != "bead"][0]
+    fig, a = (plt.subplots(figsize=(6, 4.2)) if ax is None else (ax.figure, ax))
+    n = p.sizes[dim]
+    colors = plt.cm.winter(np.linspace(0, 1, n))
+    for k in range(n):
+        a.plot(p["bead_x"].isel({dim: k}), p["bead_y"].isel({dim: k}), "o-", ms=2.5, lw=0.8, color=colors[k],
+               label=f"t = {float(p[dim].values[k]):.0f}")
+    a.set_xlabel("x [length]")
+    a.set_ylabel("y [length]")
+    a.legend(fontsize=7, ncol=2)
+    a.grid(alpha=0.3)
+    _finish(fig, a, spec)
+    return fig
+
+
+def plot_study(study, store_root, log=print):
+    """Draw every ``[[plot]]`` of ``study`` from ``<store>/<study>.nc``; returns file paths."""
+    path = os.path.join(store_root, f"{study.name}.nc")
+    ppath = os.path.join(store_root, f"{study.name}_particles.nc")
+    out_dir = os.path.join(store_root, "figures")
+    os.makedirs(out_dir, exist_ok=True)
+    written = []
+    with xr.open_dataset(path) as ds:
+        ds = ds.load()
+    particles = None
+    if os.path.exists(ppath):
+        with xr.open_dataset(ppath) as p:
+            particles = p.load()
+    for k, spec in enumerate(study.plots):
+        fn = KINDS[spec.get("kind", "lines")]
+        sub = _select(ds, spec.get("sel"))
+        psub = _select(particles, spec.get("sel")) if particles is not None else None
+        if psub is not None:
+            for d in [d for d, _ in study.dims if d in psub.dims]:
+                psub = psub.isel({d: 0})  # one task's particles
+        kwargs = {"particles": psub} if fn in (snapshots, beads) else {}
+        fig = fn(sub, spec, **kwargs)
+        stem = os.path.join(out_dir, f"{study.name}-{spec.get('name', spec.get('kind', 'lines') + str(k))}")
+        for ext in ("png", "pdf"):
+            fig.savefig(f"{stem}.{ext}", dpi=130)
+        plt.close(fig)
+        written.append(f"{stem}.png")
+        if spec.get("animate") and psub is not None:
+            written.append(animate(psub, f"{stem}.gif"))
+    return written

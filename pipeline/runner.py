@@ -1,0 +1,275 @@
+"""Running a study: skip what the store has, fan the rest out with dask, collect, assemble.
+
+Schedulers (``scheduler=``):
+    "local"    (default) a dask.distributed LocalCluster on this machine: one single-threaded
+               worker process per core, started and stopped by the run.
+    "threads"  the same with threads in this process (the kernels release the GIL).
+    "sync"     no dask at all: tasks run one after another in this process (debugging).
+    ADDRESS    "tcp://host:8786": an existing dask.distributed scheduler (a cluster).
+Results are identical bit for bit whichever is used: every task is a pure function of its
+scene and its prepared packing.
+"""
+
+import os
+import platform
+import subprocess
+import sys
+import time
+import traceback
+
+import numpy as np
+
+from .convert import assemble
+from .store import Store, write_netcdf, write_text
+
+
+def _git_commit():
+    here = os.path.dirname(os.path.abspath(__file__))
+    try:
+        out = subprocess.run(["git", "-C", here, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def provenance(study, scheduler):
+    import engine
+
+    return {
+        "title": f"chainshear study {study.name}",
+        "description": study.description,
+        "study_name": study.name,
+        "study_file": study.path or "",
+        "study_text": study.text,
+        "study_hash": study.hash,
+        "chainshear_version": engine.__version__,
+        "git_commit": _git_commit(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "scheduler": str(scheduler),
+        "python": platform.python_version(),
+        "host": platform.node(),
+        "references": "Regev & Reichhardt, Rheology and Shear Band Suppression in Particle and Chain Mixtures",
+    }
+
+
+class _Progress:
+    def __init__(self, total, quiet, desc):
+        self.quiet = quiet
+        self.bar = None
+        self.failed = 0
+        self.running = 0
+        if not quiet:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="task", dynamic_ncols=True, file=sys.stderr)
+
+    def update(self, done=0, running=None, failed=0):
+        self.failed += failed
+        if running is not None:
+            self.running = running
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"running {self.running}, failed {self.failed}")
+            self.bar.update(done)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def make_client(scheduler, workers=None):
+    """A dask.distributed Client for ``scheduler`` (see module docs) and whether we own it."""
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler in ("local", "threads"):
+        n = workers or os.cpu_count() or 1
+        os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # inherited by worker processes
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=(scheduler == "local"),
+                               dashboard_address=None, host="127.0.0.1", silence_logs=40)
+        return Client(cluster), True
+    return Client(scheduler), False
+
+
+def study_status(study, store):
+    """{task hash: "done" | "failed" | "partial" | "pending"} without changing anything."""
+    out = {}
+    for t in study.tasks:
+        if os.path.exists(store.task_path(t.hash)):
+            out[t.hash] = "done"
+        elif store.failure(t.hash) is not None:
+            out[t.hash] = "failed"
+        elif store.has_checkpoint(t.hash):
+            out[t.hash] = "partial"
+        else:
+            out[t.hash] = "pending"
+    return out
+
+
+def run_study(study, store_dir, scheduler="local", workers=None, quiet=False, retry_failed=False,
+              log=print, plot=True):
+    """Compute what is missing, assemble ``<store>/<study>.nc``; returns a summary dict."""
+    store = Store(store_dir)
+    with store.lock():
+        return _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot)
+
+
+def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot):
+    from . import tasks as T
+
+    t0 = time.perf_counter()
+    datasets, status = {}, {}
+    todo = []
+    for t in study.tasks:
+        ds = store.load_task(t.hash)  # corrupt or truncated files are moved aside here
+        if ds is not None:
+            datasets[t.hash] = ds
+            status[t.hash] = 1
+        elif store.failure(t.hash) is not None and not retry_failed:
+            status[t.hash] = -1
+        else:
+            todo.append(t)
+    n_failed_before = sum(1 for v in status.values() if v == -1)
+    summary = {"computed": 0, "failed": [], "skipped": len(datasets), "tasks": len(study.tasks)}
+    if not todo:
+        log(f"{study.name}: nothing to compute, {len(datasets)} of {len(study.tasks)} tasks already in the store"
+            + (f" ({n_failed_before} failed; --retry-failed reruns them)" if n_failed_before else ""))
+    else:
+        log(f"{study.name}: {len(todo)} task(s) to run, {len(datasets)} already in the store"
+            + (f", {n_failed_before} failed earlier (skipped; --retry-failed reruns them)" if n_failed_before else ""))
+        T.warm_up()
+        # packings: one per distinct sample, prepared once, reused by every task on it
+        needed = {}
+        for t in todo:
+            if t.packing_hash is not None and t.packing_hash not in needed:
+                needed[t.packing_hash] = t
+        packings = {}
+        for h in needed:
+            arrays = store.load_packing(h)
+            if arrays is not None:
+                packings[h] = arrays
+        if scheduler == "sync":
+            _run_sync(study, store, todo, needed, packings, datasets, status, summary, quiet)
+        else:
+            _run_dask(study, store, todo, needed, packings, datasets, status, summary, quiet, scheduler, workers)
+    for t in study.tasks:
+        if status.get(t.hash) == -1 and t.hash not in [f["hash"] for f in summary["failed"]]:
+            rec = store.failure(t.hash) or {}
+            summary["failed"].append({"hash": t.hash, "coords": t.coords, "error": rec.get("error", "?"),
+                                      "earlier": True})
+    ds = assemble(study, datasets, status, provenance(study, scheduler))
+    particles = _assemble_particles(study, store, status)
+    write_netcdf(ds, store.study_path(study.name))
+    if particles is not None:
+        write_netcdf(particles, store.study_path(study.name, particles=True))
+    if study.text:
+        write_text(study.text, os.path.join(store.root, f"{study.name}.toml"))
+    summary["dataset"] = store.study_path(study.name)
+    summary["elapsed"] = time.perf_counter() - t0
+    if plot and study.plots and datasets:
+        from .plots import plot_study
+
+        summary["figures"] = plot_study(study, store.root, log=log)
+    return summary
+
+
+def _assemble_particles(study, store, status):
+    parts = {}
+    for t in study.tasks:
+        if status.get(t.hash) == 1:
+            p = store.load_particles(t.hash)
+            if p is not None:
+                parts[t.hash] = p
+    if not parts:
+        return None
+    from .convert import assemble
+
+    ds = assemble(study, parts, status, {"title": f"chainshear study {study.name}: per-particle data"})
+    return ds
+
+
+def _record(study, store, t, ds, pds, datasets, status, summary):
+    store.save_task(t.hash, ds, pds)
+    datasets[t.hash] = ds
+    status[t.hash] = 1
+    summary["computed"] += 1
+
+
+def _fail(store, t, err, status, summary):
+    text = "".join(traceback.format_exception_only(type(err), err)).strip()
+    store.record_failure(t.hash, text, t.coords)
+    status[t.hash] = -1
+    summary["failed"].append({"hash": t.hash, "coords": t.coords, "error": text})
+
+
+def _run_sync(study, store, todo, needed, packings, datasets, status, summary, quiet):
+    from . import tasks as T
+
+    prog = _Progress(len(todo), quiet, study.name)
+    try:
+        for t in todo:
+            prog.update(running=1)
+            try:
+                arrays = None
+                if t.packing_hash is not None:
+                    if t.packing_hash not in packings:
+                        packings[t.packing_hash] = T.prepare_packing(needed[t.packing_hash].scene)
+                        store.save_packing(t.packing_hash, packings[t.packing_hash])
+                    arrays = packings[t.packing_hash]
+                ds, pds, _ = T.run_task(t.scene, t.hash, arrays, store.checkpoint_path(t.hash), study.checkpoint_every)
+                _record(study, store, t, ds, pds, datasets, status, summary)
+                prog.update(done=1, running=0)
+            except Exception as err:  # recorded, the others go on
+                _fail(store, t, err, status, summary)
+                prog.update(done=1, running=0, failed=1)
+    finally:
+        prog.close()
+
+
+def _run_dask(study, store, todo, needed, packings, datasets, status, summary, quiet, scheduler, workers):
+    from dask.distributed import as_completed
+
+    from . import tasks as T
+
+    client, owned = make_client(scheduler, workers)
+    prog = _Progress(len(todo), quiet, study.name)
+    try:
+        pk_futures = {}
+        for h, t in needed.items():
+            if h in packings:
+                pk_futures[h] = client.scatter(packings[h])
+            else:
+                pk_futures[h] = client.submit(T.prepare_packing, t.scene, key=f"prepare-{h}", pure=False)
+        run_futures = {}
+        for t in todo:
+            pk = pk_futures.get(t.packing_hash) if t.packing_hash else None
+            f = client.submit(T.run_task, t.scene, t.hash, pk, store.checkpoint_path(t.hash), study.checkpoint_every,
+                              key=f"run-{t.hash}", pure=False)
+            run_futures[f.key] = (f, t)
+        saved_pk = set(packings)
+        watch = as_completed([f for f, _ in run_futures.values()] +
+                             [f for h, f in pk_futures.items() if h not in saved_pk])
+        remaining = len(run_futures)
+        for fut in watch:
+            key = fut.key
+            if isinstance(key, str) and key.startswith("prepare-"):
+                h = key[len("prepare-"):]
+                if fut.status == "finished":
+                    store.save_packing(h, fut.result())
+                continue
+            f, t = run_futures[key]
+            remaining -= 1
+            try:
+                ds, pds, _ = fut.result()
+                _record(study, store, t, ds, pds, datasets, status, summary)
+                prog.update(done=1, running=min(remaining, len(client.nthreads())))
+            except Exception as err:
+                _fail(store, t, err, status, summary)
+                prog.update(done=1, running=min(remaining, len(client.nthreads())), failed=1)
+            fut.release()
+    finally:
+        prog.close()
+        if owned:
+            cluster = client.cluster
+            client.close()
+            cluster.close()
+        else:
+            client.close()

@@ -1,0 +1,231 @@
+"""The results store: one directory, one file per task, atomic writes, a lock.
+
+Layout (shared by every study run into the same store, so identical tasks are computed once)::
+
+    <store>/tasks/<hash>.nc            one complete task result (netCDF4)
+    <store>/tasks/<hash>.particles.nc  its per-particle data (snapshots), if any
+    <store>/packings/<hash>.npz        prepared samples, reused by every run on that sample
+    <store>/checkpoints/<hash>.npz     state of an unfinished task (deleted when it finishes)
+    <store>/failed/<hash>.json         why a task failed (kept until it succeeds)
+    <store>/corrupt/                   unreadable files moved aside, never deleted
+    <store>/<study>.nc                 the assembled study dataset (+ <study>_particles.nc)
+    <store>/<study>.toml               the study file as last run
+
+Every write goes to a temporary file in the same directory, is flushed to disk and then
+renamed over the target (``os.replace``), so a killed run leaves only complete files.  A task
+file is trusted only if it opens, says ``complete = 1`` and carries the expected hash;
+anything else is moved to ``corrupt/`` and the task is recomputed.  Only the driver process
+writes task and study files; workers write nothing but their own checkpoints.
+"""
+
+import contextlib
+import fcntl
+import json
+import os
+import shutil
+import tempfile
+import time
+
+import numpy as np
+import xarray as xr
+
+
+class StoreBusy(RuntimeError):
+    pass
+
+
+def _fsync_dir(path):
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write(path, writer):
+    """Call ``writer(tmp_path)`` then move the finished file onto ``path`` atomically."""
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.splitext(path)[1])
+    os.close(fd)
+    try:
+        writer(tmp)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+        _fsync_dir(d)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def write_netcdf(ds, path):
+    encoding = {v: {"zlib": True, "complevel": 1} for v in ds.data_vars if ds[v].dtype.kind in "fiu"}
+    atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding))
+
+
+def write_npz(arrays, path):
+    def w(tmp):
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+
+    atomic_write(path, w)
+
+
+def write_text(text, path):
+    def w(tmp):
+        with open(tmp, "w") as fh:
+            fh.write(text)
+
+    atomic_write(path, w)
+
+
+class Store:
+    def __init__(self, root):
+        self.root = os.path.abspath(root)
+        for sub in ("tasks", "packings", "checkpoints", "failed", "corrupt"):
+            os.makedirs(os.path.join(self.root, sub), exist_ok=True)
+        self._lock_fh = None
+
+    # -- paths ------------------------------------------------------------------------------------
+    def task_path(self, h):
+        return os.path.join(self.root, "tasks", f"{h}.nc")
+
+    def particles_path(self, h):
+        return os.path.join(self.root, "tasks", f"{h}.particles.nc")
+
+    def packing_path(self, h):
+        return os.path.join(self.root, "packings", f"{h}.npz")
+
+    def checkpoint_path(self, h):
+        return os.path.join(self.root, "checkpoints", f"{h}.npz")
+
+    def failed_path(self, h):
+        return os.path.join(self.root, "failed", f"{h}.json")
+
+    def study_path(self, name, particles=False):
+        return os.path.join(self.root, f"{name}_particles.nc" if particles else f"{name}.nc")
+
+    # -- lock -------------------------------------------------------------------------------------
+    @contextlib.contextmanager
+    def lock(self):
+        """Exclusive use of the store by one ``run``; a second one is refused, not queued."""
+        path = os.path.join(self.root, ".lock")
+        fh = open(path, "a+")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.seek(0)
+            who = fh.read().strip() or "another process"
+            fh.close()
+            raise StoreBusy(f"the store {self.root} is in use by a running chainshear ({who}). Fix: wait for "
+                            "it to finish, or give this run another store with --out DIR") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"pid {os.getpid()} since {time.strftime('%Y-%m-%d %H:%M:%S')}")
+        fh.flush()
+        try:
+            yield
+        finally:
+            fh.seek(0)
+            fh.truncate()
+            fcntl.flock(fh, fcntl.LOCK_UN)
+            fh.close()
+
+    def is_locked(self):
+        path = os.path.join(self.root, ".lock")
+        if not os.path.exists(path):
+            return False
+        with open(path, "a+") as fh:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                return True
+            fcntl.flock(fh, fcntl.LOCK_UN)
+        return False
+
+    # -- tasks ------------------------------------------------------------------------------------
+    def quarantine(self, path):
+        if os.path.exists(path):
+            dest = os.path.join(self.root, "corrupt", f"{time.strftime('%Y%m%dT%H%M%S')}-{os.path.basename(path)}")
+            shutil.move(path, dest)
+            return dest
+        return None
+
+    def load_task(self, h):
+        """The task's dataset (loaded into memory), or None if absent or not trustworthy."""
+        path = self.task_path(h)
+        if not os.path.exists(path):
+            return None
+        try:
+            with xr.open_dataset(path, engine="netcdf4") as ds:
+                ok = int(ds.attrs.get("complete", 0)) == 1 and ds.attrs.get("task_hash") == h
+                ds = ds.load() if ok else None
+        except Exception:  # truncated, not netCDF, ... : never loaded as data
+            ds, ok = None, False
+        if not ok:
+            self.quarantine(path)
+            return None
+        return ds
+
+    def load_particles(self, h):
+        path = self.particles_path(h)
+        if not os.path.exists(path):
+            return None
+        try:
+            with xr.open_dataset(path, engine="netcdf4") as ds:
+                return ds.load() if ds.attrs.get("task_hash") == h else None
+        except Exception:
+            self.quarantine(path)
+            return None
+
+    def save_task(self, h, ds, particles=None):
+        if particles is not None:
+            particles.attrs.update({"task_hash": h, "complete": 1})
+            write_netcdf(particles, self.particles_path(h))
+        ds.attrs.update({"task_hash": h, "complete": 1})
+        write_netcdf(ds, self.task_path(h))  # last: the task counts as done only when this exists
+        for p in (self.checkpoint_path(h), self.failed_path(h)):
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(p)
+
+    def record_failure(self, h, error, coords):
+        write_text(json.dumps({"hash": h, "coords": coords, "error": error,
+                               "time": time.strftime("%Y-%m-%d %H:%M:%S")}, indent=1, default=str),
+                   self.failed_path(h))
+
+    def failure(self, h):
+        try:
+            with open(self.failed_path(h)) as fh:
+                return json.load(fh)
+        except (OSError, ValueError):
+            return None
+
+    def has_checkpoint(self, h):
+        return os.path.exists(self.checkpoint_path(h))
+
+    # -- packings ---------------------------------------------------------------------------------
+    def load_packing(self, h):
+        path = self.packing_path(h)
+        if not os.path.exists(path):
+            return None
+        try:
+            with np.load(path) as z:
+                arrays = {k: z[k] for k in z.files}
+            if str(arrays.get("packing_hash")) != h:
+                raise ValueError("hash mismatch")
+            return arrays
+        except Exception:
+            self.quarantine(path)
+            return None
+
+    def save_packing(self, h, arrays):
+        arrays = dict(arrays)
+        arrays["packing_hash"] = np.array(h)
+        write_npz(arrays, self.packing_path(h))

@@ -1,0 +1,288 @@
+"""Study files: a base scene and a sweep, expanded into validated tasks before anything runs.
+
+A study file (TOML)::
+
+    name = "fig1"                         # optional, defaults to the file name
+    description = "..."
+    kind = "sheared_packing"              # or "pulled_chain"
+    checkpoint_every = 0.5                # strain (time for pulled chains) between checkpoints
+
+    [scene]                               # any scene field; defaults where omitted
+    n_particles = 4096
+    [scene.protocol]
+    rate = 0.05
+
+    [sweep]                               # one axis per key: a list of values
+    chain_length = [0, 16, 32, 64]
+    seed = [0, 1, 2]
+    "chains.bead_radius" = [1.0, 1.2]     # any other scene field, by dotted path
+    zip = [["rate", "strain"]]            # optional: these axes vary together (one dimension)
+    # or: cases = [{rate = 1e-3, chain_length = 0}, ...]   (explicit list, dimension "case")
+
+    [[plot]]                              # figures (see pipeline.plots)
+    kind = "lines"
+    y = "sigma_xy"
+    hue = "chain_length"
+
+Axes combine as a full grid, except axes named together in a ``zip`` group (their lists must
+have equal length; the group is one dimension named after its first axis, the others become
+coordinates along it) and ``cases``.  Every task's scene is built and validated -- including
+the stability bound and the chain placement -- when the study is loaded.
+"""
+
+import copy
+import dataclasses
+import difflib
+import itertools
+import math
+import os
+import tomllib
+
+from engine import SceneError, scene_from_dict
+from engine.fields import field_paths
+from engine.pulled import PulledChainScene
+from engine.scene import Scene
+
+from .hashing import digest
+
+#: named axes: dimension name -> dotted scene path, per scene kind
+AXES = {
+    "sheared_packing": {
+        "chain_length": "chains.length",
+        "chain_stiffness": "chains.stiffness",
+        "rate": "protocol.rate",
+        "orientation": "chains.orientation",
+        "n_chains": "chains.count",
+        "chain_position": "chains.y_center",
+        "seed": "seed",
+        "dt": "numerics.dt",
+        "skin": "numerics.skin",
+        "n_particles": "n_particles",
+        "strain": "protocol.strain",
+        "amplitude": "protocol.amplitude",
+        "damping": "damping",
+    },
+    "pulled_chain": {
+        "chain_length": "length",
+        "chain_stiffness": "stiffness",
+        "velocity": "velocity",
+        "drag": "drag",
+        "damping": "damping",
+        "seed": "seed",
+        "dt": "dt",
+    },
+}
+SCENE_CLASS = {"sheared_packing": Scene, "pulled_chain": PulledChainScene}
+TOP_KEYS = ("name", "description", "kind", "checkpoint_every", "scene", "sweep", "plot", "report")
+
+
+class StudyError(ValueError):
+    """A study file is wrong; the message names the file, the field, the value and the fix."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """One run of a study: its resolved scene (as a dict), its place in the sweep, its hash."""
+
+    scene: dict
+    coords: dict          # dimension -> value of this task's point in the sweep
+    index: tuple          # position along each sweep dimension
+    hash: str
+    packing_hash: str | None
+
+    def build_scene(self):
+        return scene_from_dict(self.scene)
+
+
+@dataclasses.dataclass
+class Study:
+    name: str
+    path: str | None
+    text: str
+    kind: str
+    description: str
+    base: dict
+    dims: list            # [(dimension name, [values])]
+    extra_coords: dict    # coordinate name -> (dimension, [values]) for zipped axes and cases
+    tasks: list
+    plots: list
+    report: dict
+    checkpoint_every: float
+
+    @property
+    def hash(self):
+        return digest({"name": self.name, "tasks": [t.hash for t in self.tasks]})
+
+    @property
+    def shape(self):
+        return tuple(len(v) for _, v in self.dims)
+
+
+def _fail(where, field, value, problem, fix):
+    raise StudyError(f"{where}: {field} = {value!r}: {problem}. Fix: {fix}")
+
+
+def _set_path(d, path, value):
+    keys = path.split(".")
+    cur = d
+    for k in keys[:-1]:
+        nxt = cur.get(k)
+        if not isinstance(nxt, dict):
+            nxt = {}
+            cur[k] = nxt
+        cur = nxt
+    cur[keys[-1]] = value
+
+
+def _axis_path(kind, name, where):
+    axes = AXES[kind]
+    if name in axes:
+        return axes[name]
+    paths = field_paths(SCENE_CLASS[kind])
+    if name in paths:
+        return name
+    close = difflib.get_close_matches(name, list(axes) + paths, n=1, cutoff=0.5)
+    fix = (f"did you mean '{close[0]}'?" if close else
+           f"use a named axis ({', '.join(axes)}) or a dotted scene field such as 'chains.bead_radius'")
+    _fail(where, f"sweep.{name}", None, "unknown sweep axis", fix)
+
+
+def _check_values(where, name, values):
+    if not isinstance(values, list):
+        _fail(where, f"sweep.{name}", values, "an axis must be a list of values", f"write {name} = [{values!r}]")
+    if not values:
+        _fail(where, f"sweep.{name}", values, "empty sweep axis", "give at least one value, or remove the axis")
+    for v in values:
+        if isinstance(v, float) and not math.isfinite(v):
+            _fail(where, f"sweep.{name}", v, "not a finite number", "use finite values")
+    if len(set(map(repr, values))) != len(values):
+        _fail(where, f"sweep.{name}", values, "repeated values", "list each value once")
+
+
+def load_study(path):
+    """Read and validate a study file; returns a :class:`Study` or raises :class:`StudyError`."""
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+    except OSError as err:
+        raise StudyError(f"{path}: cannot read the study file ({err.strerror})") from None
+    try:
+        data = tomllib.loads(raw.decode())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise StudyError(f"{path}: not valid TOML ({err}). Fix: check the syntax near that line") from None
+    default_name = os.path.splitext(os.path.basename(path))[0]
+    return parse_study(data, where=str(path), text=raw.decode(), default_name=default_name, path=str(path))
+
+
+def parse_study(data, where="<study>", text="", default_name="study", path=None):
+    for key in data:
+        if key not in TOP_KEYS:
+            close = difflib.get_close_matches(key, TOP_KEYS, n=1, cutoff=0.5)
+            _fail(where, key, data[key], "unknown key", f"did you mean '{close[0]}'?" if close else
+                  f"valid keys are {', '.join(TOP_KEYS)}")
+    kind = data.get("kind", "sheared_packing")
+    if kind not in SCENE_CLASS:
+        _fail(where, "kind", kind, "unknown study kind", f"use one of {', '.join(SCENE_CLASS)}")
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name or any(c in name for c in "/\\ "):
+        _fail(where, "name", name, "not a usable name", "use letters, digits, '-' and '_'")
+    base = data.get("scene", {})
+    if not isinstance(base, dict):
+        _fail(where, "scene", base, "must be a table", "write [scene] with scene fields below it")
+    base = dict(base)
+    base["kind"] = kind
+    ck = data.get("checkpoint_every", 0.5 if kind == "sheared_packing" else 500.0)
+    if isinstance(ck, bool) or not isinstance(ck, (int, float)) or not ck > 0:
+        _fail(where, "checkpoint_every", ck, "must be a positive number", "e.g. 0.5 (strain units)")
+    sweep = dict(data.get("sweep", {}))
+    if not isinstance(sweep, dict):
+        _fail(where, "sweep", sweep, "must be a table", "write [sweep] with one list per axis")
+    zips = sweep.pop("zip", [])
+    cases = sweep.pop("cases", None)
+    dims, extra, points = [], {}, []  # points: list per dimension of [{path: value}]
+
+    if cases is not None:
+        if not isinstance(cases, list) or not cases or not all(isinstance(c, dict) for c in cases):
+            _fail(where, "sweep.cases", cases, "must be a non-empty list of tables",
+                  "write cases = [{rate = 0.01, chain_length = 0}, ...]")
+        names = sorted({k for c in cases for k in c})
+        for n in names:
+            _axis_path(kind, n, where)
+            for c in cases:
+                if n not in c:
+                    _fail(where, f"sweep.cases[...].{n}", None, "every case must set the same axes",
+                          f"add {n} to every case")
+        dims.append(("case", list(range(len(cases)))))
+        points.append([{_axis_path(kind, n, where): c[n] for n in names} for c in cases])
+        for n in names:
+            extra[n.replace(".", "_")] = ("case", [c[n] for c in cases])
+
+    if not isinstance(zips, list) or not all(isinstance(g, list) and g for g in zips):
+        _fail(where, "sweep.zip", zips, "must be a list of lists of axis names", 'write zip = [["rate", "strain"]]')
+    zipped = {n for g in zips for n in g}
+    for n in zipped:
+        if n not in sweep:
+            _fail(where, "sweep.zip", n, "names an axis that is not in the sweep", f"add {n} = [...] to [sweep]")
+    for axis, values in sweep.items():
+        _check_values(where, axis, values)
+        _axis_path(kind, axis, where)
+    done = set()
+    for axis in sweep:
+        if axis in done:
+            continue
+        group = next((g for g in zips if axis in g), [axis])
+        lengths = {len(sweep[n]) for n in group}
+        if len(lengths) != 1:
+            _fail(where, "sweep.zip", group, "zipped axes must have lists of equal length",
+                  "give every axis of the group the same number of values")
+        dim = axis.replace(".", "_")
+        dims.append((dim, list(sweep[axis])))
+        points.append([{_axis_path(kind, n, where): sweep[n][k] for n in group} for k in range(len(sweep[axis]))])
+        for n in group:
+            if n != axis:
+                extra[n.replace(".", "_")] = (dim, list(sweep[n]))
+        done.update(group)
+
+    tasks = []
+    seen = {}
+    for index in itertools.product(*[range(len(p)) for p in points]) if points else [()]:
+        scene = copy.deepcopy(base)
+        for d, k in enumerate(index):
+            for field_path, value in points[d][k].items():
+                _set_path(scene, field_path, value)
+        coords = {dims[d][0]: dims[d][1][k] for d, k in enumerate(index)}
+        label = ", ".join(f"{k}={v}" for k, v in coords.items()) or "the base scene"
+        try:
+            sc = scene_from_dict(scene)
+        except SceneError as err:
+            raise StudyError(f"{where}: task ({label}): {err}") from None
+        resolved = sc.to_dict()
+        h = digest(resolved)
+        if h in seen:
+            raise StudyError(f"{where}: tasks ({seen[h]}) and ({label}) are the same scene. Fix: make the "
+                             "sweep values differ in the scene they set")
+        seen[h] = label
+        pk = sc.packing_dict()
+        tasks.append(Task(scene=resolved, coords=coords, index=tuple(index), hash=h,
+                          packing_hash=digest(pk) if pk is not None else None))
+    plots = data.get("plot", [])
+    if isinstance(plots, dict):
+        plots = [plots]
+    from .plots import KINDS
+
+    for k, spec in enumerate(plots):
+        if not isinstance(spec, dict):
+            _fail(where, f"plot[{k}]", spec, "must be a table", "write [[plot]] followed by its keys")
+        pk = spec.get("kind", "lines")
+        if pk not in KINDS:
+            close = difflib.get_close_matches(str(pk), list(KINDS), n=1, cutoff=0.4)
+            _fail(where, f"plot[{k}].kind", pk, "unknown plot kind",
+                  f"did you mean '{close[0]}'?" if close else f"use one of {', '.join(KINDS)}")
+        for key in ("hue", "spread", "col"):
+            if key in spec and spec[key] not in [d for d, _ in dims] + list(extra):
+                _fail(where, f"plot[{k}].{key}", spec[key], "is not a dimension of this study",
+                      f"use one of {', '.join(d for d, _ in dims)}")
+    report = data.get("report", {})
+    return Study(name=name, path=path, text=text, kind=kind, description=str(data.get("description", "")),
+                 base=base, dims=dims, extra_coords=extra, tasks=tasks, plots=plots, report=report,
+                 checkpoint_every=float(ck))

@@ -1,0 +1,78 @@
+"""The functions dask runs on workers: prepare a packing, run a task.  Pure in their inputs.
+
+Workers write nothing but their own checkpoint file (when the checkpoint directory is
+reachable from the worker); results travel back to the driver, which writes the store.
+"""
+
+import os
+
+import numpy as np
+
+import engine
+from engine import Packing, scene_from_dict
+
+from .convert import result_to_dataset
+from .store import write_npz
+
+
+def _single_threaded():
+    # kernels are serial; one numba/BLAS thread per worker keeps dask's workers from oversubscribing
+    for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+def prepare_packing(scene_dict):
+    _single_threaded()
+    scene = scene_from_dict(scene_dict)
+    return engine.prepare(scene).to_arrays()
+
+
+def _load_checkpoint(path, task_hash):
+    if not path or not os.path.exists(path):
+        return None
+    try:
+        with np.load(path) as z:
+            st = {k: z[k] for k in z.files}
+        return st if str(st.get("task_hash")) == task_hash else None
+    except Exception:  # a checkpoint is an optimisation: an unreadable one is ignored
+        return None
+
+
+def run_task(scene_dict, task_hash, packing_arrays=None, checkpoint_path=None, checkpoint_every=None):
+    """Run one task; returns (dataset, per-particle dataset or None, resumed_from_step)."""
+    _single_threaded()
+    scene = scene_from_dict(scene_dict)
+    packing = Packing.from_arrays(packing_arrays) if packing_arrays is not None else None
+    ckpt = _load_checkpoint(checkpoint_path, task_hash)
+    writable = [checkpoint_path is not None and os.path.isdir(os.path.dirname(checkpoint_path))]
+
+    def save(state):
+        if not writable[0]:
+            return
+        state["task_hash"] = np.array(task_hash)
+        try:
+            write_npz(state, checkpoint_path)
+        except OSError:  # e.g. no shared filesystem on a remote worker: run on without checkpoints
+            writable[0] = False
+
+    result = engine.run(scene, packing=packing, checkpoint=ckpt, on_checkpoint=save,
+                        checkpoint_every=checkpoint_every)
+    ds, pds = result_to_dataset(result, attrs={"engine_version": engine.__version__})
+    resumed = int(ckpt["step"]) if ckpt is not None else 0
+    ds.attrs["resumed_from_step"] = resumed
+    return ds, pds, resumed
+
+
+def warm_up():
+    """Compile (or load from numba's cache) every kernel specialisation once, in the driver,
+    before fanning out -- so workers only read the cache and never race to write it."""
+    from engine import Chains, Observables, ProfileSampling, Protocol, Sampling, Scene, StressSampling
+
+    obs = Observables(sigma_xy=StressSampling(every=0.01), pressure=Sampling(every=0.01),
+                      energy=Sampling(every=0.01), velocity_profile=ProfileSampling(every=0.01, bins=4),
+                      f_perp=Sampling(every=0.01), chain_com=Sampling(every=0.01), snapshot=Sampling(at=(0.0,)))
+    for chains in (Chains(), Chains(count=1, length=6)):
+        s = Scene(n_particles=64, chains=chains, protocol=Protocol(rate=0.5, strain=0.01), observables=obs,
+                  relax=engine.Relax(max_steps=50, ftol=1e9), numerics=engine.Numerics(max_overlap=1.0))
+        engine.run(s)
+    engine.run(engine.PulledChainScene(length=4, duration=1.0))
