@@ -99,17 +99,21 @@ def assemble(study, task_datasets, status, provenance):
     dims = study.dims
     shape = study.shape
     parts = []
+    aux = set()
     for t in study.tasks:
         ds = task_datasets.get(t.hash)
         if ds is None:
             continue
-        ds = ds.copy(deep=False)
+        # non-index coordinates (time along strain, ...) differ between tasks: give them the sweep dims too
+        names = [c for c in ds.coords if c not in ds.dims]
+        aux.update(names)
+        ds = ds.reset_coords(names)
         ds.attrs = {}
         parts.append(ds.expand_dims({d: [t.coords[d]] for d, _ in dims}))
     if parts:
         merged = xr.merge(parts, join="outer", compat="no_conflicts", combine_attrs="drop_conflicts",
                           fill_value=np.nan)
-        merged = merged.reindex({d: values for d, values in dims})
+        merged = merged.reindex({d: values for d, values in dims}).set_coords(sorted(aux))
     else:
         merged = xr.Dataset(coords={d: values for d, values in dims})
     if dims:

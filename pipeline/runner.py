@@ -83,8 +83,9 @@ def make_client(scheduler, workers=None):
     if scheduler in ("local", "threads"):
         n = workers or os.cpu_count() or 1
         os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # inherited by worker processes
+        kw = {"host": "127.0.0.1"} if scheduler == "local" else {}  # threads talk in-process
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=(scheduler == "local"),
-                               dashboard_address=None, host="127.0.0.1", silence_logs=40)
+                               dashboard_address=None, silence_logs=40, **kw)
         return Client(cluster), True
     return Client(scheduler), False
 

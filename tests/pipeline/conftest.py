@@ -1,0 +1,42 @@
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def write_study(tmp_path, text, name="s"):
+    p = tmp_path / f"{name}.toml"
+    p.write_text(textwrap.dedent(text))
+    return str(p)
+
+
+def cli(*args, timeout=600, **kw):
+    """Run the chainshear command in a subprocess, as a user would."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
+    return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, env=env, **kw)
+
+
+SMALL = """
+name = "small"
+[scene]
+n_particles = 128
+[scene.protocol]
+rate = 0.1
+strain = 0.5
+[scene.observables]
+sigma_xy = { every = 0.05 }
+[sweep]
+chain_length = [0, 10]
+rate = [0.1, 0.2]
+"""
+
+
+@pytest.fixture
+def small_study(tmp_path):
+    return write_study(tmp_path, SMALL, "small")

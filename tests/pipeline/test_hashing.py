@@ -1,0 +1,20 @@
+from engine import Scene
+from pipeline.hashing import digest, normalise
+
+
+def test_numbers_are_normalised_before_hashing():
+    assert digest({"a": 0.1 + 0.2}) == digest({"a": 0.3})
+    assert digest({"a": -0.0}) == digest({"a": 0.0})
+    assert digest({"b": 1, "a": 2}) == digest({"a": 2, "b": 1})
+    assert normalise((1, 2.0)) == [1, 2.0]
+    # int-typed and float-typed scene fields are converted by the scene, so 1 and 1.0 agree
+    assert Scene.from_dict({"damping": 10}).to_dict() == Scene.from_dict({"damping": 10.0}).to_dict()
+
+
+def test_default_scene_hash_is_pinned():
+    """If this changes, every stored result is orphaned: change it only on purpose."""
+    assert digest({"x": 1.5, "y": [1, "a"]}) == "3aa039d3c1b334be"
+    assert digest(Scene().to_dict()) == PINNED_SCENE_HASH
+
+
+PINNED_SCENE_HASH = "21e70bea841bda2a"  # Scene() of engine 0.1.0

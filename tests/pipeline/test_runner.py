@@ -1,0 +1,219 @@
+"""Running studies: schedulers agree bit for bit, killed sweeps resume, the store stays sound."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from pipeline import Store, load_study, run_study
+from pipeline.convert import assemble
+from tests.pipeline.conftest import ROOT, SMALL, cli, write_study
+
+
+def _values(path):
+    with xr.open_dataset(path) as ds:
+        return {v: ds[v].values.copy() for v in ds.data_vars if v not in ("wall_time",)}
+
+
+def _same(a, b):
+    assert set(a) == set(b)
+    for k in a:
+        if a[k].dtype.kind in "fc":
+            assert np.array_equal(a[k], b[k], equal_nan=True), k
+        else:
+            assert np.array_equal(a[k], b[k]), k
+
+
+def test_sync_threads_and_local_cluster_give_identical_datasets(small_study, tmp_path):
+    st = load_study(small_study)
+    results = {}
+    for sched in ("sync", "threads", "local"):
+        out = tmp_path / sched
+        run_study(st, str(out), scheduler=sched, workers=2, quiet=True, plot=False, log=lambda *a: None)
+        results[sched] = _values(out / "small.nc")
+    _same(results["sync"], results["threads"])
+    _same(results["sync"], results["local"])
+    ds = xr.open_dataset(tmp_path / "local" / "small.nc")
+    assert ds.sigma_xy.dims == ("chain_length", "rate", "strain")
+    assert ds.sigma_xy.attrs["units"] and ds.sigma_xy.attrs["long_name"]
+    assert int(ds.attrs["complete"]) == 1 and ds.attrs["study_text"].strip().startswith('name = "small"')
+    assert (ds.task_status == 1).all()
+
+
+def test_distributed_cluster_on_loopback_matches(small_study, tmp_path):
+    from dask.distributed import LocalCluster
+
+    st = load_study(small_study)
+    run_study(st, str(tmp_path / "a"), scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+                      silence_logs=40) as cluster:
+        run_study(st, str(tmp_path / "b"), scheduler=cluster.scheduler_address, quiet=True, plot=False,
+                  log=lambda *a: None)
+    _same(_values(tmp_path / "a" / "small.nc"), _values(tmp_path / "b" / "small.nc"))
+
+
+def test_second_run_computes_nothing_and_says_so_in_one_line(small_study, tmp_path):
+    out = str(tmp_path / "s")
+    r1 = cli("run", small_study, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot")
+    assert r1.returncode == 0, r1.stderr
+    mt = {f: os.path.getmtime(os.path.join(out, "tasks", f)) for f in os.listdir(os.path.join(out, "tasks"))}
+    r2 = cli("run", small_study, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot")
+    assert r2.returncode == 0
+    assert r2.stdout.strip().count("\n") == 0 and "nothing to compute" in r2.stdout
+    assert {f: os.path.getmtime(os.path.join(out, "tasks", f)) for f in mt} == mt
+
+
+def test_changing_one_parameter_reruns_only_affected_tasks(small_study, tmp_path):
+    out = str(tmp_path / "s")
+    st = load_study(small_study)
+    run_study(st, out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    changed = write_study(tmp_path, SMALL.replace("rate = [0.1, 0.2]", "rate = [0.1, 0.3]"), "small")
+    summary = run_study(load_study(changed), out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    assert summary["computed"] == 2 and summary["skipped"] == 2
+
+
+def test_corrupt_task_file_is_recomputed_never_loaded(small_study, tmp_path):
+    out = str(tmp_path / "s")
+    st = load_study(small_study)
+    run_study(st, out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    good = _values(os.path.join(out, "small.nc"))
+    victim = Store(out).task_path(st.tasks[1].hash)
+    with open(victim, "r+b") as fh:
+        fh.truncate(os.path.getsize(victim) // 3)
+    summary = run_study(st, out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    assert summary["computed"] == 1
+    assert os.listdir(os.path.join(out, "corrupt"))  # moved aside, not deleted
+    _same(good, _values(os.path.join(out, "small.nc")))
+
+
+def test_failed_task_is_recorded_and_the_others_finish(tmp_path):
+    path = write_study(tmp_path, """
+        name = "f"
+        [scene]
+        n_particles = 128
+        [scene.protocol]
+        strain = 0.3
+        [scene.numerics]
+        allow_unstable_dt = true
+        [sweep]
+        dt = [0.005, 0.3]
+        """, "f")
+    out = str(tmp_path / "s")
+    r = cli("run", path, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot")
+    assert r.returncode == 1
+    assert "FAILED" in r.stderr and "dt=0.3" in r.stderr and "unstable" in r.stderr
+    ds = xr.open_dataset(os.path.join(out, "f.nc"))
+    assert ds.task_status.values.tolist() == [1, -1]
+    assert np.isnan(ds.sigma_xy.sel(dt=0.3)).all() and np.isfinite(ds.sigma_xy.sel(dt=0.005)).all()
+    st = cli("status", path, "--out", out)
+    assert "1 done" in st.stdout and "1 failed" in st.stdout and "unstable" in st.stdout
+    again = cli("run", path, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot")
+    assert "nothing to compute" in again.stdout  # failures are not silently retried
+    retry = cli("run", path, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot", "--retry-failed")
+    assert retry.returncode == 1 and "computed 0" in retry.stdout
+
+
+def test_missing_tasks_are_nan_and_flagged(small_study, tmp_path):
+    st = load_study(small_study)
+    out = str(tmp_path / "s")
+    run_study(st, out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    store = Store(out)
+    have = {t.hash: store.load_task(t.hash) for t in st.tasks[:3]}
+    ds = assemble(st, have, {h: 1 for h in have}, {})
+    assert ds.task_status.values.ravel().tolist() == [1, 1, 1, 0]
+    assert np.isnan(ds.sigma_xy.isel(chain_length=1, rate=1)).all()
+    assert int(ds.attrs["complete"]) == 0
+
+
+def test_two_runs_on_one_store_do_not_both_write(small_study, tmp_path):
+    out = str(tmp_path / "s")
+    store = Store(out)
+    with store.lock():
+        r = cli("run", small_study, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot")
+    assert r.returncode == 3 and "in use" in r.stderr
+    assert not os.listdir(os.path.join(out, "tasks"))
+
+
+SLOW = """
+name = "slow"
+checkpoint_every = 0.25
+[scene]
+n_particles = 512
+[scene.protocol]
+rate = 0.05
+strain = {strain}
+[scene.observables]
+sigma_xy = {{ every = 0.05 }}
+[sweep]
+seed = [0, 1, 2, 3]
+"""
+
+
+def _start(path, out, *extra):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
+    return subprocess.Popen([sys.executable, "-m", "pipeline.cli", "run", path, "--out", out, "--quiet",
+                             "--no-plot", *extra], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+
+
+def _wait_for(cond, timeout=240):
+    t0 = time.time()
+    while not cond():
+        if time.time() - t0 > timeout:
+            raise TimeoutError
+        time.sleep(0.05)
+
+
+def test_sigkill_mid_sweep_then_resume_equals_uninterrupted(tmp_path):
+    path = write_study(tmp_path, SLOW.format(strain=1.5), "slow")
+    ref = str(tmp_path / "ref")
+    assert cli("run", path, "--out", ref, "--scheduler", "sync", "--quiet", "--no-plot").returncode == 0
+    out = str(tmp_path / "killed")
+    proc = _start(path, out, "--scheduler", "local", "--workers", "1")
+    tasks_dir = os.path.join(out, "tasks")
+    _wait_for(lambda: os.path.isdir(tasks_dir) and len([f for f in os.listdir(tasks_dir) if f.endswith(".nc")]) >= 1)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = {f: os.path.getmtime(os.path.join(tasks_dir, f)) for f in os.listdir(tasks_dir)}
+    for f in done:
+        if f.endswith(".nc") and not f.startswith(".tmp"):
+            xr.open_dataset(os.path.join(tasks_dir, f)).close()  # every task file is complete
+    r = cli("run", path, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot")
+    assert r.returncode == 0, r.stderr
+    n_done = len([f for f in done if f.endswith(".nc") and not f.startswith(".tmp")])
+    assert f"computed {4 - n_done}," in r.stdout
+    for f, m in done.items():
+        if f.endswith(".nc") and not f.startswith(".tmp"):
+            assert os.path.getmtime(os.path.join(tasks_dir, f)) == m  # completed tasks were not rerun
+    finished = sorted(f for f in os.listdir(tasks_dir) if f.endswith(".nc") and not f.startswith(".tmp"))
+    assert len(finished) == 4  # a stray temporary from the kill is never taken for a task
+    _same(_values(os.path.join(ref, "slow.nc")), _values(os.path.join(out, "slow.nc")))
+
+
+def test_task_killed_mid_run_continues_from_its_checkpoint_bitwise(tmp_path):
+    path = write_study(tmp_path, SLOW.format(strain=3.0).replace("seed = [0, 1, 2, 3]", "seed = [7]"), "slow")
+    ref = str(tmp_path / "ref")
+    assert cli("run", path, "--out", ref, "--scheduler", "sync", "--quiet", "--no-plot").returncode == 0
+    out = str(tmp_path / "killed")
+    proc = _start(path, out, "--scheduler", "sync")
+    ck = os.path.join(out, "checkpoints")
+    _wait_for(lambda: os.path.isdir(ck) and any(f.endswith(".npz") and not f.startswith(".tmp")
+                                               for f in os.listdir(ck)))
+    time.sleep(0.3)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    if os.listdir(os.path.join(out, "tasks")):
+        pytest.skip("the task finished before it could be killed (machine too fast)")
+    st = cli("status", path, "--out", out)
+    assert "1 partial" in st.stdout
+    r = cli("run", path, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot")
+    assert r.returncode == 0, r.stderr
+    with xr.open_dataset(os.path.join(out, "tasks", os.listdir(os.path.join(out, "tasks"))[0])) as ds:
+        assert int(ds.attrs["resumed_from_step"]) > 0
+    _same(_values(os.path.join(ref, "slow.nc")), _values(os.path.join(out, "slow.nc")))
