@@ -97,7 +97,7 @@ def cmd_report(args):
 
 
 def cmd_bench(args):
-    from .bench import main as bench_main
+    from engine.bench import main as bench_main
 
     return bench_main(quick=args.quick, sizes=args.sizes)
 

@@ -15,6 +15,8 @@ import json
 import numpy as np
 import xarray as xr
 
+#: version of the task-file layout; part of every task's identity, so a layout change recomputes
+RESULT_FORMAT = 1
 PER_PARTICLE = ("snapshot",)
 SAMPLE_UNITS = {"strain": ("1", "shear strain"), "strain_path": ("1", "accumulated |shear strain|"),
                 "time": ("time", "time")}
@@ -85,6 +87,11 @@ def result_to_dataset(result, attrs=None):
         "box_y": float(result.box[1]),
     }
     common.update(attrs or {})
+    for target_v, target_c in ((data_vars, coords), (pvars, pcoords)):  # index every extra dimension
+        for v in list(target_v.values()):
+            for d, n in zip(v.dims, v.shape):
+                if d not in target_c:
+                    target_c[d] = xr.Variable(d, np.arange(n), {"long_name": f"{d} index"})
     ds = xr.Dataset(data_vars, coords=coords, attrs=dict(common))
     pds = xr.Dataset(pvars, coords=pcoords, attrs=dict(common)) if pvars else None
     return ds, pds
@@ -108,6 +115,7 @@ def assemble(study, task_datasets, status, provenance):
         names = [c for c in ds.coords if c not in ds.dims]
         aux.update(names)
         ds = ds.reset_coords(names)
+        ds = ds.assign_coords({d: np.arange(n) for d, n in ds.sizes.items() if d not in ds.coords})
         ds.attrs = {}
         parts.append(ds.expand_dims({d: [t.coords[d]] for d, _ in dims}))
     if parts:

@@ -53,10 +53,25 @@ def _select(ds, sel):
     return ds
 
 
+def _autoscale_y(a, lo, hi):
+    """Fit the y range to the data inside the x range (zooms such as Fig. 1b, 1c)."""
+    ys = []
+    for ln in a.get_lines():
+        x, y = np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)
+        ok = (x >= lo) & (x <= hi) & np.isfinite(y)
+        ys.append(y[ok])
+    ys = np.concatenate(ys) if ys else np.array([])
+    if ys.size:
+        pad = 0.05 * (ys.max() - ys.min() or 1.0)
+        a.set_ylim(ys.min() - pad, ys.max() + pad)
+
+
 def _finish(fig, ax, spec):
     for a in np.atleast_1d(ax):
         if "xlim" in spec:
             a.set_xlim(*spec["xlim"])
+            if "ylim" not in spec and not spec.get("logy"):
+                _autoscale_y(a, *spec["xlim"])
         if "ylim" in spec:
             a.set_ylim(*spec["ylim"])
         if spec.get("logx"):
@@ -94,16 +109,18 @@ def lines(ds, spec, ax=None):
                 n = int(line.count(spread).max())
             else:
                 mean, std, n = line, None, 1
-            extra = [d for d in mean.dims if d != x]
+            dim = x if x in mean.dims else an.sample_dim(mean)
+            extra = [d for d in mean.dims if d != dim]
             if extra:  # e.g. several chains: average them
                 mean = mean.mean(extra)
                 std = std.mean(extra) if std is not None else None
-            xs = mean[x].values
+            xc = line[x]  # a coordinate along the sample dimension (e.g. signed strain of a cyclic run)
+            xs = (xc.mean([d for d in xc.dims if d != dim]) if xc.ndim > 1 else xc).values
             a.plot(xs, mean.values, color=c, lw=1.4, label=(f"{hue} = {hv:g}" if isinstance(hv, (int, float, np.number))
                                                               else f"{hue} = {hv}") if hue else None)
             if std is not None and n > 1:
                 a.fill_between(xs, (mean - std).values, (mean + std).values, color=c, alpha=0.2, lw=0)
-        a.set_xlabel(_label(da[x]))
+        a.set_xlabel(_label(da[x]) if x in da.coords else x)
         a.set_ylabel(_label(da))
         if col:
             a.set_title(f"{col} = {cv}")
@@ -183,10 +200,13 @@ def snapshots(ds, spec, ax=None, particles=None):
     if p is None:
         raise ValueError("snapshots need the study's per-particle file")
     dim = [d for d in p.dims if d.startswith("snapshot_")][0]
-    n = p.sizes[dim]
+    coord = p[dim].values
+    frames = ([int(np.argmin(np.abs(coord - a))) for a in spec["at"]] if "at" in spec else range(p.sizes[dim]))
+    frames = list(frames)
+    n = len(frames)
     fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 3.8), squeeze=False)
-    for k in range(n):
-        _draw_frame(axes[0][k], p, k, dim)
+    for a, k in zip(axes[0], frames):
+        _draw_frame(a, p, k, dim)
     _finish(fig, axes[0], spec)
     return fig
 

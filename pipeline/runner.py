@@ -156,7 +156,9 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
             rec = store.failure(t.hash) or {}
             summary["failed"].append({"hash": t.hash, "coords": t.coords, "error": rec.get("error", "?"),
                                       "earlier": True})
-    ds = assemble(study, datasets, status, provenance(study, scheduler))
+    prov = provenance(study, scheduler)
+    prov["run_elapsed_s"] = time.perf_counter() - t0 if todo else _previous_elapsed(store, study)
+    ds = assemble(study, datasets, status, prov)
     particles = _assemble_particles(study, store, status)
     write_netcdf(ds, store.study_path(study.name))
     if particles is not None:
@@ -170,6 +172,17 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
 
         summary["figures"] = plot_study(study, store.root, log=log)
     return summary
+
+
+def _previous_elapsed(store, study):
+    """Wall time of the last run that computed something (kept across runs that did not)."""
+    import xarray as xr
+
+    try:
+        with xr.open_dataset(store.study_path(study.name)) as old:
+            return float(old.attrs.get("run_elapsed_s", np.nan))
+    except Exception:
+        return np.nan
 
 
 def _assemble_particles(study, store, status):

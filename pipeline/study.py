@@ -43,6 +43,7 @@ from engine.fields import field_paths
 from engine.pulled import PulledChainScene
 from engine.scene import Scene
 
+from .convert import RESULT_FORMAT
 from .hashing import digest
 
 #: named axes: dimension name -> dotted scene path, per scene kind
@@ -82,7 +83,8 @@ class StudyError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class Task:
-    """One run of a study: its resolved scene (as a dict), its place in the sweep, its hash."""
+    """One run of a study: its resolved scene (as a dict), its place in the sweep, its hash
+    (of the resolved scene and the task-file layout version)."""
 
     scene: dict
     coords: dict          # dimension -> value of this task's point in the sweep
@@ -257,7 +259,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
         except SceneError as err:
             raise StudyError(f"{where}: task ({label}): {err}") from None
         resolved = sc.to_dict()
-        h = digest(resolved)
+        h = digest({"scene": resolved, "result_format": RESULT_FORMAT})
         if h in seen:
             raise StudyError(f"{where}: tasks ({seen[h]}) and ({label}) are the same scene. Fix: make the "
                              "sweep values differ in the scene they set")

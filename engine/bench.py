@@ -1,0 +1,126 @@
+"""Engine benchmark: prints speed figures (never asserted in tests).
+
+    chainshear bench            (or: python -m engine.bench)
+
+1. JIT cost: a first run in a fresh process with an empty numba cache (cold) and again with
+   the cache filled (warm).
+2. The Fig. 1 scene (N = 4096, rate 5e-2, default dt) without and with a 64-bead chain, on one
+   core: particle-steps per second of the sheared dynamics (preparation excluded).
+3. What each effect costs: contacts only, then chain bonds, then each observable at its
+   default cadence of 0.01 strain -- a scene pays only for what it declares.
+4. Size scaling N = 1024 ... 65536 (cost per particle-step relative to N = 4096).
+Timings are the best of several repeats: this machine's speed varies from run to run.
+"""
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+from .packing import prepare
+from .scene import Chains, Observables, ProfileSampling, Protocol, Sampling, Scene, StressSampling
+from .simulate import Simulation, _measure, schedule
+
+
+def _mpss(scene, steps, repeats=3, packing=None):
+    pk = packing or prepare(scene)
+    sim = Simulation(scene, pk)
+    sim.advance(min(500, steps))  # warm up: compile, let the band start
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        sim.advance(steps)
+        best = min(best, time.perf_counter() - t)
+    return pk.n * steps / best / 1e6, sim
+
+
+def _observable_cost(scene, packing, name, steps):
+    """Seconds per strain unit an observable adds at its cadence (measured per call)."""
+    sim = Simulation(scene, packing)
+    sim.advance(200)
+    sim.ensure_list()
+    spec = getattr(scene.observables, name)
+    reps = 200
+    _measure(name, sim, spec)
+    t = time.perf_counter()
+    for _ in range(reps):
+        _measure(name, sim, spec)
+    per_call = (time.perf_counter() - t) / reps
+    calls_per_strain = 1.0 / spec.every
+    return per_call * calls_per_strain
+
+
+def _bond_cost(scene, packing):
+    """Seconds per step of the bond term alone (too small to see in whole-step timings)."""
+    from .energy import bond_forces
+
+    sim = Simulation(scene, packing)
+    f = sim.force
+    off = sim.offset_at(0)
+    reps = 20000
+    bond_forces(sim.pos, sim.bi, sim.bj, sim.brest, sim.kb, sim.Lx, sim.Ly, off, f)
+    t = time.perf_counter()
+    for _ in range(reps):
+        bond_forces(sim.pos, sim.bi, sim.bj, sim.brest, sim.kb, sim.Lx, sim.Ly, off, f)
+    return (time.perf_counter() - t) / reps
+
+
+def jit_times():
+    code = ("import time; t=time.perf_counter(); import engine; "
+            "engine.run(engine.Scene(n_particles=64, chains=engine.Chains(length=6), "
+            "protocol=engine.Protocol(rate=0.5, strain=0.01))); print(time.perf_counter()-t)")
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = []
+        for _ in range(2):
+            r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+            out.append(float(r.stdout.strip().splitlines()[-1]) if r.returncode == 0 else float("nan"))
+    return out
+
+
+def main(quick=False, sizes=None):
+    print("chainshear engine benchmark (one core; best of repeats)\n")
+    cold, warm = jit_times()
+    print(f"JIT: cold start {cold:.1f} s (empty cache), warm start {warm:.2f} s (cached)\n")
+    steps = 1000 if quick else 3000
+    fig1 = Scene(n_particles=4096, protocol=Protocol(rate=0.05, strain=4.0),
+                 observables=Observables(sigma_xy=None))
+    free, _ = _mpss(fig1, steps)
+    chain_scene = fig1.replace(chains=Chains(count=1, length=64))
+    chained, _ = _mpss(chain_scene, steps)
+    print("Fig. 1 scene, N = 4096, rate 5e-2, dt = 0.005:")
+    print(f"  no chain              {free:6.1f} M particle-steps/s")
+    print(f"  one chain of 64 beads {chained:6.1f} M particle-steps/s\n")
+
+    print("What each effect costs (N = 4096, one 64-bead chain; observables at every = 0.01):")
+    pk = prepare(chain_scene)
+    steps_per_strain = 1.0 / (0.05 * 0.005)
+    t_contacts = 1.0 / (free * 1e6) * 4096 * steps_per_strain
+    t_bonds = _bond_cost(chain_scene, pk) * steps_per_strain
+    print(f"  contacts + damping + Lees-Edwards   {t_contacts:7.3f} s per strain unit")
+    print(f"  + chain bonds                       {t_bonds:+7.3f} s  ({100 * t_bonds / t_contacts:.1f}%)")
+    t_bonds = t_contacts + t_bonds
+    obs = Observables(sigma_xy=StressSampling(every=0.01), pressure=Sampling(every=0.01),
+                      energy=Sampling(every=0.01), velocity_profile=ProfileSampling(every=0.01),
+                      f_perp=Sampling(every=0.01), chain_com=Sampling(every=0.01), snapshot=Sampling(every=0.01))
+    s2 = chain_scene.replace(observables=obs)
+    for name in schedule(s2)[0]:
+        c = _observable_cost(s2, pk, name, steps)
+        print(f"  + {name:<33s} {c:+7.3f} s  ({100 * c / t_bonds:.1f}%)")
+    print()
+    sizes = sizes or ([1024, 4096, 16384] if quick else [1024, 4096, 16384, 65536])
+    print("Size scaling (no chain, no observables):")
+    ref = None
+    for n in sizes:
+        s = fig1.replace(n_particles=n)
+        m, sim = _mpss(s, max(300, steps * 4096 // max(n, 4096)), repeats=2)
+        if n == 4096:
+            ref = m
+        rel = f"{ref / m:.2f}x the cost of N = 4096" if ref else ""
+        print(f"  N = {n:6d}: {m:6.1f} M particle-steps/s  {rel}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(quick="--quick" in sys.argv))

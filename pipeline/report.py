@@ -1,0 +1,316 @@
+"""The reproduction report: each claim of the paper, our number beside it, a verdict.
+
+``chainshear report`` reads the assembled datasets of the paper's studies from the store (run
+them first: ``chainshear run studies/fig*.toml studies/claims_*.toml``) and writes
+``<store>/report.md`` with the figures embedded.  Numbers are means over seeds with the seed
+standard deviation; verdicts follow fixed, stated criteria.  A claim whose study is missing
+is listed as "not run", never guessed.
+"""
+
+import os
+import time
+
+import numpy as np
+import xarray as xr
+
+from . import analysis as an
+
+REPRODUCED, PARTLY, NOT = "reproduced", "partly", "not reproduced"
+
+
+def _open(store, name):
+    path = os.path.join(store, f"{name}.nc")
+    if not os.path.exists(path):
+        return None
+    with xr.open_dataset(path) as ds:
+        return ds.load()
+
+
+def _ms(da, dim="seed"):
+    da = da if dim in da.dims else da.expand_dims(dim)
+    m, s = float(da.mean(dim)), float(da.std(dim, ddof=1)) if da.sizes[dim] > 1 else float("nan")
+    return m, s
+
+
+def _fmt(ms, digits=2):
+    m, s = ms
+    return f"{m:.{digits}f}" + (f" ± {s:.{digits}f}" if np.isfinite(s) else "")
+
+
+class Report:
+    def __init__(self, store):
+        self.store = store
+        self.rows = []
+        self.sections = []
+
+    def claim(self, claim, paper, ours, verdict, why=""):
+        self.rows.append((claim, paper, ours, verdict, why))
+
+    def missing(self, claim, study):
+        self.rows.append((claim, "", f"study {study} not run", "not run", ""))
+
+
+def _fig1(r, ds):
+    s = ds.sigma_xy
+    free = s.sel(chain_length=0)
+    plateau = an.plateau(free, (2.0, 4.0))
+    early, late = an.plateau(free, (1.0, 2.0)), an.plateau(free, (3.0, 4.0))
+    pm = _ms(plateau)
+    r.claim("Chain-free plateau near σ = 2 at γ̇ = 5e-2", "σ ≈ 2.0, mild softening",
+            f"σ(2 ≤ γ ≤ 4) = {_fmt(pm)}; σ(1-2) = {_fmt(_ms(early))}, σ(3-4) = {_fmt(_ms(late))}",
+            REPRODUCED if 1.5 < pm[0] < 2.5 and _ms(late)[0] <= _ms(early)[0] else PARTLY,
+            "" if _ms(late)[0] <= _ms(early)[0] else
+            "the level matches but the stress keeps rising slowly (the band broadens) instead of softening")
+    pk = an.peak(s.sel(strain=slice(0, 3.0)))
+    peaks = pk.value.mean("seed")
+    Ls = list(ds.chain_length.values)
+    mono = bool(np.all(np.diff(peaks.values) > -0.05 * peaks.values[:-1]))
+    ratio = _ms(pk.value.sel(chain_length=max(Ls)) / plateau)
+    r.claim("Overshoot grows with chain length", "peak rises monotonically from L = W/4 to 2W",
+            "peak σ: " + ", ".join(f"L={int(L)}: {float(peaks.sel(chain_length=L)):.2f}" for L in Ls),
+            REPRODUCED if mono else PARTLY)
+    r.claim("L = 2W peak about ten times the chain-free stress", "≈ 10×", f"{_fmt(ratio, 1)}×",
+            REPRODUCED if ratio[0] > 7 else (PARTLY if ratio[0] > 3 else NOT),
+            "" if ratio[0] > 7 else "our chain stiffness (k_c = 10, not given in the paper) and bead size set the "
+            "height; see fig4ab_stiffness for how k_c moves it")
+    long = s.sel(chain_length=max(Ls))
+    a_long = _ms(an.rise_exponent(long, (0.05, 0.4)))
+    a_free = _ms(an.rise_exponent(free, (0.05, 0.4)))
+    r.claim("Strain stiffening for L = 2W (σ ∝ γ²), none without a chain",
+            "exponent ≈ 2 for L = 2W; mild softening without chain",
+            f"exponent over 0.05 ≤ γ ≤ 0.4: L = 2W {_fmt(a_long)}, L = 0 {_fmt(a_free)}",
+            REPRODUCED if a_long[0] > 1.3 and a_free[0] < 1.0 else (PARTLY if a_long[0] > a_free[0] else NOT))
+    late_chain = an.plateau(s.sel(chain_length=Ls[len(Ls) // 2]), (3.0, 4.0))
+    diff = _ms(late_chain - late)
+    r.claim("After the peak the stress returns to the chain-free value", "σ(L) → σ(0) at large strain",
+            f"σ(3 ≤ γ ≤ 4): L = {int(Ls[len(Ls) // 2])} minus L = 0: {_fmt(diff)}",
+            REPRODUCED if abs(diff[0]) < 0.5 else PARTLY)
+    r.sections.append(("Fig. 1", ["fig1_chain_length-a.png", "fig1_chain_length-b.png", "fig1_chain_length-c.png",
+                                  "fig1_chain_length-fperp.png"]))
+
+
+def _fig3a(r, ds):
+    s = ds.sigma_xy
+    rates = list(ds.rate.values)
+    out = {}
+    for rate in rates:
+        sr = s.sel(rate=rate)
+        end = float(ds.strain.sel(rate=rate)) if "strain" in ds.coords and ds.strain.ndim == 1 else 2.0
+        free_pl = an.plateau(sr.sel(chain_length=0), (end - 1.0, end))
+        ch_pl = an.plateau(sr.sel(chain_length=64), (end - 1.0, end))
+        pk_ratio = an.peak(sr.sel(chain_length=64, strain=slice(0, 2))).value / an.peak(
+            sr.sel(chain_length=0, strain=slice(0, 2))).value
+        out[rate] = (_ms(free_pl), _ms(ch_pl), _ms(pk_ratio))
+    slow, fast = min(rates), max(rates)
+    r.claim("γ̇ = 1e-3: no overshoot, L = W close to chain-free", "curves almost identical",
+            f"peak ratio L=W / L=0: {_fmt(out[slow][2])} at {slow:g}, {_fmt(out[fast][2])} at {fast:g}",
+            REPRODUCED if out[slow][2][0] < 1.2 and out[fast][2][0] > out[slow][2][0] + 0.2 else PARTLY)
+    r.claim("Chain-free steady stress higher at γ̇ = 1e-3 than at faster rates", "σ(1e-3) > σ(1e-2), σ(5e-2)",
+            ", ".join(f"σ({k:g}) = {_fmt(v[0])}" for k, v in out.items()),
+            REPRODUCED if out[slow][0][0] > max(v[0][0] for k, v in out.items() if k != slow) else NOT,
+            "" if out[slow][0][0] > max(v[0][0] for k, v in out.items() if k != slow) else
+            "in our boundary-driven model the slow run has no band either, but its stress is lower: "
+            "the damping stress grows with rate")
+    lower = [k for k, v in out.items() if k != slow and v[1][0] < v[0][0]]
+    r.claim("Lower large-strain stress with a chain at high rates (lubrication)", "σ(L=W) < σ(0) late, fast rates",
+            ", ".join(f"{k:g}: chain {_fmt(v[1])} vs free {_fmt(v[0])}" for k, v in out.items()),
+            REPRODUCED if len(lower) == len(rates) - 1 else (PARTLY if lower else NOT))
+    r.sections.append(("Fig. 3a", ["fig3a_rate-a.png"]))
+
+
+def _fig3b(r, ds):
+    s = ds.sigma_xy
+    path = ds.strain_path.values
+    A = 1.0
+    period = 4 * A
+    res = {}
+    for L in ds.chain_length.values:
+        peaks = []
+        for c in range(int(round(path.max() / period))):
+            w = (path >= c * period) & (path < c * period + A + 1e-9)
+            peaks.append(s.sel(chain_length=L).isel(strain_path=np.flatnonzero(w)).max("strain_path"))
+        res[int(L)] = [_ms(p) for p in peaks]
+    ch, fr = res[max(res)], res[0]
+    first_excess = ch[0][0] - fr[0][0]
+    later_excess = max(c[0] - f[0] for c, f in zip(ch[1:], fr[1:]))
+    r.claim("Overshoot only in the first cycle", "chain curve follows the chain-free one after cycle 1",
+            "peak of each forward loading, chain − free: " +
+            ", ".join(f"cycle {k + 1}: {c[0] - f[0]:+.2f}" for k, (c, f) in enumerate(zip(ch, fr))),
+            REPRODUCED if first_excess > 0.5 and later_excess < 0.5 * first_excess else PARTLY)
+    r.sections.append(("Fig. 3b", ["fig3b_cyclic-b.png", "fig3b_cyclic-b_path.png"]))
+
+
+def _fig3c(r, ds):
+    v = ds.v_x.isel(profile_strain=0)
+    box_y = float(2 * v.y.max() - v.y.min())
+    fits = {}
+    for L in ds.chain_length.values:
+        f = an.decay_length(v.sel(chain_length=L).mean("seed"), box_y, (0.0, 16.0))
+        fits[int(L)] = (float(f.decay_length), float(f.r2))
+    r.claim("Exponential velocity profile without chain, not with one", "exp fits L = 0; L = W more gradual",
+            ", ".join(f"L={L}: ξ = {x:.2f}, r² = {q:.3f}" for L, (x, q) in fits.items()),
+            REPRODUCED if fits[0][1] > fits[max(fits)][1] and fits[max(fits)][0] > fits[0][0] else PARTLY,
+            "r² measures how exponential the profile is; ξ is the decay length from the sliding plane")
+    r.sections.append(("Fig. 3c", ["fig3c_profile-c.png"]))
+
+
+def _fig4(r, ds, caption=None):
+    s = ds.sigma_xy
+    pk = an.peak(s.sel(strain=slice(0, 2.5)))
+    ks = list(ds.chain_stiffness.values)
+    vals = {float(k): (_ms(pk.value.sel(chain_stiffness=k)), _ms(pk.at.sel(chain_stiffness=k))) for k in ks}
+    hv = [vals[k][0][0] for k in sorted(vals)]
+    at = [vals[k][1][0] for k in sorted(vals)]
+    higher = bool(np.all(np.diff(hv) < 0))
+    later = bool(np.all(np.diff(at) < 0))
+    r.claim("Softer chains give higher, later peaks (γ̇ = 5e-2)", "peak height and strain fall with k_c",
+            "; ".join(f"k_c={k:g}: σ_peak {_fmt(v[0])} at γ {_fmt(v[1])}" for k, v in sorted(vals.items())),
+            REPRODUCED if higher and later else (PARTLY if higher or later else NOT))
+    fp = an.first_crossing(ds.f_perp.isel(chain=0), 0.5)
+    r.claim("Softer chains stay perpendicular longer (Fig. 4b)", "f⊥ falls later for soft chains",
+            "; ".join(f"k_c={float(k):g}: f⊥ = 1/2 at γ {_fmt(_ms(fp.sel(chain_stiffness=k)))}" for k in ks),
+            REPRODUCED if bool(np.all(np.diff([float(fp.sel(chain_stiffness=k).mean()) for k in ks]) < 0)) else PARTLY)
+    if caption is not None:
+        cp = an.peak(caption.sigma_xy)
+        r.claim("Fig. 4 at the caption's rate 5e-3 (the text says 5e-2)", "caption: 5e-3",
+                "; ".join(f"k_c={float(k):g}: σ_peak {float(cp.value.sel(chain_stiffness=k).mean()):.2f}"
+                          for k in caption.chain_stiffness.values),
+                "information", "at 5e-3 the chain-free packing hardly bands (Fig. 3a), so the overshoot is weaker: "
+                "the text's 5e-2 is the consistent reading")
+    r.sections.append(("Fig. 4a-b", ["fig4ab_stiffness-a.png", "fig4ab_stiffness-b.png"]))
+
+
+def _pulled(r, ds):
+    F = ds.F_tot
+    pk = an.peak(F)
+    L = [(int(x), float(pk.value.sel(chain_length=x, chain_stiffness=0.3)), float(pk.at.sel(chain_length=x,
+          chain_stiffness=0.3))) for x in ds.chain_length.values]
+    K = [(float(k), float(pk.value.sel(chain_length=30, chain_stiffness=k)), float(pk.at.sel(chain_length=30,
+          chain_stiffness=k))) for k in sorted(ds.chain_stiffness.values, reverse=True)]
+    grows = all(b[1] > a[1] and b[2] > a[2] for a, b in zip(L, L[1:]))
+    r.claim("Pulled chain: peak grows and comes later with L (k_c = 0.3)", "L = 10 < 20 < 30",
+            ", ".join(f"L={a}: {b:.3f} at t={c:.0f}" for a, b, c in L), REPRODUCED if grows else NOT)
+    later = all(b[2] > a[2] for a, b in zip(K, K[1:]))
+    higher = all(b[1] > a[1] for a, b in zip(K, K[1:]))
+    r.claim("Pulled chain: softer chains peak higher and later (L = 30)", "k_c = 0.3 → 0.2 → 0.1: higher, later",
+            ", ".join(f"k_c={a:g}: {b:.3f} at t={c:.0f}" for a, b, c in K),
+            REPRODUCED if later and higher else (PARTLY if later or higher else NOT),
+            "" if higher else "later, yes; but the height barely changes (softer slightly lower) with the "
+            "literal drag law, and also with the isotropic one (scan in engine/pulled.py)")
+    settle = [(int(x), float(F.sel(chain_length=x, chain_stiffness=0.3).isel(time=-1)), 0.1 * 0.1 * (x - 1))
+              for x in ds.chain_length.values]
+    r.claim("Pulled chain: long-time force is the drag of the aligned chain", "(implied)",
+            ", ".join(f"L={a}: {b:.3f} vs η v (L−1) = {c:.3f}" for a, b, c in settle),
+            REPRODUCED if all(abs(b - c) < 0.03 * c for a, b, c in settle) else PARTLY)
+    r.sections.append(("Figs. 3d, 4c, 4d", ["fig3d_4cd_pulled-3d.png", "fig3d_4cd_pulled-4c.png",
+                                            "fig3d_4cd_pulled-4d.png"]))
+
+
+def _two_chains(r, ds):
+    pk = an.peak(ds.sigma_xy.sel(strain=slice(0, 2.5))).value
+    base = an.plateau(ds.sigma_xy.sel(n_chains=0), (2.0, 3.0))
+    one, two = _ms(pk.sel(n_chains=1)), _ms(pk.sel(n_chains=2))
+    excess = _ms((pk.sel(n_chains=2) - base) / (pk.sel(n_chains=1) - base))
+    r.claim("Two L = W chains: twice the stress of one", "σ(2 chains) = 2 σ(1 chain)",
+            f"peak σ: one {_fmt(one)}, two {_fmt(two)} (ratio {two[0] / one[0]:.2f}); excess over chain-free: "
+            f"ratio {_fmt(excess)}",
+            REPRODUCED if 1.7 < excess[0] < 2.3 else (PARTLY if excess[0] > 1.2 else NOT),
+            "the paper's 'twice as large' reads best as the excess over the chain-free stress")
+    r.sections.append(("Two chains", ["claims_two_chains-lines0.png"]))
+
+
+def _orientation(r, ds):
+    pk = an.peak(ds.sigma_xy.sel(strain=slice(0, 2.5))).value
+    th = list(ds.orientation.values)
+    vals = [(float(t), _ms(pk.sel(orientation=t))) for t in th]
+    best = max(vals, key=lambda v: v[1][0])[0]
+    r.claim("Strongest when the chain starts perpendicular", "maximum at 90°",
+            ", ".join(f"{a:g}°: {_fmt(b)}" for a, b in vals), REPRODUCED if best == 90.0 else NOT)
+    r.sections.append(("Orientation", ["claims_orientation-lines0.png"]))
+
+
+def _position(r, ds):
+    pk = an.peak(ds.sigma_xy.sel(strain=slice(0, 2.5))).value
+    v = [_ms(pk.sel(case=k)) for k in range(3)]
+    r.claim("Model choice: chain on the sliding plane vs centred in the box", "(paper silent)",
+            f"peak σ: no chain {_fmt(v[0])}, crossing the sliding plane {_fmt(v[1])}, centred {_fmt(v[2])}",
+            "information", "the overshoot needs the chain to cross the plane where the band forms; "
+            "centred in the box its free ends meet at that plane and it does little")
+    r.sections.append(("Chain position", ["claims_position-lines0.png"]))
+
+
+def _migration(r, ds, particles):
+    if particles is None:
+        return
+    p = particles.isel(seed=0) if "seed" in particles.dims else particles
+    dim = [d for d in p.dims if d.startswith("snapshot_")][0]
+    chain = p.chain_id.values >= 0
+    Ly = float(ds.attrs.get("box_y", 2 * np.sqrt(p.sizes["particle"])))
+    box = np.sqrt(np.pi * (p.radius.values ** 2).sum() / 1.1624)
+    out = []
+    for target in (0.013, 0.625, 2.0):
+        k = int(np.argmin(np.abs(p[dim].values - target)))
+        y = p.y.isel({dim: k}).values[chain]
+        d = np.minimum(y, box - y)
+        out.append((float(p[dim].values[k]), float(np.mean(d < 6.0))))
+    del Ly
+    r.claim("The chain migrates into the shear band", "fully in the band at γ = 2",
+            ", ".join(f"γ={a:.3g}: {100 * b:.0f}% of beads within 6 of the sliding plane" for a, b in out),
+            REPRODUCED if out[-1][1] > 0.8 and out[0][1] < 0.4 else PARTLY)
+    r.sections.append(("Fig. 2", ["fig2_snapshots-configurations.png", "fig2_snapshots-stress.png"]))
+
+
+def write_report(studies, store):
+    """Write ``<store>/report.md``; ``studies`` is ignored beyond naming (the paper's set is fixed)."""
+    r = Report(store)
+    plan = [
+        ("fig1_chain_length", _fig1), ("fig3a_rate", _fig3a), ("fig3b_cyclic", _fig3b), ("fig3c_profile", _fig3c),
+        ("fig3d_4cd_pulled", _pulled), ("claims_two_chains", _two_chains), ("claims_orientation", _orientation),
+        ("claims_position", _position),
+    ]
+    timing = []
+    for name, fn in plan:
+        ds = _open(store, name)
+        if ds is None:
+            r.missing(name.replace("_", " "), name)
+            continue
+        fn(r, ds)
+        timing.append((name, ds))
+    ds4 = _open(store, "fig4ab_stiffness")
+    if ds4 is not None:
+        _fig4(r, ds4, _open(store, "fig4ab_stiffness_caption_rate"))
+        timing.append(("fig4ab_stiffness", ds4))
+        cap = _open(store, "fig4ab_stiffness_caption_rate")
+        if cap is not None:
+            timing.append(("fig4ab_stiffness_caption_rate", cap))
+    else:
+        r.missing("Fig. 4a-b", "fig4ab_stiffness")
+    ds2 = _open(store, "fig2_snapshots")
+    if ds2 is not None:
+        ppath = os.path.join(store, "fig2_snapshots_particles.nc")
+        parts = xr.open_dataset(ppath).load() if os.path.exists(ppath) else None
+        _migration(r, ds2, parts)
+        timing.append(("fig2_snapshots", ds2))
+    lines = ["# chainshear reproduction report", "",
+             f"Regev & Reichhardt, *Rheology and Shear Band Suppression in Particle and Chain Mixtures*. "
+             f"Generated {time.strftime('%Y-%m-%d %H:%M')} from the datasets in `{store}`. Numbers are means "
+             "over seeds ± the seed standard deviation.", "",
+             "| claim | paper | chainshear | verdict | note |", "|---|---|---|---|---|"]
+    for c, p, o, v, w in r.rows:
+        lines.append(f"| {c} | {p} | {o} | **{v}** | {w} |")
+    lines += ["", "## Cost of each study", "", "| study | tasks | core-seconds (sum of task wall times) | "
+              "wall time of the last run that computed |", "|---|---|---|---|"]
+    for name, ds in timing:
+        wall = float(np.nansum(ds.wall_time.values))
+        lines.append(f"| {name} | {int(ds.attrs.get('n_tasks', 0))} | {wall:.0f} | "
+                     f"{float(ds.attrs.get('run_elapsed_s', float('nan'))):.0f} s |")
+    for title, figs in r.sections:
+        lines += ["", f"## {title}", ""]
+        for f in figs:
+            if os.path.exists(os.path.join(store, "figures", f)):
+                lines.append(f"![{f}](figures/{f})")
+    path = os.path.join(store, "report.md")
+    from .store import write_text
+
+    write_text("\n".join(lines) + "\n", path)
+    return path

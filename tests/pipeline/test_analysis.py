@@ -1,0 +1,61 @@
+"""Analysis functions on synthetic data with known answers; plots and the report run end to end."""
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from pipeline import analysis as an
+
+
+def _curve():
+    g = np.linspace(0, 4, 401)
+    peaks = np.array([1.0, 3.0])
+    at = np.array([0.5, 1.2])
+    sig = 2.0 + peaks[:, None] * np.exp(-((g[None] - at[:, None]) / 0.3) ** 2)
+    return xr.DataArray(sig, dims=("chain_length", "strain"), coords={"chain_length": [0, 64], "strain": g})
+
+
+def test_peak_and_plateau():
+    da = _curve()
+    pk = an.peak(da)
+    assert pk.value.values == pytest.approx([3.0, 5.0], abs=1e-3)
+    assert pk.at.values == pytest.approx([0.5, 1.2], abs=0.011)
+    assert an.plateau(da, (3.0, 4.0)).values == pytest.approx([2.0, 2.0], abs=1e-3)
+    assert an.overshoot_ratio(da, (3.0, 4.0)).values == pytest.approx([1.5, 2.5], abs=1e-3)
+
+
+def test_rise_exponent_recovers_a_power_law():
+    g = np.linspace(0.01, 1, 100)
+    da = xr.DataArray(np.stack([3 * g**2, 0.5 * g]), dims=("case", "strain"), coords={"strain": g})
+    assert an.rise_exponent(da, (0.05, 0.5)).values == pytest.approx([2.0, 1.0], abs=1e-6)
+
+
+def test_first_crossing_interpolates():
+    g = np.linspace(0, 2, 201)
+    da = xr.DataArray(1 - 0.5 * g, dims="strain", coords={"strain": g})
+    assert float(an.first_crossing(da, 0.5)) == pytest.approx(1.0, abs=1e-6)
+
+
+def test_decay_length_of_an_exponential_profile():
+    Ly = 100.0
+    y = (np.arange(50) + 0.5) * Ly / 50
+    d = np.minimum(y, Ly - y)
+    v = np.where(y > Ly / 2, 1.0, -1.0) * 3.0 * np.exp(-d / 4.0)
+    fit = an.decay_length(xr.DataArray(v, dims="y", coords={"y": y}), Ly, (0, 20))
+    assert float(fit.decay_length) == pytest.approx(4.0, rel=1e-6)
+    assert float(fit.r2) == pytest.approx(1.0)
+
+
+def test_demo_study_plots_and_report(tmp_path):
+    from pipeline import load_study, run_study
+    from pipeline.report import write_report
+
+    st = load_study("studies/demo.toml")
+    summary = run_study(st, str(tmp_path), scheduler="sync", quiet=True, log=lambda *a: None)
+    assert summary["figures"] and all(p.endswith(".png") for p in summary["figures"])
+    import os
+
+    assert os.path.getsize(summary["figures"][0]) > 10_000
+    path = write_report(None, str(tmp_path))
+    text = open(path).read()
+    assert "not run" in text  # the paper's studies were not run here: said so, not guessed
