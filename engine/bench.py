@@ -105,7 +105,7 @@ def main(quick=False, sizes=None):
                       energy=Sampling(every=0.01), velocity_profile=ProfileSampling(every=0.01),
                       f_perp=Sampling(every=0.01), chain_com=Sampling(every=0.01), snapshot=Sampling(every=0.01))
     s2 = chain_scene.replace(observables=obs)
-    for name in schedule(s2)[0]:
+    for name in schedule(s2)[0]:  # noqa: B007
         c = _observable_cost(s2, pk, name, steps)
         print(f"  + {name:<33s} {c:+7.3f} s  ({100 * c / t_bonds:.1f}%)")
     print()

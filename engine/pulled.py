@@ -225,16 +225,11 @@ def run_pulled(scene, checkpoint=None, on_checkpoint=None, checkpoint_every=None
     vel = np.zeros((n, 2))
     vel[0, 0] = scene.velocity
     total = int(round(scene.duration / scene.dt))
-    sched = {}
-    for name in ("force", "f_perp", "configuration"):
-        spec = getattr(scene.observables, name)
-        if spec is None:
-            continue
-        times = list(spec.at)
-        if spec.every > 0:
-            times += [i * spec.every for i in range(int(math.floor(scene.duration / spec.every + 1e-9)) + 1)]
-        sched[name] = np.array(sorted({min(int(round(t / scene.dt)), total) for t in times if t <= scene.duration}),
-                               dtype=np.int64)
+    from .simulate import sample_plan
+
+    plan = {name: sample_plan(getattr(scene.observables, name), scene.duration, scene.dt)
+            for name in ("force", "f_perp", "configuration") if getattr(scene.observables, name) is not None}
+    sched = {name: steps for name, (steps, _) in plan.items()}
     records = {name: {} for name in sched}
     done = {name: 0 for name in sched}
     step = 0
@@ -275,9 +270,9 @@ def run_pulled(scene, checkpoint=None, on_checkpoint=None, checkpoint_every=None
                     state[f"rec_{var}"] = np.array(vals)
             on_checkpoint(state)
     samples, data, meta = {}, {}, {}
-    for name, steps in sched.items():
-        t = steps * scene.dt
-        samples[name] = {"step": steps, "time": t, "strain": t * scene.velocity, "strain_path": t * scene.velocity}
+    for name, (steps, marks) in plan.items():
+        samples[name] = {"step": steps, "time": marks, "strain": marks * scene.velocity,
+                         "strain_path": marks * scene.velocity}
         for var, (units, long_name, dims) in PULLED_CATALOGUE[name].items():
             data[var] = np.array(records[name].get(var, []), dtype=np.float64)
             meta[var] = (name, dims, units, long_name)

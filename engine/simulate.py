@@ -159,19 +159,31 @@ def _measure(name, sim, spec):
     raise KeyError(name)
 
 
+def sample_plan(spec, extent, per_step):
+    """Steps at which a sampling ``spec`` records, and the nominal values (strain or time) they
+    stand for.  Each nominal value is taken at the nearest step (within half a step); the
+    nominal values are what datasets are indexed by, so runs at different rates share one grid."""
+    total = int(round(extent / per_step))
+    values = [float(v) for v in spec.at]
+    if spec.every > 0:
+        k = int(math.floor(extent / spec.every + 1e-9))
+        values += [i * spec.every for i in range(k + 1)]
+    steps, marks = [], []
+    for v in sorted(set(round(v, 12) for v in values if v <= extent + 1e-12)):
+        st = min(int(round(v / per_step)), total)
+        if not steps or st != steps[-1]:
+            steps.append(st)
+            marks.append(v)
+    return np.array(steps, dtype=np.int64), np.array(marks, dtype=np.float64)
+
+
 def schedule(scene):
-    """Sample steps of every active observable and the total number of steps."""
+    """{observable: (sample steps, nominal strain-path values)} and the number of steps."""
     p, dt = scene.protocol, scene.numerics.dt
     per_step = p.rate * dt  # strain path per step
     total = int(round(p.strain_path / per_step))
-    out = {}
-    for name, spec in scene.observables.active(scene.chains.active).items():
-        strains = list(spec.at)
-        if spec.every > 0:
-            k = int(math.floor(p.strain_path / spec.every + 1e-9))
-            strains += [i * spec.every for i in range(k + 1)]
-        steps = sorted({min(int(round(sv / per_step)), total) for sv in strains if sv <= p.strain_path + 1e-12})
-        out[name] = np.array(steps, dtype=np.int64)
+    out = {name: sample_plan(spec, p.strain_path, per_step)
+           for name, spec in scene.observables.active(scene.chains.active).items()}
     return out, total
 
 
@@ -179,8 +191,9 @@ def schedule(scene):
 class Result:
     """What a run recorded.
 
-    ``samples[obs]`` gives, for each observable, the sample grid: ``step``, ``time``,
-    ``strain`` (signed) and ``strain_path`` (accumulated |strain|).  ``data[var]`` is an array
+    ``samples[obs]`` gives, for each observable, the sample grid: ``step``, ``time`` (of that
+    step), and the nominal ``strain_path`` (accumulated |strain|) and signed ``strain`` it was
+    requested at (the step is the nearest one, within half a step).  ``data[var]`` is an array
     of shape (samples, *extra dims) with ``meta[var] = (observable, dims, units, long_name)``.
     Attribute access (``result.sigma_xy``, ``result.strain``) is a shortcut.
     """
@@ -226,7 +239,8 @@ def run(scene, packing=None, checkpoint=None, on_checkpoint=None, checkpoint_eve
     if packing is None:
         packing = prepare(scene)
     sim = Simulation(scene, packing)
-    sched, total = schedule(scene)
+    plan, total = schedule(scene)
+    sched = {name: steps for name, (steps, _) in plan.items()}
     per_step = scene.protocol.rate * scene.numerics.dt
     ckpt_steps = set()
     if checkpoint_every:
@@ -260,19 +274,18 @@ def run(scene, packing=None, checkpoint=None, on_checkpoint=None, checkpoint_eve
                 for var, vals in records[name].items():
                     st[f"rec_{var}"] = np.array(vals)
             on_checkpoint(st)
-    return _result(scene, sim, sched, records, total, time.perf_counter() - t0)
+    return _result(scene, sim, plan, records, total, time.perf_counter() - t0)
 
 
-def _result(scene, sim, sched, records, total, wall):
+def _result(scene, sim, plan, records, total, wall):
     dt = scene.numerics.dt
     samples, data, meta = {}, {}, {}
-    for name, steps in sched.items():
+    p = scene.protocol
+    for name, (steps, marks) in plan.items():
         t = steps * dt
-        samples[name] = {
-            "step": steps, "time": t,
-            "strain": np.array([sim.strain_at(int(s)) for s in steps]),
-            "strain_path": t * scene.protocol.rate,
-        }
+        signed = (marks if p.kind == "steady" else
+                  np.array([strain_and_rate(m / p.rate, PROTO[p.kind], p.rate, p.amplitude)[0] for m in marks]))
+        samples[name] = {"step": steps, "time": t, "strain": signed, "strain_path": marks}
         for var, (units, long_name, dims) in observe.CATALOGUE[name].items():
             vals = records[name].get(var, [])
             data[var] = np.array(vals, dtype=np.float64)
@@ -281,7 +294,7 @@ def _result(scene, sim, sched, records, total, wall):
     if sim.packing.chain_start.size:
         extra["chain_start"] = sim.packing.chain_start.copy()
         extra["chain_len"] = sim.packing.chain_len.copy()
-    if "velocity_profile" in sched:
+    if "velocity_profile" in plan:
         bins = scene.observables.velocity_profile.bins
         extra["y"] = (np.arange(bins) + 0.5) * sim.Ly / bins
     return Result(scene=scene, samples=samples, data=data, meta=meta, n_steps=total, wall_time=wall,

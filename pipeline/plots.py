@@ -12,6 +12,7 @@ select first), ``xlim``, ``ylim``, ``logx``, ``logy``.
                           arrows) at the snapshot strains of one task (Fig. 2); ``animate``
                           also writes a GIF of all frames.
     kind = "beads"        pulled-chain configurations at several times (Fig. 3d).
+    kind = "accuracy", "skin", "seed_spread"   the accuracy-cost figures (pipeline.accuracy).
 Figures go to ``<store>/figures/<study>-<name>.png`` and ``.pdf``.
 """
 
@@ -61,7 +62,11 @@ def _autoscale_y(a, lo, hi):
         ok = (x >= lo) & (x <= hi) & np.isfinite(y)
         ys.append(y[ok])
     ys = np.concatenate(ys) if ys else np.array([])
-    if ys.size:
+    if a.get_yscale() == "log":
+        ys = ys[ys > 0]
+        if ys.size:
+            a.set_ylim(ys.min() / 1.3, ys.max() * 1.3)
+    elif ys.size:
         pad = 0.05 * (ys.max() - ys.min() or 1.0)
         a.set_ylim(ys.min() - pad, ys.max() + pad)
 
@@ -70,7 +75,7 @@ def _finish(fig, ax, spec):
     for a in np.atleast_1d(ax):
         if "xlim" in spec:
             a.set_xlim(*spec["xlim"])
-            if "ylim" not in spec and not spec.get("logy"):
+            if "ylim" not in spec:
                 _autoscale_y(a, *spec["xlim"])
         if "ylim" in spec:
             a.set_ylim(*spec["ylim"])
@@ -274,4 +279,17 @@ def plot_study(study, store_root, log=print):
         written.append(f"{stem}.png")
         if spec.get("animate") and psub is not None:
             written.append(animate(psub, f"{stem}.gif"))
+        if spec.get("kind") == "accuracy":
+            from .accuracy import write_table
+
+            path = os.path.join(out_dir, f"{study.name}-table.md")
+            write_table(sub, path, spec.get("default_dt", 0.005))
+            written.append(path)
     return written
+
+
+def _register_accuracy_kinds():
+    from . import accuracy  # noqa: F401  (its plot kinds register themselves)
+
+
+_register_accuracy_kinds()

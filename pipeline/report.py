@@ -95,7 +95,7 @@ def _fig3a(r, ds):
     out = {}
     for rate in rates:
         sr = s.sel(rate=rate)
-        end = float(ds.strain.sel(rate=rate)) if "strain" in ds.coords and ds.strain.ndim == 1 else 2.0
+        end = float(ds.final_strain.sel(rate=rate)) if "final_strain" in ds.coords else 2.0
         free_pl = an.plateau(sr.sel(chain_length=0), (end - 1.0, end))
         ch_pl = an.plateau(sr.sel(chain_length=64), (end - 1.0, end))
         pk_ratio = an.peak(sr.sel(chain_length=64, strain=slice(0, 2))).value / an.peak(

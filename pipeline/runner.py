@@ -249,7 +249,9 @@ def _run_dask(study, store, todo, needed, packings, datasets, status, summary, q
         pk_futures = {}
         for h, t in needed.items():
             if h in packings:
-                pk_futures[h] = client.scatter(packings[h])
+                # a list of one: scattering a dict would use its keys ("pos", ...) as cluster-wide
+                # names, and every packing would overwrite the others
+                pk_futures[h] = client.scatter([packings[h]], hash=False)[0]
             else:
                 pk_futures[h] = client.submit(T.prepare_packing, t.scene, key=f"prepare-{h}", pure=False)
         run_futures = {}

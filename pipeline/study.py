@@ -16,7 +16,7 @@ A study file (TOML)::
     chain_length = [0, 16, 32, 64]
     seed = [0, 1, 2]
     "chains.bead_radius" = [1.0, 1.2]     # any other scene field, by dotted path
-    zip = [["rate", "strain"]]            # optional: these axes vary together (one dimension)
+    zip = [["rate", "final_strain"]]      # optional: these axes vary together (one dimension)
     # or: cases = [{rate = 1e-3, chain_length = 0}, ...]   (explicit list, dimension "case")
 
     [[plot]]                              # figures (see pipeline.plots)
@@ -59,7 +59,7 @@ AXES = {
         "dt": "numerics.dt",
         "skin": "numerics.skin",
         "n_particles": "n_particles",
-        "strain": "protocol.strain",
+        "final_strain": "protocol.strain",
         "amplitude": "protocol.amplitude",
         "damping": "damping",
     },
@@ -74,6 +74,8 @@ AXES = {
     },
 }
 SCENE_CLASS = {"sheared_packing": Scene, "pulled_chain": PulledChainScene}
+#: dimension names the datasets use for samples and per-sample axes; no sweep axis may take them
+RESERVED = ("strain", "strain_path", "time", "y", "chain", "particle", "bead")
 TOP_KEYS = ("name", "description", "kind", "checkpoint_every", "scene", "sweep", "plot", "report")
 
 
@@ -138,6 +140,9 @@ def _set_path(d, path, value):
 
 def _axis_path(kind, name, where):
     axes = AXES[kind]
+    if name.replace(".", "_") in RESERVED:
+        _fail(where, f"sweep.{name}", None, "this name is a dimension of every dataset",
+              "use final_strain for the strain a run ends at" if name == "strain" else "use the dotted scene path")
     if name in axes:
         return axes[name]
     paths = field_paths(SCENE_CLASS[kind])
@@ -220,7 +225,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
             extra[n.replace(".", "_")] = ("case", [c[n] for c in cases])
 
     if not isinstance(zips, list) or not all(isinstance(g, list) and g for g in zips):
-        _fail(where, "sweep.zip", zips, "must be a list of lists of axis names", 'write zip = [["rate", "strain"]]')
+        _fail(where, "sweep.zip", zips, "must be a list of lists of axis names", 'write zip = [["rate", "final_strain"]]')
     zipped = {n for g in zips for n in g}
     for n in zipped:
         if n not in sweep:

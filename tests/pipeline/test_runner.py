@@ -57,6 +57,21 @@ def test_distributed_cluster_on_loopback_matches(small_study, tmp_path):
     _same(_values(tmp_path / "a" / "small.nc"), _values(tmp_path / "b" / "small.nc"))
 
 
+def test_packings_from_the_store_reach_the_right_tasks_on_a_cluster(tmp_path):
+    """Two studies share samples: the second loads them from the store and scatters them to the
+    workers.  Every task must get its own sample (a scattered dict once mixed them up)."""
+    first = write_study(tmp_path, SMALL.replace("rate = [0.1, 0.2]", "rate = [0.1]"), "first")
+    second = write_study(tmp_path, SMALL.replace('name = "small"', 'name = "second"')
+                         .replace("rate = [0.1, 0.2]", "rate = [0.2, 0.3]"), "second")
+    for sched in ("sync", "local"):
+        out = str(tmp_path / sched)
+        run_study(load_study(first), out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+        run_study(load_study(second), out, scheduler=sched, workers=2, quiet=True, plot=False, log=lambda *a: None)
+    _same(_values(tmp_path / "sync" / "second.nc"), _values(tmp_path / "local" / "second.nc"))
+    ds = xr.open_dataset(tmp_path / "local" / "second.nc")
+    assert np.isfinite(ds.sigma_xy).all()
+
+
 def test_second_run_computes_nothing_and_says_so_in_one_line(small_study, tmp_path):
     out = str(tmp_path / "s")
     r1 = cli("run", small_study, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot")

@@ -26,12 +26,12 @@ def test_zip_and_cases(tmp_path):
         n_particles = 128
         [sweep]
         rate = [0.01, 0.05]
-        strain = [0.5, 1.0]
+        final_strain = [0.5, 1.0]
         seed = [0, 1, 2]
-        zip = [["rate", "strain"]]
+        zip = [["rate", "final_strain"]]
         """))
     assert [d for d, _ in st.dims] == ["rate", "seed"] and len(st.tasks) == 6
-    assert st.extra_coords["strain"] == ("rate", [0.5, 1.0])
+    assert st.extra_coords["final_strain"] == ("rate", [0.5, 1.0])
     st2 = load_study(write_study(tmp_path, """
         [scene]
         n_particles = 128

@@ -1,0 +1,171 @@
+"""What accuracy costs in time: the analysis and figures of studies/accuracy_*.toml.
+
+Against the finest time step as the reference (same seed, so the same sample):
+  * the pointwise error of sigma(gamma) over the early window in which trajectories are still
+    deterministic -- the window ends at the decorrelation strain, where the two finest time
+    steps first differ by more than 5% of the mean stress;
+  * the measured convergence order of the integrator in that window;
+  * the error of what users report (peak stress, strain at the peak, plateau stress over
+    2 <= gamma <= 3, f_perp at gamma = 1) set against the seed-to-seed spread of the same
+    quantity: an error well below the spread costs nothing, one above it is a wrong answer;
+  * the cost: wall time of every task, as recorded by the pipeline.
+"""
+
+import os
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from . import analysis as an
+from .plots import kind
+
+
+def metrics(ds):
+    """Per (dt, seed): the user-facing numbers."""
+    s = ds.sigma_xy
+    pk = an.peak(s.sel(strain=slice(0, 2.5)))
+    out = {"peak": pk.value, "peak_strain": pk.at, "plateau": an.plateau(s, (2.0, 3.0))}
+    if "f_perp" in ds:
+        out["f_perp_1"] = ds.f_perp.isel(chain=0).sel(strain=1.0, method="nearest")
+    return out
+
+
+def decorrelation_strain(ds, frac=0.05):
+    s = ds.sigma_xy
+    dts = np.sort(ds.dt.values)
+    ref, nxt = s.sel(dt=dts[0]), s.sel(dt=dts[1])
+    scale = float(np.abs(ref).mean())
+    rms = np.sqrt(((nxt - ref) ** 2).mean("seed"))
+    bad = np.flatnonzero(rms.values > frac * scale)
+    return float(ref.strain.values[bad[0]]) if bad.size else float(ref.strain.values[-1])
+
+
+def table(ds):
+    dts = np.sort(ds.dt.values)
+    ref_dt = dts[0]
+    g_d = decorrelation_strain(ds)
+    early = ds.sigma_xy.sel(strain=slice(0, g_d))
+    ref = early.sel(dt=ref_dt)
+    m = metrics(ds)
+    rows = []
+    for dt in dts[::-1]:
+        err = float(np.abs(early.sel(dt=dt) - ref).max("strain").mean("seed"))
+        row = {"dt": float(dt), "wall": float(ds.wall_time.sel(dt=dt).mean("seed")), "early_error": err}
+        for k, v in m.items():
+            row[f"{k}_error"] = float(np.abs(v.sel(dt=dt) - v.sel(dt=ref_dt)).mean("seed"))
+            row[f"{k}_spread"] = float(v.sel(dt=ref_dt).std("seed", ddof=1))
+            row[k] = float(v.sel(dt=dt).mean("seed"))
+        rows.append(row)
+    coarse = [r for r in rows if r["dt"] > ref_dt and r["early_error"] > 0]
+    order = np.nan
+    if len(coarse) >= 3:
+        x = np.log([r["dt"] for r in coarse[-4:]])
+        y = np.log([r["early_error"] for r in coarse[-4:]])
+        order = float(np.polyfit(x, y, 1)[0])
+    return rows, g_d, order
+
+
+def _pareto(points):
+    pts = sorted(points)
+    front, best = [], np.inf
+    for t, e in pts:
+        if e < best:
+            front.append((t, e))
+            best = e
+    return front
+
+
+@kind("accuracy")
+def accuracy(ds, spec, ax=None):
+    rows, g_d, order = table(ds)
+    default = spec.get("default_dt", 0.005)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
+    for a, key, label in ((axes[0], "early_error", rf"max |Δσ| for γ ≤ {g_d:.2f} (deterministic window)"),
+                          (axes[1], "peak_error", "|Δ peak σ| (mean over seeds)")):
+        pts = [(r["wall"], r[key]) for r in rows if r[key] > 0]
+        a.loglog(*zip(*pts), "o", color="tab:blue")
+        for r in rows:
+            if r[key] > 0:
+                a.annotate(f"dt={r['dt']:g}", (r["wall"], r[key]), fontsize=7, xytext=(4, 2), textcoords="offset points")
+        front = _pareto(pts)
+        a.loglog(*zip(*front), "-", color="tab:blue", alpha=0.5, label="Pareto front")
+        d = [r for r in rows if np.isclose(r["dt"], default)]
+        if d and d[0][key] > 0:
+            a.loglog(d[0]["wall"], d[0][key], "*", ms=14, color="tab:red", label=f"default dt = {default:g}")
+        if key == "peak_error":
+            a.axhline(rows[-1]["peak_spread"], color="0.4", ls="--", label="seed-to-seed spread of the peak")
+        a.set_xlabel("wall time per run [s] (one core)")
+        a.set_ylabel(label)
+        a.grid(alpha=0.3, which="both")
+        a.legend(fontsize=8)
+    fig.suptitle(f"What accuracy costs (N = 4096, L = W, rate 5e-2); measured order {order:.2f}")
+    fig.tight_layout()
+    return fig
+
+
+def write_table(ds, path, default=0.005):
+    rows, g_d, order = table(ds)
+    lines = [f"Reference: the finest dt ({rows[-1]['dt']:g}). Trajectories decorrelate at γ ≈ {g_d:.2f}; "
+             f"measured convergence order in that window: {order:.2f}.", "",
+             "| dt | time per run [s] | σ error, γ ≤ γ_d | peak σ error | plateau σ error | f⊥(γ=1) error | "
+             "seed spread: peak / plateau / f⊥ |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        mark = " (default)" if np.isclose(r["dt"], default) else ""
+        lines.append(f"| {r['dt']:g}{mark} | {r['wall']:.1f} | {r['early_error']:.2g} | {r['peak_error']:.2g} | "
+                     f"{r['plateau_error']:.2g} | {r.get('f_perp_1_error', np.nan):.2g} | "
+                     f"{r['peak_spread']:.2g} / {r['plateau_spread']:.2g} / {r.get('f_perp_1_spread', np.nan):.2g} |")
+    text = "\n".join(lines) + "\n"
+    from .store import write_text
+
+    write_text(text, path)
+    return text
+
+
+@kind("skin")
+def skin(ds, spec, ax=None):
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    s = ds.sigma_xy
+    ref = s.sel(skin=1.0)
+    for k in ds.skin.values:
+        diff = np.abs(s.sel(skin=k) - ref).max("seed")
+        axes[0].semilogy(s.strain, diff.values + 1e-17, label=f"skin {k:g}")
+    axes[0].set_xlabel(r"$\gamma$")
+    axes[0].set_ylabel(r"max over seeds |σ(skin) − σ(skin = 1)|")
+    axes[0].legend(fontsize=8)
+    axes[0].grid(alpha=0.3)
+    w = ds.wall_time.mean("seed")
+    axes[1].plot(ds.skin.values, w.values, "o-")
+    axes[1].set_xlabel("skin [length]")
+    axes[1].set_ylabel("wall time per run [s]")
+    axes[1].grid(alpha=0.3)
+    fig.suptitle("The skin changes the cost, not the result (differences start at round-off)")
+    fig.tight_layout()
+    return fig
+
+
+@kind("seed_spread")
+def seed_spread(ds, spec, ax=None):
+    s = ds.sigma_xy
+    pk = an.peak(s.sel(strain=slice(0, 2.5))).value
+    pl = an.plateau(s, (2.0, 3.0))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    Ns = ds.n_particles.values
+    for N in Ns:
+        for a, v, lab in ((axes[0], pk, "peak"), (axes[1], pl, "plateau")):
+            x = v.sel(n_particles=N).values
+            n = np.arange(2, x.size + 1)
+            sem = [np.std(x[:k], ddof=1) / np.sqrt(k) for k in n]
+            a.loglog(n, sem, "o-", label=f"N = {N}")
+            a.set_xlabel("number of seeds")
+            a.set_ylabel(f"standard error of the {lab} σ")
+    for a in axes[:2]:
+        a.grid(alpha=0.3, which="both")
+        a.legend(fontsize=8)
+    w = ds.wall_time.mean("seed")
+    axes[2].loglog(Ns, w.values, "o-")
+    axes[2].set_xlabel("N")
+    axes[2].set_ylabel("wall time per run [s]")
+    axes[2].grid(alpha=0.3, which="both")
+    fig.suptitle("What the sample-to-sample noise costs to beat")
+    fig.tight_layout()
+    return fig
