@@ -19,6 +19,13 @@ from numba import njit
 from .space import displacement
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _contact(pos, rad, i, j, Lx, Ly, offset):
+    """(dx, dy, overlap distance s = r_i + r_j, squared distance) of one listed pair."""
+    dx, dy = displacement(pos[i, 0], pos[i, 1], pos[j, 0], pos[j, 1], Lx, Ly, offset)
+    return dx, dy, rad[i] + rad[j], dx * dx + dy * dy
+
+
 @njit(cache=True, nogil=True)
 def contact_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, force, close=0.0):
     """Add contact forces to ``force``.  Returns how many pairs are closer than
@@ -27,9 +34,7 @@ def contact_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, force, close=0.
     for p in range(npairs):
         i = pi[p]
         j = pj[p]
-        dx, dy = displacement(pos[i, 0], pos[i, 1], pos[j, 0], pos[j, 1], Lx, Ly, offset)
-        s = rad[i] + rad[j]
-        r2 = dx * dx + dy * dy
+        dx, dy, s, r2 = _contact(pos, rad, i, j, Lx, Ly, offset)
         if r2 < s * s:
             r = math.sqrt(r2)
             if r > 1e-12:
@@ -66,11 +71,7 @@ def bond_forces(pos, bi, bj, brest, kb, Lx, Ly, offset, force):
 def contact_energy(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg):
     e = 0.0
     for p in range(npairs):
-        i = pi[p]
-        j = pj[p]
-        dx, dy = displacement(pos[i, 0], pos[i, 1], pos[j, 0], pos[j, 1], Lx, Ly, offset)
-        s = rad[i] + rad[j]
-        r2 = dx * dx + dy * dy
+        dx, dy, s, r2 = _contact(pos, rad, pi[p], pj[p], Lx, Ly, offset)
         if r2 < s * s:
             d = s - math.sqrt(r2)
             e += 0.5 * kg * d * d
@@ -95,11 +96,7 @@ def contact_virial(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg):
     wxy = 0.0
     wyx = 0.0
     for p in range(npairs):
-        i = pi[p]
-        j = pj[p]
-        dx, dy = displacement(pos[i, 0], pos[i, 1], pos[j, 0], pos[j, 1], Lx, Ly, offset)
-        s = rad[i] + rad[j]
-        r2 = dx * dx + dy * dy
+        dx, dy, s, r2 = _contact(pos, rad, pi[p], pj[p], Lx, Ly, offset)
         if r2 < s * s:
             r = math.sqrt(r2)
             f = kg * (s - r) / r if r > 1e-12 else 0.0

@@ -121,3 +121,22 @@ def field_paths(cls, prefix=""):
 def require(cond, field, value, problem, fix, error=SceneError):
     if not cond:
         raise error(field, value, problem, fix)
+
+
+class SceneDict:
+    """Mixin for scene kinds: the dict round trip, with ``kind`` naming the scene class."""
+
+    kind = "scene"
+
+    def to_dict(self):
+        d = to_dict(self)
+        d["kind"] = self.kind
+        return d
+
+    @classmethod
+    def from_dict(cls, data):
+        data = dict(data)
+        kind = data.pop("kind", cls.kind)
+        if kind != cls.kind:
+            raise SceneError("kind", kind, f"this is not a {cls.kind} scene", f'use kind = "{cls.kind}"')
+        return from_dict(cls, data)

@@ -60,7 +60,7 @@ class PulledObservables:
 
 
 @dataclass(frozen=True)
-class PulledChainScene:
+class PulledChainScene(_f.SceneDict):
     """A single chain dragged by one end through a viscous medium.
 
     length       number of particles L (the paper: 10, 20, 30).
@@ -122,19 +122,6 @@ class PulledChainScene:
     @property
     def W(self):
         return (self.length - 1) * self.rest_length if self.height is None else self.height
-
-    def to_dict(self):
-        d = _f.to_dict(self)
-        d["kind"] = self.kind
-        return d
-
-    @classmethod
-    def from_dict(cls, data):
-        data = dict(data)
-        kind = data.pop("kind", cls.kind)
-        if kind != cls.kind:
-            raise SceneError("kind", kind, f"this is not a {cls.kind} scene", f'use kind = "{cls.kind}"')
-        return _f.from_dict(cls, data)
 
     def packing_dict(self):
         return None

@@ -246,7 +246,7 @@ class Numerics:
 
 
 @dataclass(frozen=True)
-class Scene:
+class Scene(_f.SceneDict):
     """One sheared disk-chain packing run.
 
     n_particles        N, all disks including chain beads (the paper: N = 1024, 4096).
@@ -304,20 +304,6 @@ class Scene:
         from .packing import check_placement
 
         check_placement(self)
-
-    # -- dict round trip ------------------------------------------------------------------------
-    def to_dict(self):
-        d = _f.to_dict(self)
-        d["kind"] = self.kind
-        return d
-
-    @classmethod
-    def from_dict(cls, data):
-        data = dict(data)
-        kind = data.pop("kind", cls.kind)
-        if kind != cls.kind:
-            raise SceneError("kind", kind, f"this is not a {cls.kind} scene", f'use kind = "{cls.kind}"')
-        return _f.from_dict(cls, data)
 
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)

@@ -1,10 +1,11 @@
 """What accuracy costs in time: the analysis and figures of studies/accuracy_*.toml.
 
 Against the finest time step as the reference (same seed, so the same sample):
-  * the pointwise error of sigma(gamma) over the early window in which trajectories are still
-    deterministic -- the window ends at the decorrelation strain, where the two finest time
-    steps first differ by more than 5% of the mean stress;
-  * the measured convergence order of the integrator in that window;
+  * the decorrelation strain, where the two finest time steps first differ by more than 1% of
+    the mean stress: beyond it chaos has turned integration error into a different trajectory;
+  * the pointwise error of sigma(gamma) over the early window gamma <= gamma_d / 4, where
+    trajectories are still deterministic, and the measured convergence order of the
+    integrator there (fitted over the coarser steps, whose error is far above the reference's);
   * the error of what users report (peak stress, strain at the peak, plateau stress over
     2 <= gamma <= 3, f_perp at gamma = 1) set against the seed-to-seed spread of the same
     quantity: an error well below the spread costs nothing, one above it is a wrong answer;
@@ -26,11 +27,12 @@ def metrics(ds):
     pk = an.peak(s.sel(strain=slice(0, 2.5)))
     out = {"peak": pk.value, "peak_strain": pk.at, "plateau": an.plateau(s, (2.0, 3.0))}
     if "f_perp" in ds:
-        out["f_perp_1"] = ds.f_perp.isel(chain=0).sel(strain=1.0, method="nearest")
+        f = ds.f_perp.isel(chain=0)
+        out["f_perp_1"] = f.sel({an.sample_dim(f): 1.0}, method="nearest")
     return out
 
 
-def decorrelation_strain(ds, frac=0.05):
+def decorrelation_strain(ds, frac=0.01):
     s = ds.sigma_xy
     dts = np.sort(ds.dt.values)
     ref, nxt = s.sel(dt=dts[0]), s.sel(dt=dts[1])
@@ -44,7 +46,7 @@ def table(ds):
     dts = np.sort(ds.dt.values)
     ref_dt = dts[0]
     g_d = decorrelation_strain(ds)
-    early = ds.sigma_xy.sel(strain=slice(0, g_d))
+    early = ds.sigma_xy.sel(strain=slice(0, g_d / 4))
     ref = early.sel(dt=ref_dt)
     m = metrics(ds)
     rows = []
@@ -56,11 +58,11 @@ def table(ds):
             row[f"{k}_spread"] = float(v.sel(dt=ref_dt).std("seed", ddof=1))
             row[k] = float(v.sel(dt=dt).mean("seed"))
         rows.append(row)
-    coarse = [r for r in rows if r["dt"] > ref_dt and r["early_error"] > 0]
+    coarse = [r for r in rows if r["dt"] >= 4 * ref_dt and r["early_error"] > 0]
     order = np.nan
     if len(coarse) >= 3:
-        x = np.log([r["dt"] for r in coarse[-4:]])
-        y = np.log([r["early_error"] for r in coarse[-4:]])
+        x = np.log([r["dt"] for r in coarse])
+        y = np.log([r["early_error"] for r in coarse])
         order = float(np.polyfit(x, y, 1)[0])
     return rows, g_d, order
 
@@ -80,7 +82,7 @@ def accuracy(ds, spec, ax=None):
     rows, g_d, order = table(ds)
     default = spec.get("default_dt", 0.005)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
-    for a, key, label in ((axes[0], "early_error", rf"max |Δσ| for γ ≤ {g_d:.2f} (deterministic window)"),
+    for a, key, label in ((axes[0], "early_error", rf"max |Δσ| for γ ≤ {g_d / 4:.3f} (deterministic window)"),
                           (axes[1], "peak_error", "|Δ peak σ| (mean over seeds)")):
         pts = [(r["wall"], r[key]) for r in rows if r[key] > 0]
         a.loglog(*zip(*pts), "o", color="tab:blue")
@@ -105,9 +107,10 @@ def accuracy(ds, spec, ax=None):
 
 def write_table(ds, path, default=0.005):
     rows, g_d, order = table(ds)
-    lines = [f"Reference: the finest dt ({rows[-1]['dt']:g}). Trajectories decorrelate at γ ≈ {g_d:.2f}; "
-             f"measured convergence order in that window: {order:.2f}.", "",
-             "| dt | time per run [s] | σ error, γ ≤ γ_d | peak σ error | plateau σ error | f⊥(γ=1) error | "
+    lines = [f"Reference: the finest dt ({rows[-1]['dt']:g}). Trajectories decorrelate at γ_d ≈ {g_d:.3f} "
+             f"(the two finest steps differ by 1% of the stress); measured convergence order for γ ≤ γ_d/4: "
+             f"{order:.2f}.", "",
+             "| dt | time per run [s] | σ error, γ ≤ γ_d/4 | peak σ error | plateau σ error | f⊥(γ=1) error | "
              "seed spread: peak / plateau / f⊥ |", "|---|---|---|---|---|---|---|"]
     for r in rows:
         mark = " (default)" if np.isclose(r["dt"], default) else ""

@@ -17,6 +17,9 @@ def sample_dim(da):
     for d in ("strain", "strain_path", "time"):
         if d in da.dims:
             return d
+    for d in da.dims:  # an observable on its own cadence: "<observable>_strain", "profile_time", ...
+        if d.endswith(("_strain", "_strain_path", "_time")):
+            return d
     raise ValueError(f"no sample dimension (strain, strain_path or time) in {da.dims}")
 
 

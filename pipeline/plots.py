@@ -264,27 +264,40 @@ def plot_study(study, store_root, log=print):
         with xr.open_dataset(ppath) as p:
             particles = p.load()
     for k, spec in enumerate(study.plots):
-        fn = KINDS[spec.get("kind", "lines")]
-        sub = _select(ds, spec.get("sel"))
-        psub = _select(particles, spec.get("sel")) if particles is not None else None
-        if psub is not None:
-            for d in [d for d, _ in study.dims if d in psub.dims]:
-                psub = psub.isel({d: 0})  # one task's particles
-        kwargs = {"particles": psub} if fn in (snapshots, beads) else {}
-        fig = fn(sub, spec, **kwargs)
-        stem = os.path.join(out_dir, f"{study.name}-{spec.get('name', spec.get('kind', 'lines') + str(k))}")
-        for ext in ("png", "pdf"):
-            fig.savefig(f"{stem}.{ext}", dpi=130)
-        plt.close(fig)
-        written.append(f"{stem}.png")
-        if spec.get("animate") and psub is not None:
-            written.append(animate(psub, f"{stem}.gif"))
-        if spec.get("kind") == "accuracy":
-            from .accuracy import write_table
+        try:
+            written.extend(_one_plot(study, k, spec, ds, particles, out_dir))
+        except Exception as err:  # a figure that cannot be drawn must not hide the computed data
+            import sys
 
-            path = os.path.join(out_dir, f"{study.name}-table.md")
-            write_table(sub, path, spec.get("default_dt", 0.005))
-            written.append(path)
+            print(f"warning: figure {k} ({spec.get('kind', 'lines')}) of {study.name} could not be drawn: "
+                  f"{type(err).__name__}: {err}", file=sys.stderr)
+    return written
+
+
+def _one_plot(study, k, spec, ds, particles, out_dir):
+    """Draw plot number ``k`` of a study; returns the files written."""
+    written = []
+    fn = KINDS[spec.get("kind", "lines")]
+    sub = _select(ds, spec.get("sel"))
+    psub = _select(particles, spec.get("sel")) if particles is not None else None
+    if psub is not None:
+        for d in [d for d, _ in study.dims if d in psub.dims]:
+            psub = psub.isel({d: 0})  # one task's particles
+    kwargs = {"particles": psub} if fn in (snapshots, beads) else {}
+    fig = fn(sub, spec, **kwargs)
+    stem = os.path.join(out_dir, f"{study.name}-{spec.get('name', spec.get('kind', 'lines') + str(k))}")
+    for ext in ("png", "pdf"):
+        fig.savefig(f"{stem}.{ext}", dpi=130)
+    plt.close(fig)
+    written.append(f"{stem}.png")
+    if spec.get("animate") and psub is not None:
+        written.append(animate(psub, f"{stem}.gif"))
+    if spec.get("kind") == "accuracy":
+        from .accuracy import write_table
+
+        path = os.path.join(out_dir, f"{study.name}-table.md")
+        write_table(sub, path, spec.get("default_dt", 0.005))
+        written.append(path)
     return written
 
 

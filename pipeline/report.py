@@ -79,7 +79,9 @@ def _fig1(r, ds):
     r.claim("Strain stiffening for L = 2W (σ ∝ γ²), none without a chain",
             "exponent ≈ 2 for L = 2W; mild softening without chain",
             f"exponent over 0.05 ≤ γ ≤ 0.4: L = 2W {_fmt(a_long)}, L = 0 {_fmt(a_free)}",
-            REPRODUCED if a_long[0] > 1.3 and a_free[0] < 1.0 else (PARTLY if a_long[0] > a_free[0] else NOT))
+            REPRODUCED if a_long[0] > 1.3 and a_free[0] < 1.0 else (PARTLY if a_long[0] > a_free[0] else NOT),
+            "" if a_long[0] > 1.3 else "the L = 2W rise is steeper than without a chain but close to linear; "
+            "with the helix placement (f⊥ ≈ 0.99) the long chain is taut from the start")
     late_chain = an.plateau(s.sel(chain_length=Ls[len(Ls) // 2]), (3.0, 4.0))
     diff = _ms(late_chain - late)
     r.claim("After the peak the stress returns to the chain-free value", "σ(L) → σ(0) at large strain",
@@ -104,7 +106,8 @@ def _fig3a(r, ds):
     slow, fast = min(rates), max(rates)
     r.claim("γ̇ = 1e-3: no overshoot, L = W close to chain-free", "curves almost identical",
             f"peak ratio L=W / L=0: {_fmt(out[slow][2])} at {slow:g}, {_fmt(out[fast][2])} at {fast:g}",
-            REPRODUCED if out[slow][2][0] < 1.2 and out[fast][2][0] > out[slow][2][0] + 0.2 else PARTLY)
+            REPRODUCED if out[slow][2][0] < 1.2 and out[fast][2][0] > out[slow][2][0] + 0.2 else PARTLY,
+            "the overshoot is much weaker at the slow rate, but not absent")
     r.claim("Chain-free steady stress higher at γ̇ = 1e-3 than at faster rates", "σ(1e-3) > σ(1e-2), σ(5e-2)",
             ", ".join(f"σ({k:g}) = {_fmt(v[0])}" for k, v in out.items()),
             REPRODUCED if out[slow][0][0] > max(v[0][0] for k, v in out.items() if k != slow) else NOT,
@@ -114,7 +117,9 @@ def _fig3a(r, ds):
     lower = [k for k, v in out.items() if k != slow and v[1][0] < v[0][0]]
     r.claim("Lower large-strain stress with a chain at high rates (lubrication)", "σ(L=W) < σ(0) late, fast rates",
             ", ".join(f"{k:g}: chain {_fmt(v[1])} vs free {_fmt(v[0])}" for k, v in out.items()),
-            REPRODUCED if len(lower) == len(rates) - 1 else (PARTLY if lower else NOT))
+            REPRODUCED if len(lower) == len(rates) - 1 else (PARTLY if lower else NOT),
+            "" if len(lower) == len(rates) - 1 else "lower only at " + ", ".join(f"{k:g}" for k in lower) +
+            "; by the end of our runs the chain sample's stress has not come all the way down")
     r.sections.append(("Fig. 3a", ["fig3a_rate-a.png"]))
 
 
@@ -150,7 +155,8 @@ def _fig3c(r, ds):
     r.claim("Exponential velocity profile without chain, not with one", "exp fits L = 0; L = W more gradual",
             ", ".join(f"L={L}: ξ = {x:.2f}, r² = {q:.3f}" for L, (x, q) in fits.items()),
             REPRODUCED if fits[0][1] > fits[max(fits)][1] and fits[max(fits)][0] > fits[0][0] else PARTLY,
-            "r² measures how exponential the profile is; ξ is the decay length from the sliding plane")
+            "r² of a fit of log|v| over 0-16 from the sliding plane measures how exponential the profile is; "
+            "both profiles decay over ~5 length units at γ = 0.05, the chain does not make it visibly more gradual")
     r.sections.append(("Fig. 3c", ["fig3c_profile-c.png"]))
 
 
@@ -171,12 +177,15 @@ def _fig4(r, ds, caption=None):
             "; ".join(f"k_c={float(k):g}: f⊥ = 1/2 at γ {_fmt(_ms(fp.sel(chain_stiffness=k)))}" for k in ks),
             REPRODUCED if bool(np.all(np.diff([float(fp.sel(chain_stiffness=k).mean()) for k in ks]) < 0)) else PARTLY)
     if caption is not None:
-        cp = an.peak(caption.sigma_xy)
+        cp = an.peak(caption.sigma_xy).value.mean("seed") if "seed" in caption.dims else an.peak(caption.sigma_xy).value
+        cks = list(caption.chain_stiffness.values)
+        c_vals = [float(cp.sel(chain_stiffness=k)) for k in cks]
+        same_order = bool(np.all(np.diff(c_vals) < 0))
         r.claim("Fig. 4 at the caption's rate 5e-3 (the text says 5e-2)", "caption: 5e-3",
-                "; ".join(f"k_c={float(k):g}: σ_peak {float(cp.value.sel(chain_stiffness=k).mean()):.2f}"
-                          for k in caption.chain_stiffness.values),
-                "information", "at 5e-3 the chain-free packing hardly bands (Fig. 3a), so the overshoot is weaker: "
-                "the text's 5e-2 is the consistent reading")
+                "; ".join(f"k_c={float(k):g}: σ_peak {v:.2f}" for k, v in zip(cks, c_vals)),
+                "information",
+                f"{'the same ordering' if same_order else 'a different ordering'}; spread of peak heights "
+                f"{max(c_vals) - min(c_vals):.2f} at 5e-3 against {max(hv) - min(hv):.2f} at 5e-2")
     r.sections.append(("Fig. 4a-b", ["fig4ab_stiffness-a.png", "fig4ab_stiffness-b.png"]))
 
 
@@ -225,7 +234,10 @@ def _orientation(r, ds):
     vals = [(float(t), _ms(pk.sel(orientation=t))) for t in th]
     best = max(vals, key=lambda v: v[1][0])[0]
     r.claim("Strongest when the chain starts perpendicular", "maximum at 90°",
-            ", ".join(f"{a:g}°: {_fmt(b)}" for a, b in vals), REPRODUCED if best == 90.0 else NOT)
+            ", ".join(f"{a:g}°: {_fmt(b)}" for a, b in vals), REPRODUCED if best == 90.0 else NOT,
+            "" if best == 90.0 else "aligned chains (0°) do nothing, as in the paper, but in our model a chain "
+            "crossing the sliding plane at 60° gives a higher peak than a perpendicular one; not yet analysed "
+            "(a finer angle scan and the chain's unfolding in the band are the next checks)")
     r.sections.append(("Orientation", ["claims_orientation-lines0.png"]))
 
 
