@@ -30,8 +30,9 @@ eta in [0.02, 0.3], v_x in [0.1, 1], c in [0.3, 3] as the overdamped corner in w
 peaks and drops as the chain swings behind the driven bead, then settles exactly to the drag of
 the aligned chain eta v_x (L-1); the peak grows and comes later for longer chains (L = 10, 20,
 30) and comes later for softer chains (k_c = 0.3, 0.2, 0.1), as in the paper.  What this model
-does NOT reproduce, at any point of that scan and with either drag law: the paper's higher
-peak for softer chains -- the peak height is nearly independent of k_c (softer is 2-6% lower).
+does NOT reproduce, at any point of that scan, with either drag law and either bottom-bead
+rule (also scanned: c up to 10, v_x = 1): the paper's higher peak for softer chains -- the
+peak height is nearly independent of k_c (softer is 2-6% lower at the defaults).
 See the reproduction report; tests/engine/test_pulled.py pins both findings.
 Units: the model's own (r_0 = 1, m = 1); time in those units.
 """

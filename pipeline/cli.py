@@ -6,6 +6,8 @@
     chainshear plot STUDY.toml          (re)draw the study's figures from its dataset
     chainshear report [STUDY.toml ...]  the reproduction report (Markdown with figures)
     chainshear bench                    engine speed figures (particle-steps per second)
+    chainshear bench --pipeline         parallel efficiency and per-task overhead of the pipeline
+    chainshear export STUDY.toml        snapshots of one task as extended XYZ (OVITO)
 
 Exit codes: 0 success, 1 some task failed, 2 bad input (nothing was run or changed),
 3 the store is busy.
@@ -96,7 +98,56 @@ def cmd_report(args):
     return 0
 
 
+def cmd_export(args):
+    """Snapshots of one task as extended XYZ frames (OVITO opens them)."""
+    import numpy as np
+    import xarray as xr
+
+    from engine.interop import write_extxyz
+
+    from .study import StudyError
+
+    (st,) = _load([args.study])
+    path = os.path.join(args.out, f"{st.name}_particles.nc")
+    if not os.path.exists(path):
+        raise StudyError(f"{path}: no snapshots. Fix: add snapshot = {{ every = ... }} to [scene.observables] "
+                         "and run the study")
+    sel = {}
+    for item in args.sel:
+        if "=" not in item:
+            raise StudyError(f"--sel {item!r}: expected DIM=VALUE. Fix: e.g. --sel seed=0")
+        k, v = item.split("=", 1)
+        sel[k] = float(v) if k not in ("case",) else int(v)
+    with xr.open_dataset(path) as ds:
+        p = ds.load()
+    for d, _ in st.dims:
+        if d in sel:
+            p = p.sel({d: sel[d]})
+        elif p.sizes.get(d, 1) == 1:
+            p = p.isel({d: 0})
+        else:
+            raise StudyError(f"--sel: the study has {p.sizes[d]} values of {d}. Fix: choose one, e.g. "
+                             f"--sel {d}={p[d].values[0]}")
+    dim = [d for d in p.dims if d.startswith("snapshot_")][0]
+    target = args.file or f"{st.name}.xyz"
+    if os.path.exists(target):
+        os.unlink(target)
+    box = (float(p.box_x), float(p.box_y))
+    for k in range(p.sizes[dim]):
+        frame = p.isel({dim: k})
+        pos = np.c_[frame.x.values, frame.y.values]
+        vel = np.c_[frame.vx.values, frame.vy.values]
+        write_extxyz(target, pos, frame.radius.values, box, vel=vel, chain=frame.chain_id.values,
+                     info={"strain": float(frame[dim].values)})
+    print(f"{target}: {p.sizes[dim]} frames")
+    return 0
+
+
 def cmd_bench(args):
+    if args.pipeline:
+        from .bench import main as pipeline_bench
+
+        return pipeline_bench()
     from engine.bench import main as bench_main
 
     return bench_main(quick=args.quick, sizes=args.sizes)
@@ -134,9 +185,17 @@ def main(argv=None):
     rep.add_argument("study", nargs="*")
     rep.set_defaults(func=cmd_report)
 
+    e = sub.add_parser("export", parents=[common], help="snapshots of one task as extended XYZ (for OVITO)")
+    e.add_argument("study")
+    e.add_argument("--sel", nargs="*", default=[], help="DIM=VALUE for each sweep dimension, e.g. seed=0")
+    e.add_argument("--file", default=None, help="output file (default: <study>.xyz)")
+    e.set_defaults(func=cmd_export)
+
     b = sub.add_parser("bench", help="print engine speed figures")
     b.add_argument("--quick", action="store_true", help="fewer steps and sizes")
     b.add_argument("--sizes", type=int, nargs="*", default=None, help="system sizes N")
+    b.add_argument("--pipeline", action="store_true",
+                   help="instead: parallel efficiency and overhead of the pipeline (8 tasks of ~10 s)")
     b.set_defaults(func=cmd_bench)
 
     args = p.parse_args(argv)

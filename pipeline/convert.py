@@ -129,6 +129,7 @@ def assemble(study, task_datasets, status, provenance):
     st = np.zeros(shape, dtype=np.int8)
     wall = np.full(shape, np.nan)
     steps = np.full(shape, np.nan)
+    box = np.full(shape + (2,), np.nan)
     hashes = np.empty(shape, dtype=object)
     for t in study.tasks:
         st[t.index] = status.get(t.hash, 0)
@@ -137,12 +138,15 @@ def assemble(study, task_datasets, status, provenance):
         if ds is not None:
             wall[t.index] = ds.attrs.get("wall_time", np.nan)
             steps[t.index] = ds.attrs.get("n_steps", np.nan)
+            box[t.index] = (ds.attrs.get("box_x", np.nan), ds.attrs.get("box_y", np.nan))
     sweep_dims = [d for d, _ in dims]
     merged["task_status"] = xr.Variable(sweep_dims, st, {
         "units": "1", "long_name": "task status", "flag_values": np.array([-1, 0, 1], dtype=np.int8),
         "flag_meanings": "failed missing done"})
     merged["wall_time"] = xr.Variable(sweep_dims, wall, {"units": "s", "long_name": "wall-clock time of the task"})
     merged["n_steps"] = xr.Variable(sweep_dims, steps, {"units": "1", "long_name": "integration steps of the task"})
+    merged["box_x"] = xr.Variable(sweep_dims, box[..., 0], {"units": "length", "long_name": "box width L_x"})
+    merged["box_y"] = xr.Variable(sweep_dims, box[..., 1], {"units": "length", "long_name": "box height L_y"})
     merged["task_hash"] = xr.Variable(sweep_dims, hashes.astype(str), {"long_name": "task identifier (scene hash)"})
     for name, (dim, values) in study.extra_coords.items():
         merged = merged.assign_coords({name: (dim, values)})

@@ -142,7 +142,7 @@ def profile(ds, spec, ax=None):
     v = ds["v_x"]
     pdim = [d for d in v.dims if d.startswith("profile_")][0]
     v = v.sel({pdim: spec.get("at", float(v[pdim].values[0]))}, method="nearest")
-    box_y = float(spec.get("box_y") or ds.attrs.get("box_y") or (2 * float(v["y"].max()) + float(v["y"].min()) * 0))
+    box_y = float(spec.get("box_y") or np.nanmax(ds["box_y"].values))
     hue = spec.get("hue")
     spread = spec.get("spread")
     fig, a = (plt.subplots(figsize=(5.5, 4.2)) if ax is None else (ax.figure, ax))

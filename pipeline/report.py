@@ -53,11 +53,12 @@ class Report:
 def _fig1(r, ds):
     s = ds.sigma_xy
     free = s.sel(chain_length=0)
-    plateau = an.plateau(free, (2.0, 4.0))
-    early, late = an.plateau(free, (1.0, 2.0)), an.plateau(free, (3.0, 4.0))
+    end = float(s.strain.max())
+    plateau = an.plateau(free, (2.0, end))
+    early, late = an.plateau(free, (1.0, 2.0)), an.plateau(free, (end - 1.0, end))
     pm = _ms(plateau)
     r.claim("Chain-free plateau near σ = 2 at γ̇ = 5e-2", "σ ≈ 2.0, mild softening",
-            f"σ(2 ≤ γ ≤ 4) = {_fmt(pm)}; σ(1-2) = {_fmt(_ms(early))}, σ(3-4) = {_fmt(_ms(late))}",
+            f"σ(2 ≤ γ ≤ {end:g}) = {_fmt(pm)}; σ(1-2) = {_fmt(_ms(early))}, σ({end - 1:g}-{end:g}) = {_fmt(_ms(late))}",
             REPRODUCED if 1.5 < pm[0] < 2.5 and _ms(late)[0] <= _ms(early)[0] else PARTLY,
             "" if _ms(late)[0] <= _ms(early)[0] else
             "the level matches but the stress keeps rising slowly (the band broadens) instead of softening")
@@ -82,11 +83,12 @@ def _fig1(r, ds):
             REPRODUCED if a_long[0] > 1.3 and a_free[0] < 1.0 else (PARTLY if a_long[0] > a_free[0] else NOT),
             "" if a_long[0] > 1.3 else "the L = 2W rise is steeper than without a chain but close to linear; "
             "with the helix placement (f⊥ ≈ 0.99) the long chain is taut from the start")
-    late_chain = an.plateau(s.sel(chain_length=Ls[len(Ls) // 2]), (3.0, 4.0))
-    diff = _ms(late_chain - late)
+    diffs = {int(L): _ms(an.plateau(s.sel(chain_length=L), (end - 1.0, end)) - late) for L in Ls[1:]}
     r.claim("After the peak the stress returns to the chain-free value", "σ(L) → σ(0) at large strain",
-            f"σ(3 ≤ γ ≤ 4): L = {int(Ls[len(Ls) // 2])} minus L = 0: {_fmt(diff)}",
-            REPRODUCED if abs(diff[0]) < 0.5 else PARTLY)
+            f"σ({end - 1:g} ≤ γ ≤ {end:g}) minus chain-free: " + ", ".join(f"L={k}: {_fmt(v)}" for k, v in diffs.items()),
+            REPRODUCED if all(abs(v[0]) < 0.5 for v in diffs.values()) else PARTLY,
+            "" if all(abs(v[0]) < 0.5 for v in diffs.values()) else
+            "the longest chains are still coming down at the end of the run")
     r.sections.append(("Fig. 1", ["fig1_chain_length-a.png", "fig1_chain_length-b.png", "fig1_chain_length-c.png",
                                   "fig1_chain_length-fperp.png"]))
 
@@ -147,7 +149,7 @@ def _fig3b(r, ds):
 
 def _fig3c(r, ds):
     v = ds.v_x.isel(profile_strain=0)
-    box_y = float(2 * v.y.max() - v.y.min())
+    box_y = float(np.nanmax(ds.box_y.values))
     fits = {}
     for L in ds.chain_length.values:
         f = an.decay_length(v.sel(chain_length=L).mean("seed"), box_y, (0.0, 16.0))
@@ -257,15 +259,13 @@ def _migration(r, ds, particles):
     p = particles.isel(seed=0) if "seed" in particles.dims else particles
     dim = [d for d in p.dims if d.startswith("snapshot_")][0]
     chain = p.chain_id.values >= 0
-    Ly = float(ds.attrs.get("box_y", 2 * np.sqrt(p.sizes["particle"])))
-    box = np.sqrt(np.pi * (p.radius.values ** 2).sum() / 1.1624)
+    box = float(np.nanmax(ds.box_y.values))
     out = []
     for target in (0.013, 0.625, 2.0):
         k = int(np.argmin(np.abs(p[dim].values - target)))
         y = p.y.isel({dim: k}).values[chain]
         d = np.minimum(y, box - y)
         out.append((float(p[dim].values[k]), float(np.mean(d < 6.0))))
-    del Ly
     r.claim("The chain migrates into the shear band", "fully in the band at γ = 2",
             ", ".join(f"γ={a:.3g}: {100 * b:.0f}% of beads within 6 of the sliding plane" for a, b in out),
             REPRODUCED if out[-1][1] > 0.8 and out[0][1] < 0.4 else PARTLY)
