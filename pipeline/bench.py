@@ -40,7 +40,7 @@ def main(strain=None):
     short = {**data, "scene": {**data["scene"], "protocol": {"rate": 0.05, "strain": 0.01}}}
     run_study(parse_study(short, where="bench"), samples, scheduler="sync", quiet=True, plot=False,
               log=lambda *a: None)
-    for sched in ("sync", "local"):
+    for sched in ("sync", "local", "threads"):
         with tempfile.TemporaryDirectory() as store:
             shutil.copytree(os.path.join(samples, "packings"), os.path.join(store, "packings"))
             t = time.perf_counter()
@@ -51,11 +51,12 @@ def main(strain=None):
             with xr.open_dataset(summary["dataset"]) as ds:
                 task_time = float(ds.wall_time.sum())
             out[sched] = (wall, task_time)
-            print(f"  {sched:5s}: {wall:6.1f} s wall, {task_time:6.1f} s inside the engine "
+            print(f"  {sched:7s}: {wall:6.1f} s wall, {task_time:6.1f} s inside the engine "
                   f"({task_time / len(study.tasks):.1f} s per task)")
     shutil.rmtree(samples, ignore_errors=True)
     (ws, ts), (wp, tp) = out["sync"], out["local"]
     ratio = wp / ws
+    print(f"\nthreads / sequential wall time: {out['threads'][0] / ws:.2f}")
     per_task = ts / len(study.tasks)
     overhead = (ws - ts) / len(study.tasks)
     print(f"\nparallel / sequential wall time: {ratio:.2f} (target <= 0.55 on 2 cores; "

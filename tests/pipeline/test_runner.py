@@ -232,3 +232,33 @@ def test_task_killed_mid_run_continues_from_its_checkpoint_bitwise(tmp_path):
     with xr.open_dataset(os.path.join(out, "tasks", os.listdir(os.path.join(out, "tasks"))[0])) as ds:
         assert int(ds.attrs["resumed_from_step"]) > 0
     _same(_values(os.path.join(ref, "slow.nc")), _values(os.path.join(out, "slow.nc")))
+
+
+def test_snapshots_go_to_a_companion_file_and_export_to_extxyz(tmp_path):
+    from engine.interop import read_extxyz
+
+    path = write_study(tmp_path, """
+        name = "snap"
+        [scene]
+        n_particles = 128
+        [scene.chains]
+        length = 10
+        [scene.protocol]
+        strain = 0.2
+        [scene.observables]
+        snapshot = { at = [0.0, 0.1, 0.2] }
+        [sweep]
+        seed = [0, 1]
+        """, "snap")
+    out = str(tmp_path / "s")
+    assert cli("run", path, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot").returncode == 0
+    p = xr.open_dataset(os.path.join(out, "snap_particles.nc"))
+    assert p.x.dims == ("seed", "snapshot_strain", "particle") and p.x.attrs["units"] == "length"
+    assert (p.chain_id.isel(seed=0) >= 0).sum() == 10
+    r = cli("export", path, "--out", out, "--sel", "seed=1", "--file", str(tmp_path / "a.xyz"))
+    assert r.returncode == 0, r.stderr
+    frames = read_extxyz(str(tmp_path / "a.xyz"))
+    assert len(frames) == 3 and frames[2]["pos"].shape == (128, 2)
+    assert np.allclose(frames[2]["pos"][:, 0], p.x.sel(seed=1).isel(snapshot_strain=2).values)
+    bad = cli("export", path, "--out", out)
+    assert bad.returncode == 2 and "seed" in bad.stderr
