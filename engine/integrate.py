@@ -10,10 +10,10 @@ dt < 2 / omega_max whatever eta.  Velocities are the half-step ones.
 
 The kernel runs ``nsteps`` steps without returning to Python.  The chain terms are optional
 arguments: pass None and numba compiles a version with no bond code at all.  After every step
-the neighbour list is checked (see :mod:`engine.partition`) and rebuilt when stale, so that on
-return it is valid for the current positions.  It returns a status code:
+the neighbour list is checked (see :func:`engine.partition.refresh`) and rebuilt where stale,
+so that on return it is valid for the current positions.  It returns a status code:
     0 ok, 1 non-finite value, 2 overlap beyond the limit, 3 speed beyond the limit,
-    4 neighbour list too small (grow and call again; nothing was advanced in that step).
+    4 neighbour list too small (grow it, redo the returned rebuild mode, call again).
 """
 
 import math
@@ -21,7 +21,7 @@ import math
 from numba import njit
 
 from .energy import bond_forces, contact_forces
-from .partition import build, is_stale, set_reference
+from .partition import CHECK, FULL, refresh
 from .space import strain_and_rate, wrap_particles, wrapped_offset
 
 OK, NONFINITE, OVERLAP, SPEED, LIST_FULL = 0, 1, 2, 3, 4
@@ -44,42 +44,37 @@ def compute_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, bi, bj, brest, 
 
 
 @njit(cache=True, nogil=True)
-def rebuild(pos, rad, Lx, Ly, offset, strain, skin, ncx, ncy, head, nxt, excl_prev, excl_next,
-            pi, pj, ref_pos, ref_row, ref_strain):
-    n = build(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, excl_prev, excl_next, pi, pj)
-    if n <= pi.shape[0]:
-        set_reference(pos, Ly, ncy, strain, ref_pos, ref_row, ref_strain)
-    return n
-
-
-@njit(cache=True, nogil=True)
 def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
             proto_kind, rate, amplitude, affine,
-            skin, r_max, ncx, ncy, head, nxt, pi, pj, npairs,
-            ref_pos, ref_row, ref_strain, row_sum, row_cnt, row_dev, disp,
+            skin, r_max, ncx, ncy, head, nxt, zone, pi, pj, counts,
+            ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp,
             bi, bj, brest, kb, excl_prev, excl_next,
-            close, vmax):
-    """Advance from step ``step0`` by ``nsteps``.  Returns (status, steps_done, npairs, builds)."""
+            close, vmax, plane_rows):
+    """Advance from step ``step0`` by ``nsteps``.  Returns (status, steps_done, pairs needed,
+    full rebuilds, cross rebuilds, rebuild mode to retry after growing the list)."""
     n = pos.shape[0]
     c = eta * dt / (2.0 * mass)
     a = 1.0 - c
     inv = 1.0 / (1.0 + c)
     dtm = dt / mass
     vmax2 = vmax * vmax
-    builds = 0
+    full = 0
+    cross = 0
     for k in range(nsteps):
         t = (step0 + k) * dt
         strain, rnow = strain_and_rate(t, proto_kind, rate, amplitude)
         offset = wrapped_offset(strain, Lx, Ly)
-        if npairs < 0:
-            npairs = rebuild(pos, rad, Lx, Ly, offset, strain, skin, ncx, ncy, head, nxt,
-                             excl_prev, excl_next, pi, pj, ref_pos, ref_row, ref_strain)
-            builds += 1
-            if npairs > pi.shape[0]:
-                return LIST_FULL, k, npairs, builds
+        if counts[0] < 0:
+            what, need = refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, zone,
+                                 excl_prev, excl_next, pi, pj, counts, ref_pos, ref_row, ref_strain,
+                                 cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, plane_rows, FULL)
+            if need > pi.shape[0]:
+                return LIST_FULL, k, need, full, cross, FULL
+            full += 1
+        npairs = counts[0] + counts[1]
         worst = compute_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, bi, bj, brest, kb, force, close)
         if worst > 0:
-            return OVERLAP, k, npairs, builds
+            return OVERLAP, k, npairs, full, cross, CHECK
         bad = False
         fast = False
         for i in range(n):
@@ -98,18 +93,20 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
             if not math.isfinite(v2):
                 bad = True
         if bad:
-            return NONFINITE, k, npairs, builds
+            return NONFINITE, k, npairs, full, cross, CHECK
         if fast:
-            return SPEED, k, npairs, builds
+            return SPEED, k, npairs, full, cross, CHECK
         t2 = (step0 + k + 1) * dt
         strain2, rate2 = strain_and_rate(t2, proto_kind, rate, amplitude)
         offset2 = wrapped_offset(strain2, Lx, Ly)
         wrap_particles(pos, vel, Lx, Ly, offset2, rate2 * Ly)
-        if is_stale(pos, ref_pos, ref_row, ref_strain, strain2, Lx, Ly, offset2, skin, r_max,
-                    row_sum, row_cnt, row_dev, disp):
-            npairs = rebuild(pos, rad, Lx, Ly, offset2, strain2, skin, ncx, ncy, head, nxt,
-                             excl_prev, excl_next, pi, pj, ref_pos, ref_row, ref_strain)
-            builds += 1
-            if npairs > pi.shape[0]:
-                return LIST_FULL, k + 1, npairs, builds
-    return OK, nsteps, npairs, builds
+        what, need = refresh(pos, rad, Lx, Ly, offset2, strain2, skin, r_max, ncx, ncy, head, nxt, zone,
+                             excl_prev, excl_next, pi, pj, counts, ref_pos, ref_row, ref_strain,
+                             cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, plane_rows, CHECK)
+        if need > pi.shape[0]:
+            return LIST_FULL, k + 1, need, full, cross, what
+        if what == FULL:
+            full += 1
+        elif what != CHECK:
+            cross += 1
+    return OK, nsteps, counts[0] + counts[1], full, cross, CHECK

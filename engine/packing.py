@@ -19,8 +19,8 @@ import numpy as np
 from numba import njit
 
 from .errors import PlacementError, SceneError
-from .integrate import compute_forces, rebuild
-from .partition import NeighborList, grid_shape, is_stale
+from .integrate import compute_forces
+from .partition import CHECK, FULL, NeighborList, grid_shape, refresh
 from .space import wrap_particles
 
 
@@ -183,8 +183,8 @@ class Packing:
 
 @njit(cache=True, nogil=True)
 def fire(pos, rad, mobile, mass, Lx, Ly, kg, bi, bj, brest, kb, excl_prev, excl_next,
-         skin, r_max, ncx, ncy, head, nxt, pi, pj, ref_pos, ref_row, ref_strain,
-         row_sum, row_cnt, row_dev, disp, dt_max, ftol, max_steps, max_move):
+         skin, r_max, ncx, ncy, head, nxt, zone, pi, pj, counts, ref_pos, ref_row, ref_strain,
+         cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, plane_rows, dt_max, ftol, max_steps, max_move):
     """FIRE minimisation of the potential energy (box fixed, no shear).  Particles with
     ``mobile`` false stay put.  Returns (status, steps, largest force); status 0 converged,
     1 not converged, 4 neighbour list too small."""
@@ -194,10 +194,12 @@ def fire(pos, rad, mobile, mass, Lx, Ly, kg, bi, bj, brest, kb, excl_prev, excl_
     dt = 0.1 * dt_max
     alpha = 0.1
     npos = 0
-    npairs = rebuild(pos, rad, Lx, Ly, 0.0, 0.0, skin, ncx, ncy, head, nxt, excl_prev, excl_next,
-                     pi, pj, ref_pos, ref_row, ref_strain)
-    if npairs > pi.shape[0]:
+    what, need = refresh(pos, rad, Lx, Ly, 0.0, 0.0, skin, r_max, ncx, ncy, head, nxt, zone, excl_prev, excl_next,
+                         pi, pj, counts, ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain,
+                         row_sum, row_cnt, row_dev, disp, plane_rows, FULL)
+    if need > pi.shape[0]:
         return 4, 0, np.inf
+    npairs = need
     fmax = np.inf
     for step in range(max_steps):
         compute_forces(pos, rad, pi, pj, npairs, Lx, Ly, 0.0, kg, bi, bj, brest, kb, force)
@@ -248,11 +250,12 @@ def fire(pos, rad, mobile, mass, Lx, Ly, kg, bi, bj, brest, kb, excl_prev, excl_
             pos[i, 0] += mx
             pos[i, 1] += my
         wrap_particles(pos, vel, Lx, Ly, 0.0, 0.0)
-        if is_stale(pos, ref_pos, ref_row, ref_strain, 0.0, Lx, Ly, 0.0, skin, r_max, row_sum, row_cnt, row_dev, disp):
-            npairs = rebuild(pos, rad, Lx, Ly, 0.0, 0.0, skin, ncx, ncy, head, nxt, excl_prev, excl_next,
-                             pi, pj, ref_pos, ref_row, ref_strain)
-            if npairs > pi.shape[0]:
-                return 4, step, fmax
+        what, need = refresh(pos, rad, Lx, Ly, 0.0, 0.0, skin, r_max, ncx, ncy, head, nxt, zone, excl_prev,
+                             excl_next, pi, pj, counts, ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain,
+                             row_sum, row_cnt, row_dev, disp, plane_rows, CHECK)
+        if need > pi.shape[0]:
+            return 4, step, fmax
+        npairs = need
     return 1, max_steps, fmax
 
 
@@ -267,17 +270,19 @@ def relax(scene, pos, rad, chain_start, chain_len, mobile, kb):
     bi, bj, brest = bonds if bonds is not None else (None, None, None)
     ep, en = excl if excl is not None else (None, None)
     r_max = float(rad.max())
-    nl = NeighborList(pos.shape[0], L, L, r_max, scene.numerics.skin)
+    nl = NeighborList(pos.shape[0], L, L, r_max, scene.numerics.skin, plane_rows=scene.numerics.plane_rows)
     dtm = scene.relax.dt_max * dt_bound(scene)
     while True:
         status, steps, fmax = fire(pos, rad, mobile, scene.mass, L, L, scene.contact_stiffness,
                                    bi, bj, brest, kb, ep, en, nl.skin, r_max, nl.ncx, nl.ncy, nl.head,
-                                   nl.nxt, nl.pi, nl.pj, nl.ref_pos, nl.ref_row, nl.ref_strain,
-                                   nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp, dtm, scene.relax.ftol,
+                                   nl.nxt, nl.zone, nl.pi, nl.pj, nl.counts, nl.ref_pos, nl.ref_row, nl.ref_strain,
+                                   nl.cref_pos, nl.cref_row, nl.cref_strain,
+                                   nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp, nl.plane_rows, dtm, scene.relax.ftol,
                                    scene.relax.max_steps, 0.1)
         if status != 4:
             return status, steps, fmax
         nl.grow(nl.pi.shape[0] * 2)
+        nl.counts[0] = -1
 
 
 def _spatial_order(pos, rad, nb, L):

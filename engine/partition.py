@@ -1,7 +1,8 @@
 """Partition: Verlet neighbour lists built from a cell grid, under Lees-Edwards boundaries.
 
 The list holds each pair whose distance is below r_i + r_j + skin exactly once, in pair arrays
-``pi``, ``pj`` whose order depends only on the positions (by i, then by cell).  Cells are at
+``pi``, ``pj`` whose order depends only on the positions (by i, then by cell), in two parts:
+the bulk and the rows at the sliding plane, rebuilt separately (see :func:`refresh`).  Cells are at
 least 2 r_max + skin wide, so a particle's partners lie in the 3 x 3 cells around it; for the
 rows across the sliding plane the three columns are centred on x -/+ offset instead of x.
 
@@ -38,10 +39,11 @@ class NeighborList:
     is -1 when the list must be rebuilt before use.
     """
 
-    def __init__(self, n, Lx, Ly, r_max, skin, capacity=None):
+    def __init__(self, n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2):
         self.ncx, self.ncy = grid_shape(Lx, Ly, r_max, skin)
         if self.ncx < 3 or self.ncy < 3:
             raise ValueError("box too small for the neighbour-list cut-off")
+        self.plane_rows = int(min(plane_rows, self.ncy // 3))
         self.skin = float(skin)
         self.r_max = float(r_max)
         self.head = np.empty(self.ncx * self.ncy, dtype=np.int32)
@@ -49,53 +51,102 @@ class NeighborList:
         cap = capacity or max(64, int(12 * n))
         self.pi = np.empty(cap, dtype=np.int32)
         self.pj = np.empty(cap, dtype=np.int32)
-        self.npairs = -1
+        self.counts = np.array([-1, 0], dtype=np.int64)  # bulk pairs, cross pairs; -1: rebuild
+        self.zone = np.zeros(n, dtype=np.bool_)
         self.ref_pos = np.zeros((n, 2))
         self.ref_row = np.zeros(n, dtype=np.int32)
         self.ref_strain = np.zeros(1)
+        self.cref_pos = np.zeros((n, 2))
+        self.cref_row = np.zeros(n, dtype=np.int32)
+        self.cref_strain = np.zeros(1)
         self.row_sum = np.zeros((self.ncy, 2))
         self.row_cnt = np.zeros(self.ncy)
         self.row_dev = np.zeros(self.ncy)
         self.disp = np.zeros((n, 2))
-        self.n_builds = 0
+
+    @property
+    def npairs(self):
+        """Pairs in the list (bulk + cross), or -1 when it must be rebuilt."""
+        return -1 if self.counts[0] < 0 else int(self.counts[0] + self.counts[1])
 
     def grow(self, needed):
+        """Larger pair arrays, keeping the pairs (a rebuild at the same state refills them)."""
         cap = int(needed * 1.3) + 64
-        self.pi = np.empty(cap, dtype=np.int32)
-        self.pj = np.empty(cap, dtype=np.int32)
-        self.npairs = -1
+        pi = np.empty(cap, dtype=np.int32)
+        pj = np.empty(cap, dtype=np.int32)
+        pi[: self.pi.shape[0]] = self.pi[: cap]
+        pj[: self.pj.shape[0]] = self.pj[: cap]
+        self.pi, self.pj = pi, pj
+
+    def refresh(self, pos, rad, Lx, Ly, offset, strain, excl_prev, excl_next, mode):
+        """Run :func:`refresh` (growing the arrays until the list fits); returns what it rebuilt."""
+        while True:
+            what, need = refresh(pos, rad, Lx, Ly, offset, strain, self.skin, self.r_max, self.ncx, self.ncy,
+                                 self.head, self.nxt, self.zone, excl_prev, excl_next, self.pi, self.pj, self.counts,
+                                 self.ref_pos, self.ref_row, self.ref_strain, self.cref_pos, self.cref_row,
+                                 self.cref_strain, self.row_sum, self.row_cnt, self.row_dev, self.disp,
+                                 self.plane_rows, mode)
+            if need <= self.pi.shape[0]:
+                return what
+            self.grow(need)
+            mode = what
+
+    _STATE = ("zone", "ref_pos", "ref_row", "ref_strain", "cref_pos", "cref_row", "cref_strain", "counts")
 
     def state(self):
         """Arrays needed to continue bit-for-bit from a checkpoint."""
         n = max(self.npairs, 0)
-        return {
-            "nl_pi": self.pi[:n].copy(),
-            "nl_pj": self.pj[:n].copy(),
-            "nl_npairs": np.array(self.npairs),
-            "nl_ref_pos": self.ref_pos.copy(),
-            "nl_ref_row": self.ref_row.copy(),
-            "nl_ref_strain": self.ref_strain.copy(),
-        }
+        st = {"nl_pi": self.pi[:n].copy(), "nl_pj": self.pj[:n].copy(), "nl_capacity": np.array(self.pi.shape[0])}
+        st.update({f"nl_{k}": getattr(self, k).copy() for k in self._STATE})
+        return st
 
     def restore(self, st):
-        n = int(st["nl_npairs"])
-        if n > self.pi.shape[0]:
-            self.grow(n)
-        if n > 0:
-            self.pi[:n] = st["nl_pi"]
-            self.pj[:n] = st["nl_pj"]
-        self.npairs = n
-        self.ref_pos[:] = st["nl_ref_pos"]
-        self.ref_row[:] = st["nl_ref_row"]
-        self.ref_strain[:] = st["nl_ref_strain"]
+        cap = int(st["nl_capacity"])
+        if cap != self.pi.shape[0]:  # same capacity as the saved run: overflows recur at the same steps
+            self.pi = np.empty(cap, dtype=np.int32)
+            self.pj = np.empty(cap, dtype=np.int32)
+        for k in self._STATE:
+            getattr(self, k)[...] = st[f"nl_{k}"]
+        n = max(self.npairs, 0)
+        self.pi[:n] = st["nl_pi"]
+        self.pj[:n] = st["nl_pj"]
 
 
 @njit(cache=True, nogil=True)
-def build(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, excl_prev, excl_next, pi, pj):
-    """Fill ``pi``, ``pj`` with every pair closer than r_i + r_j + skin, each pair once.
-    Returns the number of pairs; if it exceeds the capacity of ``pi`` only the count is exact
-    (grow and rebuild).  ``excl_prev``/``excl_next`` (or None) give each particle's bonded
-    partners, which are left out.
+def fill_cells(pos, Lx, Ly, ncx, ncy, head, nxt):
+    """Linked cell lists; each cell lists its particles in increasing index order."""
+    cw = Lx / ncx
+    ch = Ly / ncy
+    head[:] = -1
+    for i in range(pos.shape[0] - 1, -1, -1):
+        cx = min(int(pos[i, 0] / cw), ncx - 1)
+        cy = min(int(pos[i, 1] / ch), ncy - 1)
+        c = cy * ncx + cx
+        nxt[i] = head[c]
+        head[c] = i
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _try_pair(pos, rad, i, j, xi, yi, ri, Lx, Ly, offset, skin, excl_prev, excl_next, pi, pj, count):
+    if excl_prev is not None:
+        if j == excl_prev[i] or j == excl_next[i]:
+            return count
+    dx, dy = displacement(xi, yi, pos[j, 0], pos[j, 1], Lx, Ly, offset)
+    rc = ri + rad[j] + skin
+    if dx * dx + dy * dy < rc * rc:
+        if count < pi.shape[0]:
+            pi[count] = i
+            pj[count] = j
+        count += 1
+    return count
+
+
+@njit(cache=True, nogil=True)
+def build(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, skip, excl_prev, excl_next, pi, pj, start):
+    """Write, from index ``start`` of ``pi``/``pj``, every pair closer than r_i + r_j + skin
+    between particles not marked in ``skip`` (None: all), each pair once; cells must be filled
+    (:func:`fill_cells`).  Returns the number of pairs written or, past the arrays' capacity,
+    counted.  ``excl_prev``/``excl_next`` (or None) give bonded partners, which are left out.
 
     Half stencil: from particle i, the later particles of its own cell, the next cell in its
     row, and the three cells of the row above -- for the top row, the bottom row seen through
@@ -103,17 +154,11 @@ def build(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, excl_prev, excl_n
     n = pos.shape[0]
     cw = Lx / ncx
     ch = Ly / ncy
-    head[:] = -1
-    # fill cells in reverse so that each cell lists its particles in increasing index order
-    for i in range(n - 1, -1, -1):
-        cx = min(int(pos[i, 0] / cw), ncx - 1)
-        cy = min(int(pos[i, 1] / ch), ncy - 1)
-        c = cy * ncx + cx
-        nxt[i] = head[c]
-        head[c] = i
-    cap = pi.shape[0]
-    count = 0
+    count = start
     for i in range(n):
+        if skip is not None:
+            if skip[i]:
+                continue
         xi = pos[i, 0]
         yi = pos[i, 1]
         ri = rad[i]
@@ -135,19 +180,56 @@ def build(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, excl_prev, excl_n
                 col = (min(int(xs / cw), ncx - 1) + k - 3 + ncx) % ncx
                 j = head[row * ncx + col]
             while j >= 0:
-                skip = False
-                if excl_prev is not None:
-                    skip = j == excl_prev[i] or j == excl_next[i]
-                if not skip:
-                    dx, dy = displacement(xi, yi, pos[j, 0], pos[j, 1], Lx, Ly, offset)
-                    rc = ri + rad[j] + skin
-                    if dx * dx + dy * dy < rc * rc:
-                        if count < cap:
-                            pi[count] = i
-                            pj[count] = j
-                        count += 1
+                ok = True
+                if skip is not None:
+                    ok = not skip[j]
+                if ok:
+                    count = _try_pair(pos, rad, i, j, xi, yi, ri, Lx, Ly, offset, skin, excl_prev, excl_next,
+                                      pi, pj, count)
                 j = nxt[j]
-    return count
+    return count - start
+
+
+@njit(cache=True, nogil=True)
+def build_cross(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, zone, excl_prev, excl_next, pi, pj, start):
+    """Every pair with at least one particle in ``zone`` (full 3 x 3 stencil around each zone
+    particle, the sliding plane included), each pair once, written from ``start``."""
+    n = pos.shape[0]
+    cw = Lx / ncx
+    ch = Ly / ncy
+    count = start
+    for i in range(n):
+        if not zone[i]:
+            continue
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        ri = rad[i]
+        cy = min(int(yi / ch), ncy - 1)
+        for dyc in range(-1, 2):
+            row = cy + dyc
+            xs = xi
+            if row >= ncy:
+                row -= ncy
+                xs = xi - offset
+            elif row < 0:
+                row += ncy
+                xs = xi + offset
+            c0 = int(math.floor(xs / cw))
+            for dxc in range(-1, 2):
+                j = head[row * ncx + (c0 + dxc) % ncx]
+                while j >= 0:
+                    if j != i and (not zone[j] or j > i):
+                        count = _try_pair(pos, rad, i, j, xi, yi, ri, Lx, Ly, offset, skin, excl_prev, excl_next,
+                                          pi, pj, count)
+                    j = nxt[j]
+    return count - start
+
+
+@njit(cache=True, nogil=True)
+def build_all(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, excl_prev, excl_next, pi, pj):
+    """One list of all pairs (cells filled here); returns the count."""
+    fill_cells(pos, Lx, Ly, ncx, ncy, head, nxt)
+    return build(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, None, excl_prev, excl_next, pi, pj, 0)
 
 
 @njit(cache=True, nogil=True)
@@ -183,9 +265,10 @@ def set_reference(pos, Ly, ncy, strain, ref_pos, ref_row, ref_strain):
 
 @njit(cache=True, nogil=True)
 def is_stale(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_max,
-             row_sum, row_cnt, row_dev, disp):
-    """True when the list built at ``ref_*`` may miss a contact now (local-frame skin check).
-    ``row_*`` and ``disp`` (N x 2) are scratch arrays."""
+             row_sum, row_cnt, row_dev, disp, skip):
+    """True when the list built at ``ref_*`` may miss a contact now (local-frame skin check)
+    among the particles not marked in ``skip`` (None: all).  ``row_*`` and ``disp`` (N x 2)
+    are scratch arrays."""
     nrows = row_cnt.shape[0]
     h = Ly / nrows
     row_sum[:, :] = 0.0
@@ -195,6 +278,9 @@ def is_stale(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_
     hy = 0.5 * Ly
     hx = 0.5 * Lx
     for i in range(n):
+        if skip is not None:
+            if skip[i]:
+                continue
         dx = pos[i, 0] - ref_pos[i, 0]
         dy = pos[i, 1] - ref_pos[i, 1]
         if dy < -hy:  # crossed the top since the build: its image above continues the old frame
@@ -218,6 +304,9 @@ def is_stale(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_
             row_sum[r, 0] /= row_cnt[r]
             row_sum[r, 1] /= row_cnt[r]
     for i in range(n):
+        if skip is not None:
+            if skip[i]:
+                continue
         r = ref_row[i]
         ex = disp[i, 0] - row_sum[r, 0]
         ey = disp[i, 1] - row_sum[r, 1]
@@ -235,6 +324,8 @@ def is_stale(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_
     shift = (strain - ref_strain[0]) * Ly  # change of the image offset since the build
     worst = 2.0 * dmax + 2.0 * amax + abs(shift)
     for a in range(nrows):
+        if row_cnt[a] == 0:  # no particle of this row takes part (all skipped, or none there)
+            continue
         g = 0
         while g < nrows - 1:
             b = a + g + 1
@@ -245,6 +336,9 @@ def is_stale(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_
             thresh = max(skin, g * h - 2.0 * r_max)
             if thresh > worst:
                 break
+            if row_cnt[b] == 0:
+                g += 1
+                continue
             ux = row_sum[b, 0] + sx - row_sum[a, 0]
             ux -= Lx * math.floor(ux / Lx + 0.5)
             uy = row_sum[b, 1] - row_sum[a, 1]
@@ -252,3 +346,54 @@ def is_stale(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_
                 return True
             g += 1
     return False
+
+
+CHECK, CROSS, FULL = 0, 1, 2
+
+
+@njit(cache=True, nogil=True)
+def refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, zone, excl_prev, excl_next,
+            pi, pj, counts, ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain,
+            row_sum, row_cnt, row_dev, disp, plane_rows, mode):
+    """Keep the two-part list valid.  Returns (what was rebuilt: 0 nothing, 1 cross, 2 full,
+    pairs needed).  If the pairs needed exceed the capacity, grow and call again with the
+    same ``mode`` as returned.
+
+    The list is a bulk part (pairs between particles outside the sliding-plane ``zone``: the
+    ``plane_rows`` top and bottom cell rows at the last full build) and a cross part (every pair with a zone
+    particle), stored one after the other in ``pi``/``pj``.  Particles at the sliding plane
+    slip past the images at up to rate * Ly, so the cross part goes stale quickly; it is small
+    and rebuilt alone, while the bulk part is rebuilt only when the bulk's own motion needs it
+    (its staleness test ignores the zone particles).  ``mode``: CHECK tests both parts, CROSS
+    or FULL rebuilds without testing."""
+    if counts[0] < 0:
+        mode = FULL
+    if mode == CHECK:
+        if is_stale(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_max,
+                    row_sum, row_cnt, row_dev, disp, zone):
+            mode = FULL
+        elif is_stale(pos, cref_pos, cref_row, cref_strain, strain, Lx, Ly, offset, skin, r_max,
+                      row_sum, row_cnt, row_dev, disp, None):
+            mode = CROSS
+        else:
+            return 0, counts[0] + counts[1]
+    fill_cells(pos, Lx, Ly, ncx, ncy, head, nxt)
+    ch = Ly / ncy
+    if mode == FULL:
+        for i in range(pos.shape[0]):
+            r = min(int(pos[i, 1] / ch), ncy - 1)
+            zone[i] = r < plane_rows or r >= ncy - plane_rows
+        nb = build(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, zone, excl_prev, excl_next, pi, pj, 0)
+    else:
+        nb = counts[0]
+    nc = build_cross(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, zone, excl_prev, excl_next, pi, pj, nb)
+    if nb + nc > pi.shape[0]:
+        if mode == FULL:
+            counts[0] = -1
+        return mode, nb + nc
+    if mode == FULL:
+        set_reference(pos, Ly, ncy, strain, ref_pos, ref_row, ref_strain)
+    set_reference(pos, Ly, ncy, strain, cref_pos, cref_row, cref_strain)
+    counts[0] = nb
+    counts[1] = nc
+    return mode, nb + nc

@@ -216,6 +216,10 @@ class Numerics:
     allow_unstable_dt  expert override of that refusal (blow-up detection still runs).
     skin         neighbour-list skin (length units).  1.0 was the fastest in LAMMPS on this
                  model; results do not depend on it beyond round-off.
+    plane_rows   cell rows on each side of the sliding plane whose pairs form the separately,
+                 often rebuilt part of the neighbour list (the plane slips at up to rate * Ly;
+                 the bulk part is then rebuilt ~10x less often).  A speed knob: results do not
+                 depend on it beyond round-off.  2 was fastest at N = 4096 and 65536.
     z_contact    coordination used in the static stability bound (contacts per disk).
     max_overlap  blow-up when an overlap exceeds this fraction of the pair's contact distance
                  r_i + r_j (1 = coincident centres; 1.0 switches the alarm off).  At
@@ -229,6 +233,7 @@ class Numerics:
     dt_safety: float = 0.9
     allow_unstable_dt: bool = False
     skin: float = 1.0
+    plane_rows: int = 2
     z_contact: int = 6
     max_overlap: float = 0.9
     max_speed: float = 20.0
@@ -237,6 +242,7 @@ class Numerics:
         require(self.dt > 0, "dt", self.dt, "must be > 0", "use the default 0.005")
         require(0 < self.dt_safety <= 1, "dt_safety", self.dt_safety, "must be in (0, 1]", "use 0.9")
         require(self.skin > 0, "skin", self.skin, "must be > 0", "use 1.0")
+        require(self.plane_rows >= 1, "plane_rows", self.plane_rows, "must be >= 1", "use 2")
         require(self.z_contact >= 1, "z_contact", self.z_contact, "must be >= 1", "use 6")
         require(0 < self.max_overlap <= 1, "max_overlap", self.max_overlap, "must be in (0, 1]", "use 0.9")
         require(self.max_speed > 0, "max_speed", self.max_speed, "must be > 0", "use 20")

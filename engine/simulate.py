@@ -15,7 +15,7 @@ import numpy as np
 
 from . import integrate, observe
 from .errors import InstabilityError
-from .partition import NeighborList
+from .partition import CROSS, FULL, NeighborList
 from .packing import Packing, prepare
 from .space import strain_and_rate, wrapped_offset
 from .stability import dt_bound
@@ -35,7 +35,8 @@ class Simulation:
         self.rad = packing.rad
         self.Lx, self.Ly = packing.box
         self.step = 0
-        self.n_builds = 0
+        self.n_builds = 0  # full neighbour-list rebuilds
+        self.n_cross_builds = 0  # rebuilds of the sliding-plane part alone
         ch = scene.chains
         bonds = packing.bonds()
         self.bi, self.bj, self.brest = bonds if bonds is not None else (None, None, None)
@@ -43,7 +44,8 @@ class Simulation:
         excl = packing.exclusions() if (bonds is not None and not ch.bonded_contacts) else None
         self.excl_prev, self.excl_next = excl if excl is not None else (None, None)
         self.r_max = float(self.rad.max())
-        self.nl = NeighborList(packing.n, self.Lx, self.Ly, self.r_max, scene.numerics.skin)
+        self.nl = NeighborList(packing.n, self.Lx, self.Ly, self.r_max, scene.numerics.skin,
+                               plane_rows=scene.numerics.plane_rows)
         p = scene.protocol
         self.proto = (PROTO[p.kind], p.rate, p.amplitude)
         self.vmax = scene.numerics.max_speed * max(p.rate * self.Ly, 1.0)
@@ -57,36 +59,39 @@ class Simulation:
 
     # -- the neighbour list -------------------------------------------------------------------
     def ensure_list(self):
+        """Build the neighbour list if there is none (it is kept valid by ``advance``)."""
         nl = self.nl
-        while nl.npairs < 0:
+        if nl.npairs < 0:
             s = self.strain_at(self.step)
-            n = integrate.rebuild(self.pos, self.rad, self.Lx, self.Ly, wrapped_offset(s, self.Lx, self.Ly), s,
-                                  nl.skin, nl.ncx, nl.ncy, nl.head, nl.nxt, self.excl_prev, self.excl_next,
-                                  nl.pi, nl.pj, nl.ref_pos, nl.ref_row, nl.ref_strain)
+            nl.refresh(self.pos, self.rad, self.Lx, self.Ly, wrapped_offset(s, self.Lx, self.Ly), s,
+                       self.excl_prev, self.excl_next, FULL)
             self.n_builds += 1
-            if n > nl.pi.shape[0]:
-                nl.grow(n)
-            else:
-                nl.npairs = n
 
     # -- stepping -----------------------------------------------------------------------------
     def advance(self, nsteps):
         s, num, nl = self.scene, self.scene.numerics, self.nl
         while nsteps > 0:
-            status, done, npairs, builds = integrate.advance(
+            status, done, need, full, cross, retry = integrate.advance(
                 self.pos, self.vel, self.force, self.rad, self.step, nsteps, num.dt, s.mass, s.damping,
                 s.contact_stiffness, self.Lx, self.Ly, *self.proto, s.drive == "affine",
-                nl.skin, self.r_max, nl.ncx, nl.ncy, nl.head, nl.nxt, nl.pi, nl.pj, nl.npairs,
-                nl.ref_pos, nl.ref_row, nl.ref_strain, nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp,
+                nl.skin, self.r_max, nl.ncx, nl.ncy, nl.head, nl.nxt, nl.zone, nl.pi, nl.pj, nl.counts,
+                nl.ref_pos, nl.ref_row, nl.ref_strain, nl.cref_pos, nl.cref_row, nl.cref_strain,
+                nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp,
                 self.bi, self.bj, self.brest, self.kb, self.excl_prev, self.excl_next,
-                1.0 - num.max_overlap, self.vmax)
+                1.0 - num.max_overlap, self.vmax, nl.plane_rows)
             self.step += done
             nsteps -= done
-            self.n_builds += builds
+            self.n_builds += full
+            self.n_cross_builds += cross
             if status == integrate.LIST_FULL:
-                nl.grow(npairs)
+                # grow, then redo the rebuild that did not fit, at the same state
+                nl.grow(need)
+                st = self.strain_at(self.step)
+                what = nl.refresh(self.pos, self.rad, self.Lx, self.Ly, wrapped_offset(st, self.Lx, self.Ly), st,
+                                  self.excl_prev, self.excl_next, retry)
+                self.n_builds += what == FULL
+                self.n_cross_builds += what == CROSS
                 continue
-            nl.npairs = npairs
             if status != integrate.OK:
                 bound = dt_bound(s)
                 raise InstabilityError(integrate.STATUS_TEXT[status], self.step, self.strain_at(self.step),
@@ -104,7 +109,7 @@ class Simulation:
     # -- checkpoints ----------------------------------------------------------------------------
     def state(self):
         st = {"pos": self.pos.copy(), "vel": self.vel.copy(), "step": np.array(self.step),
-              "n_builds": np.array(self.n_builds)}
+              "n_builds": np.array(self.n_builds), "n_cross_builds": np.array(self.n_cross_builds)}
         st.update(self.nl.state())
         return st
 
@@ -113,6 +118,7 @@ class Simulation:
         self.vel[:] = st["vel"]
         self.step = int(st["step"])
         self.n_builds = int(st["n_builds"])
+        self.n_cross_builds = int(st["n_cross_builds"])
         self.nl.restore(st)
 
 

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engine import Chains, Protocol, Scene, prepare
-from engine.partition import NeighborList, brute_force_pairs, build
+from engine import Chains, Numerics, Protocol, Scene, prepare
+from engine.partition import NeighborList, brute_force_pairs, build_all
 from engine.simulate import Simulation
 from tests.conftest import random_config
 
@@ -17,7 +17,7 @@ def _as_set(pi, pj, n):
 
 def _list(pos, rad, L, offset, skin, excl=(None, None)):
     nl = NeighborList(pos.shape[0], L, L, rad.max(), skin)
-    n = build(pos, rad, L, L, offset, skin, nl.ncx, nl.ncy, nl.head, nl.nxt, excl[0], excl[1], nl.pi, nl.pj)
+    n = build_all(pos, rad, L, L, offset, skin, nl.ncx, nl.ncy, nl.head, nl.nxt, excl[0], excl[1], nl.pi, nl.pj)
     assert n <= nl.pi.shape[0]
     return nl.pi[:n], nl.pj[:n], n
 
@@ -48,16 +48,36 @@ def test_no_duplicates_at_zero_offset_and_exclusions_respected():
     assert not any((k, k + 1) in got for k in range(9))
 
 
-def test_list_stays_complete_during_a_long_sheared_run():
-    """Every contact present after many steps (band moving, offset wrapping) is in the list."""
-    scene = Scene(n_particles=512, chains=Chains(count=1, length=22), protocol=Protocol(rate=0.2, strain=3.0))
+@pytest.mark.parametrize("plane_rows", [1, 2])
+def test_list_stays_complete_during_a_long_sheared_run(plane_rows):
+    """Every contact present after many steps (band moving, offset wrapping) is in the list; its
+    two parts (bulk, sliding plane) never hold a pair twice; the plane part is rebuilt more
+    often than the whole."""
+    scene = Scene(n_particles=512, chains=Chains(count=1, length=22), protocol=Protocol(rate=0.2, strain=3.0),
+                  numerics=Numerics(plane_rows=plane_rows))
     sim = Simulation(scene, prepare(scene))
     sim.ensure_list()
     for _ in range(30):
         sim.advance(97)
         off = sim.offset_at(sim.step)
         nl = sim.nl
+        pairs = list(zip(nl.pi[:nl.npairs].tolist(), nl.pj[:nl.npairs].tolist()))
         listed = _as_set(nl.pi, nl.pj, nl.npairs)
+        assert len(listed) == len(pairs)
         contacts = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, 0.0, sim.excl_prev, sim.excl_next))
         assert contacts <= listed
-    assert sim.n_builds > 5
+    assert sim.n_cross_builds > sim.n_builds >= 1
+
+
+def test_two_part_list_equals_brute_force_right_after_a_rebuild():
+    scene = Scene(n_particles=512, protocol=Protocol(rate=0.1, strain=1.0))
+    sim = Simulation(scene, prepare(scene))
+    sim.advance(1500)
+    off = sim.offset_at(sim.step)
+    nl = sim.nl
+    nl.counts[0] = -1
+    sim.ensure_list()
+    got = _as_set(nl.pi, nl.pj, nl.npairs)
+    assert len(got) == nl.npairs
+    assert got == set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, scene.numerics.skin, None, None))
+    assert nl.counts[1] > 0 and nl.zone.any() and not nl.zone.all()

@@ -17,4 +17,4 @@ def test_default_scene_hash_is_pinned():
     assert digest(Scene().to_dict()) == PINNED_SCENE_HASH
 
 
-PINNED_SCENE_HASH = "21e70bea841bda2a"  # Scene() of engine 0.1.0
+PINNED_SCENE_HASH = "b2e1c6221cc048db"  # Scene() of engine 0.1.0 (with numerics.plane_rows)
