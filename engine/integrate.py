@@ -48,7 +48,7 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
             proto_kind, rate, amplitude, affine,
             skin, r_max, ncx, ncy, head, nxt, zone, pi, pj, counts,
             ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp,
-            bi, bj, brest, kb, excl_prev, excl_next,
+            margin, bi, bj, brest, kb, excl_prev, excl_next,
             close, vmax, plane_rows):
     """Advance from step ``step0`` by ``nsteps``.  Returns (status, steps_done, pairs needed,
     full rebuilds, cross rebuilds, rebuild mode to retry after growing the list)."""
@@ -67,7 +67,7 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
         if counts[0] < 0:
             what, need = refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, zone,
                                  excl_prev, excl_next, pi, pj, counts, ref_pos, ref_row, ref_strain,
-                                 cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, plane_rows, FULL)
+                                 cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, margin, plane_rows, FULL)
             if need > pi.shape[0]:
                 return LIST_FULL, k, need, full, cross, FULL
             full += 1
@@ -77,6 +77,8 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
             return OVERLAP, k, npairs, full, cross, CHECK
         bad = False
         fast = False
+        vz2 = 0.0  # largest squared speed of sliding-plane (zone) particles, and of the others
+        vb2 = 0.0
         for i in range(n):
             ux = 0.0
             if affine:
@@ -88,6 +90,10 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
             pos[i, 0] += dt * vx
             pos[i, 1] += dt * vy
             v2 = vx * vx + vy * vy
+            if zone[i]:
+                vz2 = max(vz2, v2)
+            else:
+                vb2 = max(vb2, v2)
             if v2 > vmax2:
                 fast = True
             if not math.isfinite(v2):
@@ -100,9 +106,14 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
         strain2, rate2 = strain_and_rate(t2, proto_kind, rate, amplitude)
         offset2 = wrapped_offset(strain2, Lx, Ly)
         wrap_particles(pos, vel, Lx, Ly, offset2, rate2 * Ly)
+        # the most a bulk pair / a pair with a plane particle can have changed in this step
+        vz = math.sqrt(vz2) * dt
+        vb = math.sqrt(vb2) * dt
+        margin[0] -= 2.0 * vb
+        margin[1] -= vz + max(vz, vb) + abs(rate2) * Ly * dt
         what, need = refresh(pos, rad, Lx, Ly, offset2, strain2, skin, r_max, ncx, ncy, head, nxt, zone,
                              excl_prev, excl_next, pi, pj, counts, ref_pos, ref_row, ref_strain,
-                             cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, plane_rows, CHECK)
+                             cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, margin, plane_rows, CHECK)
         if need > pi.shape[0]:
             return LIST_FULL, k + 1, need, full, cross, what
         if what == FULL:

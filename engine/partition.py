@@ -59,6 +59,7 @@ class NeighborList:
         self.cref_pos = np.zeros((n, 2))
         self.cref_row = np.zeros(n, dtype=np.int32)
         self.cref_strain = np.zeros(1)
+        self.margin = np.full(2, -1.0)  # remaining slack of the bulk and cross parts
         self.row_sum = np.zeros((self.ncy, 2))
         self.row_cnt = np.zeros(self.ncy)
         self.row_dev = np.zeros(self.ncy)
@@ -85,13 +86,13 @@ class NeighborList:
                                  self.head, self.nxt, self.zone, excl_prev, excl_next, self.pi, self.pj, self.counts,
                                  self.ref_pos, self.ref_row, self.ref_strain, self.cref_pos, self.cref_row,
                                  self.cref_strain, self.row_sum, self.row_cnt, self.row_dev, self.disp,
-                                 self.plane_rows, mode)
+                                 self.margin, self.plane_rows, mode)
             if need <= self.pi.shape[0]:
                 return what
             self.grow(need)
             mode = what
 
-    _STATE = ("zone", "ref_pos", "ref_row", "ref_strain", "cref_pos", "cref_row", "cref_strain", "counts")
+    _STATE = ("zone", "ref_pos", "ref_row", "ref_strain", "cref_pos", "cref_row", "cref_strain", "counts", "margin")
 
     def state(self):
         """Arrays needed to continue bit-for-bit from a checkpoint."""
@@ -264,11 +265,12 @@ def set_reference(pos, Ly, ncy, strain, ref_pos, ref_row, ref_strain):
 
 
 @njit(cache=True, nogil=True)
-def is_stale(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_max,
-             row_sum, row_cnt, row_dev, disp, skip):
-    """True when the list built at ``ref_*`` may miss a contact now (local-frame skin check)
-    among the particles not marked in ``skip`` (None: all).  ``row_*`` and ``disp`` (N x 2)
-    are scratch arrays."""
+def slack(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_max,
+          row_sum, row_cnt, row_dev, disp, skip):
+    """How much further (length) any unlisted pair's separation may still change before it could
+    reach contact, for the list built at ``ref_*`` (local-frame skin check) and the particles not
+    marked in ``skip`` (None: all).  Negative: the list may miss a contact now.  ``row_*`` and
+    ``disp`` (N x 2) are scratch arrays."""
     nrows = row_cnt.shape[0]
     h = Ly / nrows
     row_sum[:, :] = 0.0
@@ -315,10 +317,13 @@ def is_stale(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_
             row_dev[r] = e2
     dmax = 0.0
     amax = 0.0
+    least = skin
     for r in range(nrows):
         row_dev[r] = math.sqrt(row_dev[r])
-        if 2.0 * row_dev[r] > skin:
-            return True
+        if row_cnt[r] > 0:
+            least = min(least, skin - 2.0 * row_dev[r])
+            if least < 0.0:
+                return least
         dmax = max(dmax, row_dev[r])
         amax = max(amax, math.sqrt(row_sum[r, 0] ** 2 + row_sum[r, 1] ** 2))
     shift = (strain - ref_strain[0]) * Ly  # change of the image offset since the build
@@ -335,6 +340,7 @@ def is_stale(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_
                 sx = shift
             thresh = max(skin, g * h - 2.0 * r_max)
             if thresh > worst:
+                least = min(least, thresh - worst)  # no farther pair can have less slack
                 break
             if row_cnt[b] == 0:
                 g += 1
@@ -342,10 +348,11 @@ def is_stale(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_
             ux = row_sum[b, 0] + sx - row_sum[a, 0]
             ux -= Lx * math.floor(ux / Lx + 0.5)
             uy = row_sum[b, 1] - row_sum[a, 1]
-            if row_dev[a] + row_dev[b] + math.sqrt(ux * ux + uy * uy) > thresh:
-                return True
+            least = min(least, thresh - (row_dev[a] + row_dev[b] + math.sqrt(ux * ux + uy * uy)))
+            if least < 0.0:
+                return least
             g += 1
-    return False
+    return least
 
 
 CHECK, CROSS, FULL = 0, 1, 2
@@ -354,28 +361,36 @@ CHECK, CROSS, FULL = 0, 1, 2
 @njit(cache=True, nogil=True)
 def refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, zone, excl_prev, excl_next,
             pi, pj, counts, ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain,
-            row_sum, row_cnt, row_dev, disp, plane_rows, mode):
+            row_sum, row_cnt, row_dev, disp, margin, plane_rows, mode):
     """Keep the two-part list valid.  Returns (what was rebuilt: 0 nothing, 1 cross, 2 full,
     pairs needed).  If the pairs needed exceed the capacity, grow and call again with the
     same ``mode`` as returned.
 
     The list is a bulk part (pairs between particles outside the sliding-plane ``zone``: the
-    ``plane_rows`` top and bottom cell rows at the last full build) and a cross part (every pair with a zone
-    particle), stored one after the other in ``pi``/``pj``.  Particles at the sliding plane
-    slip past the images at up to rate * Ly, so the cross part goes stale quickly; it is small
-    and rebuilt alone, while the bulk part is rebuilt only when the bulk's own motion needs it
-    (its staleness test ignores the zone particles).  ``mode``: CHECK tests both parts, CROSS
-    or FULL rebuilds without testing."""
+    ``plane_rows`` top and bottom cell rows at the last full build) and a cross part (every
+    pair with a zone particle), stored one after the other in ``pi``/``pj``.  Particles at the
+    sliding plane slip past the images at up to rate * Ly, so the cross part goes stale
+    quickly; it is small and rebuilt alone, while the bulk part is rebuilt only when the
+    bulk's own motion needs it (its staleness test ignores the zone particles).
+
+    ``margin`` holds each part's remaining slack (length): the caller lowers it every step by
+    the most any pair can have moved (from the largest speeds and the offset change), and
+    the O(N) test (:func:`slack`) runs only when a margin is used up.  ``mode``: CHECK tests
+    the parts whose margin is negative, CROSS or FULL rebuilds without testing."""
     if counts[0] < 0:
         mode = FULL
     if mode == CHECK:
-        if is_stale(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_max,
-                    row_sum, row_cnt, row_dev, disp, zone):
-            mode = FULL
-        elif is_stale(pos, cref_pos, cref_row, cref_strain, strain, Lx, Ly, offset, skin, r_max,
-                      row_sum, row_cnt, row_dev, disp, None):
-            mode = CROSS
-        else:
+        if margin[0] < 0.0:
+            margin[0] = slack(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_max,
+                              row_sum, row_cnt, row_dev, disp, zone)
+            if margin[0] < 0.0:
+                mode = FULL
+        if mode == CHECK and margin[1] < 0.0:
+            margin[1] = slack(pos, cref_pos, cref_row, cref_strain, strain, Lx, Ly, offset, skin, r_max,
+                              row_sum, row_cnt, row_dev, disp, None)
+            if margin[1] < 0.0:
+                mode = CROSS
+        if mode == CHECK:
             return 0, counts[0] + counts[1]
     fill_cells(pos, Lx, Ly, ncx, ncy, head, nxt)
     ch = Ly / ncy
@@ -393,7 +408,9 @@ def refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, 
         return mode, nb + nc
     if mode == FULL:
         set_reference(pos, Ly, ncy, strain, ref_pos, ref_row, ref_strain)
+        margin[0] = skin
     set_reference(pos, Ly, ncy, strain, cref_pos, cref_row, cref_strain)
+    margin[1] = skin
     counts[0] = nb
     counts[1] = nc
     return mode, nb + nc

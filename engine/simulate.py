@@ -76,7 +76,7 @@ class Simulation:
                 s.contact_stiffness, self.Lx, self.Ly, *self.proto, s.drive == "affine",
                 nl.skin, self.r_max, nl.ncx, nl.ncy, nl.head, nl.nxt, nl.zone, nl.pi, nl.pj, nl.counts,
                 nl.ref_pos, nl.ref_row, nl.ref_strain, nl.cref_pos, nl.cref_row, nl.cref_strain,
-                nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp,
+                nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp, nl.margin,
                 self.bi, self.bj, self.brest, self.kb, self.excl_prev, self.excl_next,
                 1.0 - num.max_overlap, self.vmax, nl.plane_rows)
             self.step += done
