@@ -200,7 +200,7 @@ def _assemble_particles(study, store, status):
     return ds
 
 
-def _record(study, store, t, ds, pds, datasets, status, summary):
+def _record(store, t, ds, pds, datasets, status, summary):
     store.save_task(t.hash, ds, pds)
     datasets[t.hash] = ds
     status[t.hash] = 1
@@ -229,7 +229,7 @@ def _run_sync(study, store, todo, needed, packings, datasets, status, summary, q
                         store.save_packing(t.packing_hash, packings[t.packing_hash])
                     arrays = packings[t.packing_hash]
                 ds, pds, _ = T.run_task(t.scene, t.hash, arrays, store.checkpoint_path(t.hash), study.checkpoint_every)
-                _record(study, store, t, ds, pds, datasets, status, summary)
+                _record(store, t, ds, pds, datasets, status, summary)
                 prog.update(done=1, running=0)
             except Exception as err:  # recorded, the others go on
                 _fail(store, t, err, status, summary)
@@ -275,7 +275,7 @@ def _run_dask(study, store, todo, needed, packings, datasets, status, summary, q
             remaining -= 1
             try:
                 ds, pds, _ = fut.result()
-                _record(study, store, t, ds, pds, datasets, status, summary)
+                _record(store, t, ds, pds, datasets, status, summary)
                 prog.update(done=1, running=min(remaining, len(client.nthreads())))
             except Exception as err:
                 _fail(store, t, err, status, summary)
