@@ -48,8 +48,8 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
             proto_kind, rate, amplitude, affine,
             skin, r_max, ncx, ncy, head, nxt, zone, pi, pj, counts,
             ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp,
-            ref_cell, cell_sum, cell_cnt, cell_dev, margin, bi, bj, brest, kb, excl_prev, excl_next,
-            close, vmax, plane_rows, fast):
+            margin, bi, bj, brest, kb, excl_prev, excl_next,
+            close, vmax, plane_rows):
     """Advance from step ``step0`` by ``nsteps``.  Returns (status, steps_done, pairs needed,
     full rebuilds, cross rebuilds, rebuild mode to retry after growing the list)."""
     n = pos.shape[0]
@@ -67,8 +67,7 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
         if counts[0] < 0:
             what, need = refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, zone,
                                  excl_prev, excl_next, pi, pj, counts, ref_pos, ref_row, ref_strain,
-                                 cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp,
-                                 ref_cell, cell_sum, cell_cnt, cell_dev, margin, plane_rows, fast, FULL)
+                                 cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, margin, plane_rows, FULL)
             if need > pi.shape[0]:
                 return LIST_FULL, k, need, full, cross, FULL
             full += 1
@@ -77,7 +76,7 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
         if worst > 0:
             return OVERLAP, k, npairs, full, cross, CHECK
         bad = False
-        too_fast = False
+        fast = False
         vz2 = 0.0  # largest squared speed of sliding-plane (zone) particles, and of the others
         vb2 = 0.0
         for i in range(n):
@@ -96,12 +95,12 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
             else:
                 vb2 = max(vb2, v2)
             if v2 > vmax2:
-                too_fast = True
+                fast = True
             if not math.isfinite(v2):
                 bad = True
         if bad:
             return NONFINITE, k, npairs, full, cross, CHECK
-        if too_fast:
+        if fast:
             return SPEED, k, npairs, full, cross, CHECK
         t2 = (step0 + k + 1) * dt
         strain2, rate2 = strain_and_rate(t2, proto_kind, rate, amplitude)
@@ -114,8 +113,7 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
         margin[1] -= vz + max(vz, vb) + abs(rate2) * Ly * dt
         what, need = refresh(pos, rad, Lx, Ly, offset2, strain2, skin, r_max, ncx, ncy, head, nxt, zone,
                              excl_prev, excl_next, pi, pj, counts, ref_pos, ref_row, ref_strain,
-                             cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp,
-                             ref_cell, cell_sum, cell_cnt, cell_dev, margin, plane_rows, fast, CHECK)
+                             cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, margin, plane_rows, CHECK)
         if need > pi.shape[0]:
             return LIST_FULL, k + 1, need, full, cross, what
         if what == FULL:

@@ -184,8 +184,7 @@ class Packing:
 @njit(cache=True, nogil=True)
 def fire(pos, rad, mobile, mass, Lx, Ly, kg, bi, bj, brest, kb, excl_prev, excl_next,
          skin, r_max, ncx, ncy, head, nxt, zone, pi, pj, counts, ref_pos, ref_row, ref_strain,
-         cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, ref_cell, cell_sum, cell_cnt, cell_dev,
-         margin, plane_rows, fast, dt_max, ftol, max_steps,
+         cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, margin, plane_rows, dt_max, ftol, max_steps,
          max_move):
     """FIRE minimisation of the potential energy (box fixed, no shear).  Particles with
     ``mobile`` false stay put.  Returns (status, steps, largest force); status 0 converged,
@@ -198,8 +197,7 @@ def fire(pos, rad, mobile, mass, Lx, Ly, kg, bi, bj, brest, kb, excl_prev, excl_
     npos = 0
     what, need = refresh(pos, rad, Lx, Ly, 0.0, 0.0, skin, r_max, ncx, ncy, head, nxt, zone, excl_prev, excl_next,
                          pi, pj, counts, ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain,
-                         row_sum, row_cnt, row_dev, disp, ref_cell, cell_sum, cell_cnt, cell_dev, margin, plane_rows,
-                         fast, FULL)
+                         row_sum, row_cnt, row_dev, disp, margin, plane_rows, FULL)
     if need > pi.shape[0]:
         return 4, 0, np.inf
     npairs = need
@@ -256,8 +254,7 @@ def fire(pos, rad, mobile, mass, Lx, Ly, kg, bi, bj, brest, kb, excl_prev, excl_
         margin[:] = -1.0  # FIRE's steps are irregular: test every iteration
         what, need = refresh(pos, rad, Lx, Ly, 0.0, 0.0, skin, r_max, ncx, ncy, head, nxt, zone, excl_prev,
                              excl_next, pi, pj, counts, ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain,
-                             row_sum, row_cnt, row_dev, disp, ref_cell, cell_sum, cell_cnt, cell_dev, margin,
-                             plane_rows, fast, CHECK)
+                             row_sum, row_cnt, row_dev, disp, margin, plane_rows, CHECK)
         if need > pi.shape[0]:
             return 4, step, fmax
         npairs = need
@@ -282,8 +279,7 @@ def relax(scene, pos, rad, chain_start, chain_len, mobile, kb):
                                    bi, bj, brest, kb, ep, en, nl.skin, r_max, nl.ncx, nl.ncy, nl.head,
                                    nl.nxt, nl.zone, nl.pi, nl.pj, nl.counts, nl.ref_pos, nl.ref_row, nl.ref_strain,
                                    nl.cref_pos, nl.cref_row, nl.cref_strain,
-                                   nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp, nl.ref_cell, nl.cell_sum, nl.cell_cnt,
-                                   nl.cell_dev, nl.margin, nl.plane_rows, nl.fast, dtm,
+                                   nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp, nl.margin, nl.plane_rows, dtm,
                                    scene.relax.ftol,
                                    scene.relax.max_steps, 0.1)
         if status != 4:

@@ -60,12 +60,6 @@ class NeighborList:
         self.cref_row = np.zeros(n, dtype=np.int32)
         self.cref_strain = np.zeros(1)
         self.margin = np.full(2, -1.0)  # remaining slack of the bulk and cross parts
-        self.ref_cell = np.zeros(n, dtype=np.int32)
-        self.fast = np.zeros(n, dtype=np.bool_)  # always in the often-rebuilt part (chain beads)
-        nc = self.ncx * self.ncy
-        self.cell_sum = np.zeros((nc, 2))
-        self.cell_cnt = np.zeros(nc)
-        self.cell_dev = np.zeros(nc)
         self.row_sum = np.zeros((self.ncy, 2))
         self.row_cnt = np.zeros(self.ncy)
         self.row_dev = np.zeros(self.ncy)
@@ -92,15 +86,13 @@ class NeighborList:
                                  self.head, self.nxt, self.zone, excl_prev, excl_next, self.pi, self.pj, self.counts,
                                  self.ref_pos, self.ref_row, self.ref_strain, self.cref_pos, self.cref_row,
                                  self.cref_strain, self.row_sum, self.row_cnt, self.row_dev, self.disp,
-                                 self.ref_cell, self.cell_sum, self.cell_cnt, self.cell_dev, self.margin,
-                                 self.plane_rows, self.fast, mode)
+                                 self.margin, self.plane_rows, mode)
             if need <= self.pi.shape[0]:
                 return what
             self.grow(need)
             mode = what
 
-    _STATE = ("zone", "ref_pos", "ref_row", "ref_strain", "cref_pos", "cref_row", "cref_strain", "counts", "margin",
-              "ref_cell")
+    _STATE = ("zone", "ref_pos", "ref_row", "ref_strain", "cref_pos", "cref_row", "cref_strain", "counts", "margin")
 
     def state(self):
         """Arrays needed to continue bit-for-bit from a checkpoint."""
@@ -363,133 +355,20 @@ def slack(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_max
     return least
 
 
-@njit(cache=True, nogil=True)
-def set_cells(pos, Lx, Ly, ncx, ncy, ref_cell):
-    cw = Lx / ncx
-    ch = Ly / ncy
-    for i in range(pos.shape[0]):
-        ref_cell[i] = min(int(pos[i, 1] / ch), ncy - 1) * ncx + min(int(pos[i, 0] / cw), ncx - 1)
-
-
-@njit(cache=True, nogil=True)
-def slack_cells(pos, ref_pos, ref_cell, ref_strain, strain, Lx, Ly, offset, skin, r_max, ncx, ncy,
-                cell_sum, cell_cnt, cell_dev, disp, skip, plane_rows):
-    """:func:`slack` with a local frame per cell instead of per row, for the bulk part.
-
-    The bulk's motion varies along x as well (a chain drags the material around it), which a
-    row mean cannot follow.  Pairs of the bulk part never cross the sliding plane (its particles
-    are at least ``plane_rows`` rows from it), so cell pairs are taken without the offset; a
-    pair across the plane would need its separation to change by the width of the plane zone,
-    which is bounded once for all."""
-    nc = ncx * ncy
-    cw = Lx / ncx
-    ch = Ly / ncy
-    wmin = min(cw, ch)
-    cell_sum[:, :] = 0.0
-    cell_cnt[:] = 0.0
-    cell_dev[:] = 0.0
-    n = pos.shape[0]
-    hy = 0.5 * Ly
-    hx = 0.5 * Lx
-    for i in range(n):
-        if skip[i]:
-            continue
-        dx = pos[i, 0] - ref_pos[i, 0]
-        dy = pos[i, 1] - ref_pos[i, 1]
-        if dy < -hy:
-            dy += Ly
-            dx += offset
-        elif dy > hy:
-            dy -= Ly
-            dx -= offset
-        while dx > hx:
-            dx -= Lx
-        while dx < -hx:
-            dx += Lx
-        disp[i, 0] = dx
-        disp[i, 1] = dy
-        c = ref_cell[i]
-        cell_sum[c, 0] += dx
-        cell_sum[c, 1] += dy
-        cell_cnt[c] += 1.0
-    for c in range(nc):
-        if cell_cnt[c] > 0:
-            cell_sum[c, 0] /= cell_cnt[c]
-            cell_sum[c, 1] /= cell_cnt[c]
-    for i in range(n):
-        if skip[i]:
-            continue
-        c = ref_cell[i]
-        ex = disp[i, 0] - cell_sum[c, 0]
-        ey = disp[i, 1] - cell_sum[c, 1]
-        e2 = ex * ex + ey * ey
-        if e2 > cell_dev[c]:
-            cell_dev[c] = e2
-    least = skin
-    dmax = 0.0
-    amax = 0.0
-    for c in range(nc):
-        if cell_cnt[c] > 0:
-            cell_dev[c] = math.sqrt(cell_dev[c])
-            least = min(least, skin - 2.0 * cell_dev[c])
-            if least < 0.0:
-                return least
-            dmax = max(dmax, cell_dev[c])
-            amax = max(amax, math.sqrt(cell_sum[c, 0] ** 2 + cell_sum[c, 1] ** 2))
-    worst = 2.0 * dmax + 2.0 * amax
-    shift = abs(strain - ref_strain[0]) * Ly
-    # pairs across the plane: at least 2 plane_rows - 1 whole rows apart at the build
-    least = min(least, max(skin, (2 * plane_rows - 1) * ch - 2.0 * r_max) - (worst + shift))
-    if least < 0.0:
-        return least
-    for c in range(nc):
-        if cell_cnt[c] == 0:
-            continue
-        cy = c // ncx
-        cx = c - cy * ncx
-        G = 1
-        while True:
-            thresh_next = max(skin, G * wmin - 2.0 * r_max)  # cells G + 1 away: G whole cells between
-            for dyc in range(0, G + 1):
-                for dxc in range(-G, G + 1):
-                    if max(abs(dxc), dyc) != G or (dyc == 0 and dxc <= 0):
-                        continue  # each unordered pair once: the upper half ring of radius G
-                    yb = cy + dyc
-                    if yb >= ncy:
-                        continue
-                    b = yb * ncx + (cx + dxc) % ncx
-                    if cell_cnt[b] == 0 or b == c:
-                        continue
-                    thresh = max(skin, (G - 1) * wmin - 2.0 * r_max)
-                    ux = cell_sum[b, 0] - cell_sum[c, 0]
-                    ux -= Lx * math.floor(ux / Lx + 0.5)
-                    uy = cell_sum[b, 1] - cell_sum[c, 1]
-                    least = min(least, thresh - (cell_dev[c] + cell_dev[b] + math.sqrt(ux * ux + uy * uy)))
-                    if least < 0.0:
-                        return least
-            if thresh_next > worst or G >= max(ncx, ncy):
-                least = min(least, thresh_next - worst)
-                break
-            G += 1
-    return least
-
-
 CHECK, CROSS, FULL = 0, 1, 2
 
 
 @njit(cache=True, nogil=True)
 def refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, zone, excl_prev, excl_next,
             pi, pj, counts, ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain,
-            row_sum, row_cnt, row_dev, disp, ref_cell, cell_sum, cell_cnt, cell_dev, margin, plane_rows,
-            fast, mode):
+            row_sum, row_cnt, row_dev, disp, margin, plane_rows, mode):
     """Keep the two-part list valid.  Returns (what was rebuilt: 0 nothing, 1 cross, 2 full,
     pairs needed).  If the pairs needed exceed the capacity, grow and call again with the
     same ``mode`` as returned.
 
-    The list is a bulk part (pairs between particles outside the ``zone``: the ``plane_rows``
-    top and bottom cell rows at the last full build, and the particles marked ``fast`` -- the
-    chain beads, which are dragged through the packing) and a cross part (every pair with a
-    zone particle), stored one after the other in ``pi``/``pj``.  Particles at the
+    The list is a bulk part (pairs between particles outside the sliding-plane ``zone``: the
+    ``plane_rows`` top and bottom cell rows at the last full build) and a cross part (every
+    pair with a zone particle), stored one after the other in ``pi``/``pj``.  Particles at the
     sliding plane slip past the images at up to rate * Ly, so the cross part goes stale
     quickly; it is small and rebuilt alone, while the bulk part is rebuilt only when the
     bulk's own motion needs it (its staleness test ignores the zone particles).
@@ -502,8 +381,8 @@ def refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, 
         mode = FULL
     if mode == CHECK:
         if margin[0] < 0.0:
-            margin[0] = slack_cells(pos, ref_pos, ref_cell, ref_strain, strain, Lx, Ly, offset, skin, r_max,
-                                    ncx, ncy, cell_sum, cell_cnt, cell_dev, disp, zone, plane_rows)
+            margin[0] = slack(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_max,
+                              row_sum, row_cnt, row_dev, disp, zone)
             if margin[0] < 0.0:
                 mode = FULL
         if mode == CHECK and margin[1] < 0.0:
@@ -518,7 +397,7 @@ def refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, 
     if mode == FULL:
         for i in range(pos.shape[0]):
             r = min(int(pos[i, 1] / ch), ncy - 1)
-            zone[i] = r < plane_rows or r >= ncy - plane_rows or fast[i]
+            zone[i] = r < plane_rows or r >= ncy - plane_rows
         nb = build(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, zone, excl_prev, excl_next, pi, pj, 0)
     else:
         nb = counts[0]
@@ -529,7 +408,6 @@ def refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, 
         return mode, nb + nc
     if mode == FULL:
         set_reference(pos, Ly, ncy, strain, ref_pos, ref_row, ref_strain)
-        set_cells(pos, Lx, Ly, ncx, ncy, ref_cell)
         margin[0] = skin
     set_reference(pos, Ly, ncy, strain, cref_pos, cref_row, cref_strain)
     margin[1] = skin

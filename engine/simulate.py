@@ -46,8 +46,6 @@ class Simulation:
         self.r_max = float(self.rad.max())
         self.nl = NeighborList(packing.n, self.Lx, self.Ly, self.r_max, scene.numerics.skin,
                                plane_rows=scene.numerics.plane_rows)
-        for s0, L in zip(packing.chain_start, packing.chain_len):  # chain beads move through the packing
-            self.nl.fast[s0:s0 + L] = True
         p = scene.protocol
         self.proto = (PROTO[p.kind], p.rate, p.amplitude)
         self.vmax = scene.numerics.max_speed * max(p.rate * self.Ly, 1.0)
@@ -78,10 +76,9 @@ class Simulation:
                 s.contact_stiffness, self.Lx, self.Ly, *self.proto, s.drive == "affine",
                 nl.skin, self.r_max, nl.ncx, nl.ncy, nl.head, nl.nxt, nl.zone, nl.pi, nl.pj, nl.counts,
                 nl.ref_pos, nl.ref_row, nl.ref_strain, nl.cref_pos, nl.cref_row, nl.cref_strain,
-                nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp, nl.ref_cell, nl.cell_sum, nl.cell_cnt, nl.cell_dev,
-                nl.margin,
+                nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp, nl.margin,
                 self.bi, self.bj, self.brest, self.kb, self.excl_prev, self.excl_next,
-                1.0 - num.max_overlap, self.vmax, nl.plane_rows, nl.fast)
+                1.0 - num.max_overlap, self.vmax, nl.plane_rows)
             self.step += done
             nsteps -= done
             self.n_builds += full

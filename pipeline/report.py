@@ -173,7 +173,9 @@ def _fig4(r, ds, caption=None):
     later = bool(np.all(np.diff(at) < 0))
     r.claim("Softer chains give higher, later peaks (γ̇ = 5e-2)", "peak height and strain fall with k_c",
             "; ".join(f"k_c={k:g}: σ_peak {_fmt(v[0])} at γ {_fmt(v[1])}" for k, v in sorted(vals.items())),
-            REPRODUCED if higher and later else (PARTLY if higher or later else NOT))
+            REPRODUCED if higher and later else (PARTLY if higher or later else NOT),
+            "" if later else "the peak strain rises from k_c = 10 to 2.5, but k_c = 10 and 20 peak at the same "
+            "strain within the seed spread")
     fp = an.first_crossing(ds.f_perp.isel(chain=0), 0.5)
     r.claim("Softer chains stay perpendicular longer (Fig. 4b)", "f⊥ falls later for soft chains",
             "; ".join(f"k_c={float(k):g}: f⊥ = 1/2 at γ {_fmt(_ms(fp.sel(chain_stiffness=k)))}" for k in ks),
