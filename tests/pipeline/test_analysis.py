@@ -59,3 +59,8 @@ def test_demo_study_plots_and_report(tmp_path):
     path = write_report(None, str(tmp_path))
     text = open(path).read()
     assert "not run" in text  # the paper's studies were not run here: said so, not guessed
+
+
+def test_band_distance_is_the_distance_from_the_sliding_plane():
+    y = xr.DataArray([1.0, 50.0, 99.0], dims="chain")
+    assert an.band_distance(y, 100.0).values.tolist() == [1.0, 50.0, 1.0]
