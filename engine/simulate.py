@@ -125,22 +125,27 @@ class Simulation:
 # -- observables -------------------------------------------------------------------------------
 
 
-def _measure(name, sim, spec):
-    """One sample of observable ``name`` at the current state: {var: array}."""
+def _measure(name, sim, spec, shared=None):
+    """One sample of observable ``name`` at the current state: {var: array}.  ``shared`` (a
+    dict, one per sample step) lets observables that need the same sum -- the virial of
+    sigma_xy and pressure -- compute it once."""
+    shared = {} if shared is None else shared
     s = sim.scene
     nl = sim.nl
     off = sim.offset_at(sim.step)
     A = sim.Lx * sim.Ly
     args = (sim.pos, sim.rad, nl.pi, nl.pj, nl.npairs, sim.Lx, sim.Ly, off, s.contact_stiffness,
             sim.bi, sim.bj, sim.brest, sim.kb)
+    if name in ("sigma_xy", "pressure") and "virial" not in shared:
+        shared["virial"] = observe.virial(*args)
     if name == "sigma_xy":
-        wxx, wyy, wxy, wyx = observe.virial(*args)
+        wxx, wyy, wxy, wyx = shared["virial"]
         sxy = -wxy / A
         if spec.kinetic:
             sxy -= observe.kinetic(sim.vel, s.mass)[1] / A
         return {"sigma_xy": np.array(sxy)}
     if name == "pressure":
-        wxx, wyy, wxy, wyx = observe.virial(*args)
+        wxx, wyy, wxy, wyx = shared["virial"]
         return {"pressure": np.array((wxx + wyy) / (2.0 * A))}
     if name == "energy":
         return {"potential_energy": np.array(observe.potential_energy(*args)),
@@ -268,9 +273,10 @@ def run(scene, packing=None, checkpoint=None, on_checkpoint=None, checkpoint_eve
             continue
         sim.advance(e - sim.step)
         sim.ensure_list()
+        shared = {}
         for name, steps in sched.items():
             if done[name] < len(steps) and steps[done[name]] == e:
-                for var, val in _measure(name, sim, getattr(scene.observables, name)).items():
+                for var, val in _measure(name, sim, getattr(scene.observables, name), shared).items():
                     records[name].setdefault(var, []).append(val)
                 done[name] += 1
         if e in ckpt_steps and on_checkpoint is not None:

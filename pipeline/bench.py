@@ -54,7 +54,7 @@ def main(strain=None):
             print(f"  {sched:7s}: {wall:6.1f} s wall, {task_time:6.1f} s inside the engine "
                   f"({task_time / len(study.tasks):.1f} s per task)")
     shutil.rmtree(samples, ignore_errors=True)
-    (ws, ts), (wp, tp) = out["sync"], out["local"]
+    (ws, ts), (wp, _) = out["sync"], out["local"]
     ratio = wp / ws
     print(f"\nthreads / sequential wall time: {out['threads'][0] / ws:.2f}")
     per_task = ts / len(study.tasks)

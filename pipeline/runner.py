@@ -194,8 +194,6 @@ def _assemble_particles(study, store, status):
                 parts[t.hash] = p
     if not parts:
         return None
-    from .convert import assemble
-
     ds = assemble(study, parts, status, {"title": f"chainshear study {study.name}: per-particle data"})
     return ds
 
