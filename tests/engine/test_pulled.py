@@ -1,9 +1,10 @@
-"""The pulled-chain model: the paper's orderings, the settled force, stability."""
+"""The pulled-chain model: the paper's orderings, the drag laws, the settled force, stability."""
 
 import numpy as np
 import pytest
 
 from engine import PulledChainScene, SceneError, run
+from engine.pulled import DRAG_LAWS, pulled_advance
 
 
 def _peak(**kw):
@@ -26,21 +27,55 @@ def test_longer_chains_peak_higher_and_later():
     assert peaks[0][1] < peaks[1][1] < peaks[2][1]
 
 
-def test_softer_chains_peak_later_with_nearly_the_same_height():
-    """The paper reports higher peaks for softer chains; this model, literally read, gives the
-    later peaks but not the higher ones (heights agree within ~6%, softer slightly lower).
-    Pinned here so that a change of the model that alters it is seen; see the report."""
-    peaks = [_peak(length=30, stiffness=k)[:2] for k in (0.3, 0.2, 0.1)]
+def test_softer_chains_peak_higher_and_later():
+    """Fig. 4c: k_c = 0.3 -> 0.2 -> 0.1 at L = 30, with the default (projected) drag law."""
+    peaks = [_peak(length=30, stiffness=k, duration=4000.0)[:2] for k in (0.3, 0.2, 0.1)]
+    assert peaks[0][1] < peaks[1][1] < peaks[2][1]
+    assert peaks[0][0] < peaks[1][0] < peaks[2][0]
+    assert peaks[2][0] > 1.05 * peaks[0][0]
+
+
+def test_the_literal_drag_law_gives_later_but_not_higher_peaks():
+    """The paper's f ∝ δy v_x read literally (no drag against vertical motion): softer chains
+    peak later at nearly the same height, softer slightly lower.  Pinned so that the reason for
+    the projected default stays visible; see engine/pulled.py."""
+    kw = dict(length=30, drag_law="horizontal", bottom_drag="none", damping=0.1, velocity=0.1, duration=4000.0)
+    peaks = [_peak(stiffness=k, **kw)[:2] for k in (0.3, 0.2, 0.1)]
     assert peaks[0][1] < peaks[1][1] < peaks[2][1]
     heights = np.array([p[0] for p in peaks])
-    assert heights.max() / heights.min() < 1.1
+    assert heights[2] < heights[0] and heights.max() / heights.min() < 1.1
+
+
+@pytest.mark.parametrize("law, drag_x, drag_y", [("projected", "dy", "dx"), ("horizontal", "dy", None),
+                                                  ("isotropic", "dy", "dy")])
+def test_drag_law_uses_the_segment_extent_it_names(law, drag_x, drag_y):
+    """One step from a chain at rest length (no spring force): each bead's velocity decays by the
+    mid-step factor of eta + c * (extent of its lower segment) on each axis."""
+    n, dt, c, eta = 4, 0.05, 2.0, 0.1
+    seg = np.array([0.6, -0.8])  # |dx| = 0.6, |dy| = 0.8, length 1
+    pos = np.array([[0.0, 10.0] + i * seg for i in range(n)])
+    vel = np.tile([0.3, -0.2], (n, 1))
+    v0 = vel.copy()
+    assert pulled_advance(pos, vel, 0, 1, dt, 1.0, 0.3, 1.0, c, eta, 0.0, 10.0, True, DRAG_LAWS[law]) == 0
+    ext = {"dx": 0.6, "dy": 0.8, None: 0.0}
+    for axis, name in ((0, drag_x), (1, drag_y)):
+        g = (eta + c * ext[name]) * dt / 2
+        np.testing.assert_allclose(vel[1:, axis], v0[1:, axis] * (1 - g) / (1 + g), rtol=1e-12, atol=1e-15)
 
 
 @pytest.mark.parametrize("L", [10, 30])
 def test_long_time_force_is_the_drag_of_the_aligned_chain(L):
-    s = PulledChainScene(length=L, stiffness=0.3, duration=6000.0)
+    s = PulledChainScene(length=L, stiffness=0.3, duration=40000.0)
     r = run(s)
-    assert r.F_tot[-1] == pytest.approx(s.damping * s.velocity * (L - 1), rel=0.02)
+    assert r.F_tot[-1] == pytest.approx(s.damping * s.velocity * (L - 1), rel=0.01)
+    assert r.f_perp[-1] < 1e-3
+
+
+def test_bottom_bead_without_drag_keeps_fluttering():
+    """With the projected law, a bottom bead that feels only eta (bottom_drag = "none") keeps
+    oscillating behind the chain and F_tot never settles: why "upper" is the default."""
+    s = PulledChainScene(length=10, bottom_drag="none", duration=12000.0)
+    assert abs(run(s).F_tot[-1] - s.damping * s.velocity * (s.length - 1)) > 0.5 * s.damping * s.velocity * 9
 
 
 def test_stable_over_the_figure_ranges_and_ten_times_stiffer():
