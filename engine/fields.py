@@ -118,6 +118,27 @@ def field_paths(cls, prefix=""):
     return out
 
 
+def coerce_tables(obj, path=""):
+    """Let Python callers pass plain dicts for nested tables: ``PulledChainScene(observables=
+    {"force": {"every": 5.0}})`` is converted (strictly, as :func:`from_dict` does) in place, at
+    any depth; a value of the wrong kind for a table raises SceneError naming the field."""
+    hints = typing.get_type_hints(type(obj))
+    for f in dataclasses.fields(obj):
+        tp = hints[f.name]
+        if typing.get_origin(tp) is typing.Union:
+            tp = [a for a in typing.get_args(tp) if a is not type(None)][0]
+        if not dataclasses.is_dataclass(tp):
+            continue
+        value, where = getattr(obj, f.name), f"{path}{f.name}"
+        if isinstance(value, dict):
+            object.__setattr__(obj, f.name, from_dict(tp, value, where))
+        elif isinstance(value, tp):
+            coerce_tables(value, where + ".")
+        elif value is not None:
+            raise SceneError(where, value, f"expected {_describe(tp)}",
+                             f"pass a dict or an engine.{tp.__name__}(...)")
+
+
 def require(cond, field, value, problem, fix, error=SceneError):
     if not cond:
         raise error(field, value, problem, fix)

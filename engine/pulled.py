@@ -110,6 +110,7 @@ class PulledChainScene(_f.SceneDict):
     kind = "pulled_chain"
 
     def __post_init__(self):
+        _f.coerce_tables(self)
         require(self.length >= 2, "length", self.length, "a chain needs at least 2 particles", "use e.g. 30")
         require(self.stiffness > 0, "stiffness", self.stiffness, "must be > 0", "the paper uses 0.1 ... 0.3")
         require(self.rest_length > 0, "rest_length", self.rest_length, "must be > 0", "use 1.0")

@@ -287,6 +287,7 @@ class Scene(_f.SceneDict):
     kind = "sheared_packing"
 
     def __post_init__(self):
+        _f.coerce_tables(self)
         require(self.n_particles >= 16, "n_particles", self.n_particles, "too few disks",
                 "use at least 16 (the paper uses 1024 and 4096)")
         require(0.1 <= self.phi <= 2.0, "phi", self.phi, "outside the range this packing can reach",

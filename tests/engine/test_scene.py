@@ -45,3 +45,17 @@ def test_packing_dict_ignores_run_parameters():
     b = a.replace(protocol=Protocol(rate=1e-3), damping=5.0)
     assert a.packing_dict() == b.packing_dict()
     assert a.packing_dict() != a.replace(seed=3).packing_dict()
+
+
+def test_python_callers_may_pass_plain_dicts_for_tables():
+    s = Scene(n_particles=512, chains={"length": 10}, observables={"sigma_xy": {"every": 0.05}})
+    assert s == Scene(n_particles=512, chains=Chains(length=10),
+                      observables=scene_from_dict({"observables": {"sigma_xy": {"every": 0.05}}}).observables)
+    p = PulledChainScene(observables={"force": {"every": 5.0}, "f_perp": None})
+    assert p.observables.force.every == 5.0 and p.observables.f_perp is None
+    with pytest.raises(SceneError) as err:
+        Scene(chains={"lenght": 3})
+    assert err.value.field == "chains.lenght" and "length" in str(err.value)
+    with pytest.raises(SceneError) as err:
+        Scene(chains=3)
+    assert err.value.field == "chains"
