@@ -77,7 +77,7 @@ def _pareto(points):
     return front
 
 
-@kind("accuracy")
+@kind("accuracy", ("default_dt",))
 def accuracy(ds, spec, ax=None):
     rows, g_d, order = table(ds)
     default = spec.get("default_dt", 0.005)

@@ -11,7 +11,8 @@ select first), ``xlim``, ``ylim``, ``logx``, ``logy``.
     kind = "snapshots"    particle configurations (monomers open, chains filled, velocity
                           arrows) at the snapshot strains of one task (Fig. 2); ``animate``
                           also writes a GIF of all frames.
-    kind = "beads"        pulled-chain configurations at several times (Fig. 3d).
+    kind = "beads"        pulled-chain configurations at several times (Fig. 3d); ``frame =
+                          "driven"`` draws x relative to the driven bead (default "lab").
     kind = "accuracy", "skin", "seed_spread"   the accuracy-cost figures (pipeline.accuracy).
 Figures go to ``<store>/figures/<study>-<name>.png`` and ``.pdf``.
 """
@@ -28,11 +29,15 @@ import xarray as xr  # noqa: E402
 from . import analysis as an  # noqa: E402
 
 KINDS = {}
+#: the keys a [[plot]] table of each kind may hold (checked before any task runs)
+KEYS = {}
+COMMON_KEYS = ("name", "kind", "title", "sel", "xlim", "ylim", "logx", "logy")
 
 
-def kind(name):
+def kind(name, keys=()):
     def deco(fn):
         KINDS[name] = fn
+        KEYS[name] = COMMON_KEYS + tuple(keys)
         return fn
 
     return deco
@@ -88,7 +93,7 @@ def _finish(fig, ax, spec):
     fig.tight_layout()
 
 
-@kind("lines")
+@kind("lines", ("y", "x", "hue", "spread", "col"))
 def lines(ds, spec, ax=None):
     y = spec.get("y", "sigma_xy")
     da = ds[y]
@@ -136,7 +141,7 @@ def lines(ds, spec, ax=None):
     return fig
 
 
-@kind("profile")
+@kind("profile", ("at", "box_y", "hue", "spread", "fit_range"))
 def profile(ds, spec, ax=None):
     """|v_x| against the distance from the sliding plane, with exponential fits."""
     v = ds["v_x"]
@@ -199,7 +204,7 @@ def _draw_frame(a, p, k, dim, arrows=True):
     a.set_title(rf"$\gamma$ = {float(p[dim].values[k]):.3g}", fontsize=9)
 
 
-@kind("snapshots")
+@kind("snapshots", ("at", "animate"))
 def snapshots(ds, spec, ax=None, particles=None):
     p = particles
     if p is None:
@@ -232,17 +237,23 @@ def animate(p, path, fps=8):
     return path
 
 
-@kind("beads")
+@kind("beads", ("frame",))
 def beads(ds, spec, ax=None, particles=None):
     p = particles if particles is not None and "bead_x" in particles else ds
     dim = [d for d in p["bead_x"].dims if d != "bead"][0]
     fig, a = (plt.subplots(figsize=(6, 4.2)) if ax is None else (ax.figure, ax))
     n = p.sizes[dim]
     colors = plt.cm.winter(np.linspace(0, 1, n))
+    frame = spec.get("frame", "lab")
+    if frame not in ("lab", "driven"):
+        raise ValueError(f'beads: frame = {frame!r}: use "lab" or "driven"')
     for k in range(n):
-        a.plot(p["bead_x"].isel({dim: k}), p["bead_y"].isel({dim: k}), "o-", ms=2.5, lw=0.8, color=colors[k],
+        x = p["bead_x"].isel({dim: k})
+        if frame == "driven":
+            x = x - x.isel(bead=0)
+        a.plot(x, p["bead_y"].isel({dim: k}), "o-", ms=2.5, lw=0.8, color=colors[k],
                label=f"t = {float(p[dim].values[k]):.0f}")
-    a.set_xlabel("x [length]")
+    a.set_xlabel("x - x(driven bead) [length]" if frame == "driven" else "x [length]")
     a.set_ylabel("y [length]")
     a.legend(fontsize=7, ncol=2)
     a.grid(alpha=0.3)

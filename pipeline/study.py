@@ -275,7 +275,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
     plots = data.get("plot", [])
     if isinstance(plots, dict):
         plots = [plots]
-    from .plots import KINDS
+    from .plots import KEYS, KINDS
 
     for k, spec in enumerate(plots):
         if not isinstance(spec, dict):
@@ -285,6 +285,13 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
             close = difflib.get_close_matches(str(pk), list(KINDS), n=1, cutoff=0.4)
             _fail(where, f"plot[{k}].kind", pk, "unknown plot kind",
                   f"did you mean '{close[0]}'?" if close else f"use one of {', '.join(KINDS)}")
+        for key in spec:
+            if key not in KEYS[pk]:
+                close = difflib.get_close_matches(str(key), list(KEYS[pk]), n=1, cutoff=0.5)
+                _fail(where, f"plot[{k}].{key}", spec[key], f"not a key of a '{pk}' plot",
+                      f"did you mean '{close[0]}'?" if close else f"use one of {', '.join(KEYS[pk])}")
+        if pk == "beads" and spec.get("frame", "lab") not in ("lab", "driven"):
+            _fail(where, f"plot[{k}].frame", spec["frame"], "unknown frame", 'use "lab" or "driven"')
         for key in ("hue", "spread", "col"):
             if key in spec and spec[key] not in [d for d, _ in dims] + list(extra):
                 _fail(where, f"plot[{k}].{key}", spec[key], "is not a dimension of this study",

@@ -66,6 +66,8 @@ BAD = {
     "unplaceable": ('[scene]\nn_particles = 1024\n[sweep]\nchain_length = [10, 400]', "chains.length", "do not fit"),
     "not_toml": ('[scene\nn = 1', "", "not valid TOML"),
     "bad_plot": ('[[plot]]\nkind = "line"', "plot[0].kind", "did you mean 'lines'"),
+    "typo_plot_key": ('[[plot]]\ny = "sigma_xy"\nxlims = [0, 1]', "plot[0].xlims", "did you mean 'xlim'"),
+    "bad_drag_law": ('kind = "pulled_chain"\n[scene]\ndrag_law = "projectd"', "drag_law", '"projected"'),
 }
 
 
