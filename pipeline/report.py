@@ -208,15 +208,49 @@ def _pulled(r, ds):
     r.claim("Pulled chain: softer chains peak higher and later (L = 30)", "k_c = 0.3 → 0.2 → 0.1: higher, later",
             ", ".join(f"k_c={a:g}: {b:.3f} at t={c:.0f}" for a, b, c in K),
             REPRODUCED if later and higher else (PARTLY if later or higher else NOT),
-            "" if higher else "later, yes; but the height barely changes (softer slightly lower) with the "
-            "literal drag law, and also with the isotropic one (scan in engine/pulled.py)")
-    settle = [(int(x), float(F.sel(chain_length=x, chain_stiffness=0.3).isel(time=-1)), 0.1 * 0.1 * (x - 1))
-              for x in ds.chain_length.values]
+            "with the projected drag law (the default); the paper's formula read literally gives later "
+            "but not higher peaks: see the drag-law row" if higher else
+            "later, yes; but not higher with this study's drag law (see the drag-law row)")
+    scenes = _task_scenes(ds)
+    settle = []
+    for x in ds.chain_length.values:
+        sc = scenes[(("chain_length", int(x)), ("chain_stiffness", 0.3))]
+        settle.append((int(x), float(F.sel(chain_length=x, chain_stiffness=0.3).isel(time=-1)),
+                       sc["damping"] * sc["velocity"] * (x - 1)))
     r.claim("Pulled chain: long-time force is the drag of the aligned chain", "(implied)",
-            ", ".join(f"L={a}: {b:.3f} vs η v (L−1) = {c:.3f}" for a, b, c in settle),
+            ", ".join(f"L={a}: {b:.3f} vs η v (L−1) = {c:.3f}" for a, b, c in settle)
+            + f" at t = {float(F.time[-1]):.0f}",
             REPRODUCED if all(abs(b - c) < 0.03 * c for a, b, c in settle) else PARTLY)
     r.sections.append(("Figs. 3d, 4c, 4d", ["fig3d_4cd_pulled-3d.png", "fig3d_4cd_pulled-4c.png",
                                             "fig3d_4cd_pulled-4d.png"]))
+
+
+def _task_scenes(ds):
+    """{((dim, value), ...): resolved scene dict} of the study a dataset was assembled from."""
+    import tomllib
+
+    from .study import parse_study
+
+    text = ds.attrs["study_text"]
+    st = parse_study(tomllib.loads(text), text=text, default_name=ds.attrs.get("study_name", "study"))
+    return {tuple((d, t.coords[d]) for d, _ in st.dims): t.scene for t in st.tasks}
+
+
+def _drag_law(r, ds):
+    pk = an.peak(ds.F_tot)
+    ks = sorted(ds.chain_stiffness.values, reverse=True)
+    parts, higher = [], {}
+    for law in ds.drag_law.values:
+        h = [float(pk.value.sel(drag_law=law, chain_stiffness=k)) for k in ks]
+        higher[str(law)] = all(b > a for a, b in zip(h, h[1:]))
+        parts.append(f"{law}: " + " → ".join(f"{v:.2f}" for v in h))
+    r.claim("Pulled chain: which drag law gives higher peaks for softer chains (L = 30)",
+            "k_c = 0.3 → 0.2 → 0.1: higher", "; ".join(parts), "information",
+            "softer-higher with: " + (", ".join(k for k, v in higher.items() if v) or "none")
+            + "; the paper's f ∝ δy v_x is the x part of every law; the projected one resists "
+            "the chain's rise by its horizontal extent (c |δx| v_y), the isotropic one by its vertical extent")
+    r.sections.append(("Pulled chain: drag laws", ["claims_pulled_drag_law-projected.png",
+                                                   "claims_pulled_drag_law-horizontal.png"]))
 
 
 def _two_chains(r, ds):
@@ -279,7 +313,8 @@ def write_report(studies, store):
     r = Report(store)
     plan = [
         ("fig1_chain_length", _fig1), ("fig3a_rate", _fig3a), ("fig3b_cyclic", _fig3b), ("fig3c_profile", _fig3c),
-        ("fig3d_4cd_pulled", _pulled), ("claims_two_chains", _two_chains), ("claims_orientation", _orientation),
+        ("fig3d_4cd_pulled", _pulled), ("claims_pulled_drag_law", _drag_law), ("claims_two_chains", _two_chains),
+        ("claims_orientation", _orientation),
         ("claims_position", _position),
     ]
     timing = []

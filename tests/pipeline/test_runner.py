@@ -262,3 +262,42 @@ def test_snapshots_go_to_a_companion_file_and_export_to_extxyz(tmp_path):
     assert np.allclose(frames[2]["pos"][:, 0], p.x.sel(seed=1).isel(snapshot_strain=2).values)
     bad = cli("export", path, "--out", out)
     assert bad.returncode == 2 and "seed" in bad.stderr
+
+
+def test_pulled_chain_study_over_drag_laws_matches_the_engine_and_plots(tmp_path):
+    """A pulled-chain study with a string-valued axis: labelled dataset, values equal to a direct
+    engine run, and its figures (the beads plot in the driven bead's frame) drawn."""
+    from engine import PulledChainScene, run
+
+    path = write_study(tmp_path, """
+        name = "pull"
+        kind = "pulled_chain"
+        [scene]
+        duration = 300.0
+        [scene.observables]
+        force = { every = 5.0 }
+        configuration = { at = [0.0, 150.0, 300.0] }
+        [sweep]
+        drag_law = ["projected", "horizontal"]
+        chain_length = [5, 8]
+        [[plot]]
+        name = "F"
+        y = "F_tot"
+        hue = "chain_length"
+        sel = { drag_law = "horizontal" }
+        [[plot]]
+        name = "beads"
+        kind = "beads"
+        frame = "driven"
+        sel = { drag_law = "projected", chain_length = 8 }
+        """, "pull")
+    out = tmp_path / "p"
+    run_study(load_study(path), str(out), scheduler="sync", quiet=True, log=lambda *a: None)
+    ds = xr.open_dataset(out / "pull.nc")
+    assert ds.F_tot.dims == ("drag_law", "chain_length", "time")
+    assert list(ds.drag_law.values) == ["projected", "horizontal"] and ds.F_tot.attrs["units"] == "force"
+    direct = run(PulledChainScene(length=8, drag_law="horizontal", duration=300.0,
+                                  observables={"force": {"every": 5.0}, "configuration": {"at": [0.0, 150.0, 300.0]}}))
+    assert np.array_equal(ds.F_tot.sel(drag_law="horizontal", chain_length=8).values, direct.F_tot)
+    assert ds.bead_x.sel(drag_law="horizontal", chain_length=8).dims[-1] == "bead"
+    assert (out / "figures" / "pull-F.png").exists() and (out / "figures" / "pull-beads.png").exists()
