@@ -6,6 +6,8 @@ select first), ``xlim``, ``ylim``, ``logx``, ``logy``.
     kind = "lines"        y vs the sample dimension (``x``), one line per ``hue`` value, the mean
                           over ``spread`` (e.g. seed) with a +-1 standard deviation band;
                           ``col`` makes one panel per value of another dimension.
+    kind = "peaks"        the peak of ``y`` (inside ``window`` of the sample coordinate) and where
+                          it occurs, against the sweep dimension ``x``; mean +- sd over ``spread``.
     kind = "profile"      velocity profile |v_x| vs distance from the sliding plane at strain
                           ``at``, per ``hue``, with exponential fits (Fig. 3c).
     kind = "snapshots"    particle configurations (monomers open, chains filled, velocity
@@ -137,6 +139,43 @@ def lines(ds, spec, ax=None):
         if hue:
             a.legend(fontsize=8, title=(f"mean ± sd over {spread}" if spread else None), title_fontsize=7)
         a.grid(alpha=0.3)
+    _finish(fig, axes, spec)
+    return fig
+
+
+@kind("peaks", ("y", "x", "spread", "window"))
+def peaks(ds, spec, ax=None):
+    """Peak height (left panel) and where it occurs (right) of ``y`` against the sweep dimension
+    ``x``; the peak is taken inside ``window = [lo, hi]`` of the sample coordinate; mean +- sd
+    over ``spread``."""
+    y = spec.get("y", "sigma_xy")
+    da = ds[y]
+    dim = an.sample_dim(da)
+    if "window" in spec:
+        da = da.sel({dim: slice(*spec["window"])})
+    x = spec["x"]
+    pk = an.peak(da, dim)
+    spread = spec.get("spread")
+    if ax is None:
+        fig, axes = plt.subplots(1, 2, figsize=(9.5, 3.8))
+    else:
+        fig, axes = ax.figure, [ax, ax.twinx()]
+    xs = np.asarray(pk[x].values)
+    for a, var, label in ((axes[0], "value", f"peak {_label(ds[y])}"), (axes[1], "at", f"at {_label(ds[y][dim])}")):
+        v = pk[var]
+        rest = [d for d in v.dims if d not in (x, spread)]
+        if rest:
+            v = v.mean(rest)
+        if spread and spread in v.dims:
+            m, sd = v.mean(spread).values, v.std(spread).values
+        else:
+            m, sd = v.values, np.zeros_like(v.values)
+        a.errorbar(xs, m, yerr=sd, fmt="o-", ms=4, capsize=3, lw=1.2)
+        a.set_xlabel(_label(ds[x]) if x in ds.coords else x)
+        a.set_ylabel(label)
+        a.grid(alpha=0.3)
+    if spread:
+        axes[0].set_title(f"mean ± sd over {spread}", fontsize=8)
     _finish(fig, axes, spec)
     return fig
 

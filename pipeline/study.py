@@ -292,7 +292,10 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
                       f"did you mean '{close[0]}'?" if close else f"use one of {', '.join(KEYS[pk])}")
         if pk == "beads" and spec.get("frame", "lab") not in ("lab", "driven"):
             _fail(where, f"plot[{k}].frame", spec["frame"], "unknown frame", 'use "lab" or "driven"')
-        for key in ("hue", "spread", "col"):
+        if pk == "peaks" and "x" not in spec:
+            _fail(where, f"plot[{k}].x", None, "a peaks plot needs the sweep dimension to plot against",
+                  f"add x = one of {', '.join(d for d, _ in dims)}")
+        for key in ("hue", "spread", "col") + (("x",) if pk == "peaks" else ()):
             if key in spec and spec[key] not in [d for d, _ in dims] + list(extra):
                 _fail(where, f"plot[{k}].{key}", spec[key], "is not a dimension of this study",
                       f"use one of {', '.join(d for d, _ in dims)}")
