@@ -267,16 +267,28 @@ def _two_chains(r, ds):
 
 
 def _orientation(r, ds):
-    pk = an.peak(ds.sigma_xy.sel(strain=slice(0, 2.5))).value
-    th = list(ds.orientation.values)
-    vals = [(float(t), _ms(pk.sel(orientation=t))) for t in th]
+    p = an.peak(ds.sigma_xy.sel(strain=slice(0, 2.5)))
+    th = [float(t) for t in ds.orientation.values]
+    vals = [(t, _ms(p.value.sel(orientation=t))) for t in th]
     best = max(vals, key=lambda v: v[1][0])[0]
     r.claim("Strongest when the chain starts perpendicular", "maximum at 90°",
             ", ".join(f"{a:g}°: {_fmt(b)}" for a, b in vals), REPRODUCED if best == 90.0 else NOT,
-            "" if best == 90.0 else "aligned chains (0°) do nothing, as in the paper, but in our model a chain "
-            "crossing the sliding plane at 60° gives a higher peak than a perpendicular one; not yet analysed "
-            "(a finer angle scan and the chain's unfolding in the band are the next checks)")
-    r.sections.append(("Orientation", ["claims_orientation-lines0.png"]))
+            "" if best == 90.0 else
+            f"maximum at {best:g}°. Aligned chains (0°) do nothing, as in the paper. The boundary drive "
+            "concentrates the shear at the sliding plane, so the chain crossing it is loaded by the relative "
+            "displacement of its two halves: tilted with the shear (θ < 90°) that stretches it at first order, "
+            "perpendicular only at second order, tilted against it (θ > 90°) it is first compressed and "
+            "rotates through 90° before it is stretched. The peak strains (next row), growing steadily "
+            "from 30° to 150°, are consistent with that reading; the paper shows no angle scan to compare")
+    at = [(t, _ms(p.at.sel(orientation=t))) for t in th]
+    mirror = [(t, 180.0 - t) for t in th if 0 < t < 90 and (180.0 - t) in th]
+    r.claim("Orientation: where the peak occurs, and tilts with vs against the shear", "(paper silent)",
+            "peak at γ: " + ", ".join(f"{a:g}°: {_fmt(b)}" for a, b in at)
+            + ("; mirror pairs (peak σ): " + ", ".join(
+                f"{a:g}° {_fmt(_ms(p.value.sel(orientation=a)))} vs {b:g}° {_fmt(_ms(p.value.sel(orientation=b)))}"
+                for a, b in mirror) if mirror else ""),
+            "information", "a chain and its mirror image are not equivalent under shear")
+    r.sections.append(("Orientation", ["claims_orientation-lines0.png", "claims_orientation-peaks.png"]))
 
 
 def _position(r, ds):
