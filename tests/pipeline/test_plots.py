@@ -1,16 +1,12 @@
-"""Figures from datasets: the plotted numbers are the data's, and bad plot tables are refused."""
+"""Figures from datasets: the plotted numbers are the data's (bad plot tables: test_study.py)."""
 
 import matplotlib
 
 matplotlib.use("Agg")
 import numpy as np
-import pytest
 import xarray as xr
 
-from pipeline import load_study
 from pipeline.plots import peaks
-from pipeline.study import StudyError
-from tests.pipeline.conftest import write_study
 
 
 def _synthetic():
@@ -32,30 +28,3 @@ def test_peaks_plot_shows_the_mean_peak_and_its_strain():
     np.testing.assert_allclose(left.get_xdata(), [0, 45, 90])
     np.testing.assert_allclose(left.get_ydata(), height.mean(axis=1), rtol=1e-3)
     np.testing.assert_allclose(right.get_ydata(), centre, atol=0.011)
-
-
-def test_peaks_plot_needs_a_sweep_dimension(tmp_path):
-    path = write_study(tmp_path, """
-        [scene]
-        n_particles = 128
-        [sweep]
-        seed = [0, 1]
-        [[plot]]
-        kind = "peaks"
-        y = "sigma_xy"
-        """)
-    with pytest.raises(StudyError) as err:
-        load_study(path)
-    assert "plot[0].x" in str(err.value)
-    path = write_study(tmp_path, """
-        [scene]
-        n_particles = 128
-        [sweep]
-        seed = [0, 1]
-        [[plot]]
-        kind = "peaks"
-        x = "rate"
-        """, "t2")
-    with pytest.raises(StudyError) as err:
-        load_study(path)
-    assert "plot[0].x" in str(err.value) and "seed" in str(err.value)
