@@ -315,6 +315,12 @@ class Scene(_f.SceneDict):
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
 
+    def omega_max(self):
+        """Upper bound of the highest vibration frequency (1/time); see ``engine.stability``."""
+        from . import stability
+
+        return stability.omega_max(self)
+
     # -- what determines the prepared sample ----------------------------------------------------
     def packing_dict(self):
         """The fields that determine the prepared packing.  Runs that differ only in anything else

@@ -34,8 +34,9 @@ def omega_max(scene):
 
 
 def dt_bound(scene):
-    """Largest stable leap-frog step (time units) for ``scene``: 2 / omega_max."""
-    return 2.0 / scene.omega_max() if hasattr(scene, "omega_max") else 2.0 / omega_max(scene)
+    """Largest stable leap-frog step (time units) for a scene of any kind: 2 / omega_max.
+    Every scene kind states its own ``omega_max()`` (the pulled chain: 2 sqrt(k_c / m))."""
+    return 2.0 / scene.omega_max()
 
 
 def check_scene(scene):
