@@ -120,7 +120,7 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
     datasets, status = {}, {}
     todo = []
     for t in study.tasks:
-        ds = store.load_task(t.hash)  # corrupt or truncated files are moved aside here
+        ds = store.load_done(t.hash)  # corrupt or truncated files are moved aside here
         if ds is not None:
             datasets[t.hash] = ds
             status[t.hash] = 1

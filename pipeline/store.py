@@ -152,15 +152,19 @@ class Store:
 
     # -- tasks ------------------------------------------------------------------------------------
     def quarantine(self, path):
-        if os.path.exists(path):
-            dest = os.path.join(self.root, "corrupt", f"{time.strftime('%Y%m%dT%H%M%S')}-{os.path.basename(path)}")
-            shutil.move(path, dest)
-            return dest
-        return None
+        """Move an untrustworthy file to ``corrupt/`` (never deleting or overwriting anything there)."""
+        if not os.path.exists(path):
+            return None
+        stem = os.path.join(self.root, "corrupt", f"{time.strftime('%Y%m%dT%H%M%S')}-{os.path.basename(path)}")
+        dest, k = stem, 1
+        while os.path.exists(dest):
+            dest, k = f"{stem}.{k}", k + 1
+        shutil.move(path, dest)
+        return dest
 
-    def load_task(self, h):
-        """The task's dataset (loaded into memory), or None if absent or not trustworthy."""
-        path = self.task_path(h)
+    def _load_verified(self, path, h):
+        """The dataset at ``path`` loaded into memory if it is complete and belongs to task ``h``;
+        otherwise it is quarantined and None returned.  None too when there is no file."""
         if not os.path.exists(path):
             return None
         try:
@@ -171,21 +175,28 @@ class Store:
             ds, ok = None, False
         if not ok:
             self.quarantine(path)
+        return ds
+
+    def load_task(self, h):
+        """The task's dataset (loaded into memory), or None if absent or not trustworthy."""
+        return self._load_verified(self.task_path(h), h)
+
+    def load_particles(self, h):
+        """The task's per-particle companion dataset, or None if absent or not trustworthy."""
+        return self._load_verified(self.particles_path(h), h)
+
+    def load_done(self, h):
+        """The dataset of a finished task, or None when the task must be (re)computed: its file is
+        missing or untrustworthy, or so is the per-particle file it was saved with (then both
+        are moved aside, so that the recomputed pair is whole)."""
+        ds = self.load_task(h)
+        if ds is not None and int(ds.attrs.get("has_particles", 0)) == 1 and self.load_particles(h) is None:
+            self.quarantine(self.task_path(h))
             return None
         return ds
 
-    def load_particles(self, h):
-        path = self.particles_path(h)
-        if not os.path.exists(path):
-            return None
-        try:
-            with xr.open_dataset(path, engine="netcdf4") as ds:
-                return ds.load() if ds.attrs.get("task_hash") == h else None
-        except Exception:
-            self.quarantine(path)
-            return None
-
     def save_task(self, h, ds, particles=None):
+        ds.attrs["has_particles"] = int(particles is not None)
         if particles is not None:
             particles.attrs.update({"task_hash": h, "complete": 1})
             write_netcdf(particles, self.particles_path(h))

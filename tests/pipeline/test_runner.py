@@ -301,3 +301,30 @@ def test_pulled_chain_study_over_drag_laws_matches_the_engine_and_plots(tmp_path
     assert np.array_equal(ds.F_tot.sel(drag_law="horizontal", chain_length=8).values, direct.F_tot)
     assert ds.bead_x.sel(drag_law="horizontal", chain_length=8).dims[-1] == "bead"
     assert (out / "figures" / "pull-F.png").exists() and (out / "figures" / "pull-beads.png").exists()
+
+
+def test_corrupt_particle_file_recomputes_its_task_and_nothing_is_lost(tmp_path):
+    path = write_study(tmp_path, """
+        name = "snap2"
+        [scene]
+        n_particles = 128
+        [scene.protocol]
+        strain = 0.1
+        [scene.observables]
+        snapshot = { at = [0.0, 0.1] }
+        [sweep]
+        seed = [0, 1]
+        """, "snap2")
+    out = str(tmp_path / "s")
+    st = load_study(path)
+    run_study(st, out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    ref = _values(os.path.join(out, "snap2_particles.nc"))
+    store = Store(out)
+    victim = store.particles_path(st.tasks[0].hash)
+    with open(victim, "r+b") as fh:
+        fh.truncate(os.path.getsize(victim) // 2)
+    summary = run_study(st, out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    assert summary["computed"] == 1
+    moved = os.listdir(os.path.join(out, "corrupt"))
+    assert len(moved) == 2 and any("particles" in m for m in moved)  # the pair, moved aside
+    _same(ref, _values(os.path.join(out, "snap2_particles.nc")))
