@@ -77,7 +77,14 @@ def _pareto(points):
     return front
 
 
-@kind("accuracy", ("default_dt",))
+def _table_beside(ds, spec, stem):
+    """The accuracy plot's Markdown table, ``<store>/figures/<study>-table.md``."""
+    path = f"{stem}-table.md"
+    write_table(ds, path, spec.get("default_dt", 0.005))
+    return [path]
+
+
+@kind("accuracy", ("default_dt",), side_output=_table_beside)
 def accuracy(ds, spec, ax=None):
     rows, g_d, order = table(ds)
     default = spec.get("default_dt", 0.005)

@@ -33,13 +33,17 @@ from . import analysis as an  # noqa: E402
 KINDS = {}
 #: the keys a [[plot]] table of each kind may hold (checked before any task runs)
 KEYS = {}
+#: kind -> function(dataset, spec, stem) -> [paths]: files a kind writes beside its figure
+SIDE_OUTPUTS = {}
 COMMON_KEYS = ("name", "kind", "title", "sel", "xlim", "ylim", "logx", "logy")
 
 
-def kind(name, keys=()):
+def kind(name, keys=(), side_output=None):
     def deco(fn):
         KINDS[name] = fn
         KEYS[name] = COMMON_KEYS + tuple(keys)
+        if side_output is not None:
+            SIDE_OUTPUTS[name] = side_output
         return fn
 
     return deco
@@ -342,12 +346,9 @@ def _one_plot(study, k, spec, ds, particles, out_dir):
     written.append(f"{stem}.png")
     if spec.get("animate") and psub is not None:
         written.append(animate(psub, f"{stem}.gif"))
-    if spec.get("kind") == "accuracy":
-        from .accuracy import write_table
-
-        path = os.path.join(out_dir, f"{study.name}-table.md")
-        write_table(sub, path, spec.get("default_dt", 0.005))
-        written.append(path)
+    side = SIDE_OUTPUTS.get(spec.get("kind", "lines"))
+    if side is not None:
+        written.extend(side(sub, spec, os.path.join(out_dir, study.name)))
     return written
 
 
