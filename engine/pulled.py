@@ -26,8 +26,9 @@ chains later but never higher peaks (softer 2-6% lower), in a scan of c in [0.01
 axes) is offered too and behaves like the literal law.
 
 Other model choices the paper leaves open, with their defaults:
-  * the bottom particle has no lower neighbour: by default it feels no drag term
-    (``bottom_drag = "none"``); ``"upper"`` uses the segment above it instead.
+  * the bottom particle has no lower neighbour: by default it takes the extents of the segment
+    above it (``bottom_drag = "upper"``).  ``"none"`` gives it no drag term but eta; with the
+    projected law its free end then keeps fluttering behind the chain and F_tot never settles.
   * initial shape: hanging straight down from the driven bead at rest length (the natural
     reading of "the top is pulled"), bottom particle at y = W - (L-1) r_0.
   * W defaults to (L-1) r_0 so the bottom bead starts at y = 0; W only shifts coordinates.

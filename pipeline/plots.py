@@ -38,10 +38,18 @@ SIDE_OUTPUTS = {}
 COMMON_KEYS = ("name", "kind", "title", "sel", "xlim", "ylim", "logx", "logy")
 
 
-def kind(name, keys=(), side_output=None):
+#: kind -> keys a table of that kind must have; kind -> {key: allowed values}
+REQUIRED, CHOICES = {}, {}
+
+
+def kind(name, keys=(), side_output=None, required=(), choices=None):
+    """Register a plot kind: the keys its tables may hold (besides the common ones), the ones
+    they must hold, the allowed values of some, and what it writes beside its figure."""
     def deco(fn):
         KINDS[name] = fn
         KEYS[name] = COMMON_KEYS + tuple(keys)
+        REQUIRED[name] = tuple(required)
+        CHOICES[name] = dict(choices or {})
         if side_output is not None:
             SIDE_OUTPUTS[name] = side_output
         return fn
@@ -147,7 +155,7 @@ def lines(ds, spec, ax=None):
     return fig
 
 
-@kind("peaks", ("y", "x", "spread", "window"))
+@kind("peaks", ("y", "x", "spread", "window"), required=("x",))
 def peaks(ds, spec, ax=None):
     """Peak height (left panel) and where it occurs (right) of ``y`` against the sweep dimension
     ``x``; the peak is taken inside ``window = [lo, hi]`` of the sample coordinate; mean +- sd
@@ -280,7 +288,7 @@ def animate(p, path, fps=8):
     return path
 
 
-@kind("beads", ("frame",))
+@kind("beads", ("frame",), choices={"frame": ("lab", "driven")})
 def beads(ds, spec, ax=None, particles=None):
     p = particles if particles is not None and "bead_x" in particles else ds
     dim = [d for d in p["bead_x"].dims if d != "bead"][0]
@@ -288,8 +296,6 @@ def beads(ds, spec, ax=None, particles=None):
     n = p.sizes[dim]
     colors = plt.cm.winter(np.linspace(0, 1, n))
     frame = spec.get("frame", "lab")
-    if frame not in ("lab", "driven"):
-        raise ValueError(f'beads: frame = {frame!r}: use "lab" or "driven"')
     for k in range(n):
         x = p["bead_x"].isel({dim: k})
         if frame == "driven":

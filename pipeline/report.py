@@ -326,8 +326,7 @@ def write_report(studies, store):
     plan = [
         ("fig1_chain_length", _fig1), ("fig3a_rate", _fig3a), ("fig3b_cyclic", _fig3b), ("fig3c_profile", _fig3c),
         ("fig3d_4cd_pulled", _pulled), ("claims_pulled_drag_law", _drag_law), ("claims_two_chains", _two_chains),
-        ("claims_orientation", _orientation),
-        ("claims_position", _position),
+        ("claims_orientation", _orientation), ("claims_position", _position),
     ]
     timing = []
     for name, fn in plan:

@@ -275,7 +275,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
     plots = data.get("plot", [])
     if isinstance(plots, dict):
         plots = [plots]
-    from .plots import KEYS, KINDS
+    from .plots import CHOICES, KEYS, KINDS, REQUIRED
 
     for k, spec in enumerate(plots):
         if not isinstance(spec, dict):
@@ -290,12 +290,15 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
                 close = difflib.get_close_matches(str(key), list(KEYS[pk]), n=1, cutoff=0.5)
                 _fail(where, f"plot[{k}].{key}", spec[key], f"not a key of a '{pk}' plot",
                       f"did you mean '{close[0]}'?" if close else f"use one of {', '.join(KEYS[pk])}")
-        if pk == "beads" and spec.get("frame", "lab") not in ("lab", "driven"):
-            _fail(where, f"plot[{k}].frame", spec["frame"], "unknown frame", 'use "lab" or "driven"')
-        if pk == "peaks" and "x" not in spec:
-            _fail(where, f"plot[{k}].x", None, "a peaks plot needs the sweep dimension to plot against",
-                  f"add x = one of {', '.join(d for d, _ in dims)}")
-        for key in ("hue", "spread", "col") + (("x",) if pk == "peaks" else ()):
+        for key, allowed in CHOICES[pk].items():
+            if key in spec and spec[key] not in allowed:
+                _fail(where, f"plot[{k}].{key}", spec[key], f"not a choice of a '{pk}' plot",
+                      f"use one of {', '.join(map(repr, allowed))}")
+        for key in REQUIRED[pk]:
+            if key not in spec:
+                _fail(where, f"plot[{k}].{key}", None, f"a '{pk}' plot needs it",
+                      f"add {key} = one of {', '.join(d for d, _ in dims)}")
+        for key in ("hue", "spread", "col") + (("x",) if "x" in REQUIRED[pk] else ()):
             if key in spec and spec[key] not in [d for d, _ in dims] + list(extra):
                 _fail(where, f"plot[{k}].{key}", spec[key], "is not a dimension of this study",
                       f"use one of {', '.join(d for d, _ in dims)}")

@@ -69,6 +69,7 @@ BAD = {
     "typo_plot_key": ('[[plot]]\ny = "sigma_xy"\nxlims = [0, 1]', "plot[0].xlims", "did you mean 'xlim'"),
     "peaks_without_x": ('[sweep]\nseed = [0, 1]\n[[plot]]\nkind = "peaks"', "plot[0].x", "add x = one of seed"),
     "peaks_x_not_a_dim": ('[sweep]\nseed = [0, 1]\n[[plot]]\nkind = "peaks"\nx = "rate"', "plot[0].x", "use one of seed"),
+    "bad_frame": ('[[plot]]\nkind = "beads"\nframe = "bead"', "plot[0].frame", "'driven'"),
     "bad_drag_law": ('kind = "pulled_chain"\n[scene]\ndrag_law = "projectd"', "drag_law", '"projected"'),
 }
 
