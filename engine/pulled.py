@@ -29,9 +29,16 @@ Other model choices the paper leaves open, with their defaults:
   * the bottom particle has no lower neighbour: by default it takes the extents of the segment
     above it (``bottom_drag = "upper"``).  ``"none"`` gives it no drag term but eta; with the
     projected law its free end then keeps fluttering behind the chain and F_tot never settles.
-  * initial shape: hanging straight down from the driven bead at rest length (the natural
-    reading of "the top is pulled"), bottom particle at y = W - (L-1) r_0.
-  * W defaults to (L-1) r_0 so the bottom bead starts at y = 0; W only shifts coordinates.
+  * initial shape: straight at rest length, hanging from the driven bead at ``orientation``
+    degrees from the x axis, the main engine's convention: 90 (default) hangs straight down (the
+    natural reading of "the top is pulled", and the paper's perpendicular chain); below 90 the
+    bottom starts behind the driven bead (-x; tilted with the shear), above 90 ahead of it.
+    Measured (projected law, L = 30): the softer-higher-later ordering holds at every start
+    from 30 to 150 degrees, but the peak height depends steeply on the tilt near 90 (k_c = 0.3:
+    2.17 at 90, 2.74 at 89, 4.0 at 80): a hanging chain has no horizontal extent, so nothing
+    resists its first rise; tilted, it is held down from the start.
+  * W defaults to (L-1) r_0 sin(orientation) so the bottom bead starts at y = 0; W only shifts
+    coordinates.
   * F_tot is the force the driven bead exerts on the chain, i.e. the force of the first
     spring on particle 1 (its magnitude and x component are recorded).
   * integration: leap-frog with the damping and drag taken at mid-step (implicitly), as in
@@ -82,7 +89,8 @@ class PulledChainScene(_f.SceneDict):
     drag         prefactor c of the drag (see drag_law).
     damping      uniform damping eta.
     velocity     v_x of the driven bead.
-    height       W, the driven bead's height (None: (L-1) r_0).
+    height       W, the driven bead's height (None: (L-1) r_0 sin(orientation)).
+    orientation  initial angle of the straight chain from x, degrees; 90 hangs straight down.
     bottom_drag  "none" or "upper" (see module docs).
     drag_law     "projected" (c|dy| v_x along x, c|dx| v_y along y), "horizontal" (the x part
                  only, the paper's formula read literally) or "isotropic" (c|dy| on both).
@@ -98,6 +106,7 @@ class PulledChainScene(_f.SceneDict):
     damping: float = 0.02
     velocity: float = 0.3
     height: Optional[float] = None
+    orientation: float = 90.0
     bottom_drag: str = "upper"
     drag_law: str = "projected"
     mass: float = 1.0
@@ -118,6 +127,8 @@ class PulledChainScene(_f.SceneDict):
         require(self.drag >= 0, "drag", self.drag, "must be >= 0", "use 1.0")
         require(self.damping >= 0, "damping", self.damping, "must be >= 0", "use 0.02")
         require(self.velocity > 0, "velocity", self.velocity, "must be > 0", "use e.g. 0.3")
+        require(0.0 <= self.orientation <= 180.0, "orientation", self.orientation, "outside 0 ... 180 degrees",
+                "use 90 (hanging straight down), less to start tilted behind the driven bead")
         require(self.bottom_drag in ("none", "upper"), "bottom_drag", self.bottom_drag, "unknown choice",
                 'use "none" or "upper"')
         require(self.drag_law in DRAG_LAWS, "drag_law", self.drag_law, "unknown drag law",
@@ -137,7 +148,16 @@ class PulledChainScene(_f.SceneDict):
 
     @property
     def W(self):
-        return (self.length - 1) * self.rest_length if self.height is None else self.height
+        if self.height is not None:
+            return self.height
+        return (self.length - 1) * self.rest_length * math.sin(math.radians(self.orientation))
+
+    def initial_positions(self):
+        """(L, 2) bead positions at t = 0: straight at rest length from the driven bead at (0, W)."""
+        th = math.radians(self.orientation)
+        cos = 0.0 if self.orientation == 90.0 else math.cos(th)  # exactly vertical when hanging
+        s = np.arange(self.length) * self.rest_length
+        return np.stack([-s * cos, self.W - s * math.sin(th)], axis=1)
 
     def packing_dict(self):
         return None
@@ -236,8 +256,7 @@ def run_pulled(scene, checkpoint=None, on_checkpoint=None, checkpoint_every=None
 
     t0 = time.perf_counter()
     n = scene.length
-    pos = np.zeros((n, 2))
-    pos[:, 1] = scene.W - np.arange(n) * scene.rest_length
+    pos = scene.initial_positions()
     vel = np.zeros((n, 2))
     vel[0, 0] = scene.velocity
     total = int(round(scene.duration / scene.dt))

@@ -66,6 +66,7 @@ AXES = {
     "pulled_chain": {
         "chain_length": "length",
         "chain_stiffness": "stiffness",
+        "orientation": "orientation",
         "velocity": "velocity",
         "drag": "drag",
         "damping": "damping",

@@ -35,6 +35,25 @@ def test_softer_chains_peak_higher_and_later():
     assert peaks[2][0] > 1.05 * peaks[0][0]
 
 
+@pytest.mark.parametrize("orientation", [60.0, 120.0])
+def test_softer_chains_peak_higher_and_later_from_a_tilted_start(orientation):
+    peaks = [_peak(length=30, stiffness=k, orientation=orientation, duration=6000.0)[:2] for k in (0.3, 0.1)]
+    assert peaks[0][0] < peaks[1][0] and peaks[0][1] < peaks[1][1]
+
+
+def test_initial_shape_is_straight_at_the_orientation():
+    """Bottom minus top is -(L-1) r0 (cos, sin) of the orientation: 60 degrees starts behind the
+    driven bead (-x), 180 ahead of it, 90 straight down; the bottom bead starts at y = 0."""
+    for th, bottom in ((90.0, (0.0, -9.0)), (60.0, (-4.5, -4.5 * 3 ** 0.5)), (180.0, (9.0, 0.0))):
+        p = PulledChainScene(length=10, orientation=th).initial_positions()
+        assert np.allclose(np.hypot(*np.diff(p, axis=0).T), 1.0)
+        assert p[0, 0] == 0.0 and np.allclose(p[-1] - p[0], bottom) and abs(p[-1, 1]) < 1e-12
+    assert np.all(PulledChainScene(length=10).initial_positions()[:, 0] == 0.0)  # exactly vertical
+    with pytest.raises(SceneError) as err:
+        PulledChainScene(orientation=200.0)
+    assert err.value.field == "orientation"
+
+
 def test_the_literal_drag_law_gives_later_but_not_higher_peaks():
     """The paper's f ∝ δy v_x read literally (no drag against vertical motion): softer chains
     peak later at nearly the same height, softer slightly lower.  Pinned so that the reason for
