@@ -116,3 +116,20 @@ def test_continued_pulled_run_equals_uninterrupted():
     run(s, on_checkpoint=saved.append, checkpoint_every=70.0)
     cont = run(s, checkpoint=saved[1])
     assert np.array_equal(full.F_tot, cont.F_tot) and np.array_equal(full.f_perp, cont.f_perp)
+
+
+def test_runs_only_its_own_effects_and_declared_observables():
+    """No contact search, no Lees-Edwards stepping, no packing: in a fresh interpreter a pulled
+    run compiles none of the sheared-packing kernels; only declared observables are recorded."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("from engine import PulledChainScene, run, integrate, partition\n"
+            "r = run(PulledChainScene(length=5, duration=10.0, observables={'force': {'every': 1.0}, 'f_perp': None}))\n"
+            "print(sorted(r.samples), len(integrate.advance.signatures), len(partition.build.signatures))\n")
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["['force']", "0", "0"]
