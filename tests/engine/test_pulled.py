@@ -97,10 +97,17 @@ def test_bottom_bead_without_drag_keeps_fluttering():
     assert abs(run(s).F_tot[-1] - s.damping * s.velocity * (s.length - 1)) > 0.5 * s.damping * s.velocity * 9
 
 
-def test_stable_over_the_figure_ranges_and_ten_times_stiffer():
-    for k in (0.1, 0.2, 0.3, 3.0):
-        r = run(PulledChainScene(length=30, stiffness=k, duration=500.0))
-        assert np.all(np.isfinite(r.F_tot))
+@pytest.mark.parametrize("law", ["projected", "horizontal"])
+def test_stable_over_the_figure_ranges_and_ten_times_stiffer(law):
+    """The whole default run, every L and k_c of the figures and k_c = 3, at the default dt: finite,
+    bounded by the drag of a rigid perpendicular chain moving with the bead (c + eta) v (L - 1)
+    with room for inertia, and settling below its peak."""
+    for L, k in [(10, 0.3), (20, 0.3), (30, 0.1), (30, 0.2), (30, 0.3), (30, 3.0)]:
+        s = PulledChainScene(length=L, stiffness=k, drag_law=law)
+        F = run(s).F_tot
+        assert np.all(np.isfinite(F))
+        assert F.max() < 2 * (s.drag + s.damping) * s.velocity * (L - 1)
+        assert F[-1] < F.max()
 
 
 def test_too_large_dt_is_refused():
