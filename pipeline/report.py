@@ -221,6 +221,21 @@ def _pulled(r, ds):
             ", ".join(f"L={a}: {b:.3f} vs η v (L−1) = {c:.3f}" for a, b, c in settle)
             + f" at t = {float(F.time[-1]):.0f}",
             REPRODUCED if all(abs(b - c) < 0.03 * c for a, b, c in settle) else PARTLY)
+    if "bead_x" in ds:
+        cfg = ds.sel(chain_length=30, chain_stiffness=0.3)
+        dx = (cfg.bead_x - cfg.bead_x.isel(bead=0)).isel(bead=slice(1, None))
+        dy = (cfg.bead_y - cfg.bead_y.isel(bead=0)).isel(bead=slice(1, None))
+        t = cfg.configuration_time.values
+        fp = ds.f_perp.sel(chain_length=30, chain_stiffness=0.3)
+        rows = [(float(t[k]), float((dx.isel(configuration_time=k) < 0).mean()),
+                 float(abs(dy.isel(configuration_time=k)).max()),
+                 float(fp.sel(time=t[k], method="nearest"))) for k in range(len(t))]
+        trails = rows[-1][1] == 1.0 and rows[-1][3] < 0.1 and rows[0][3] > 0.99
+        r.claim("Pulled chain: the chain gradually moves to flow behind the driven bead (Fig. 3d)",
+                "chain swings behind the driven bead",
+                "L = 30, k_c = 0.3: " + ", ".join(f"t={a:.0f}: {100 * b:.0f}% behind, depth {c:.1f}, f⊥ {d:.2f}"
+                                                 for a, b, c, d in rows[::max(1, len(rows) // 4)]),
+                REPRODUCED if trails else PARTLY)
     r.sections.append(("Figs. 3d, 4c, 4d", ["fig3d_4cd_pulled-3d.png", "fig3d_4cd_pulled-4c.png",
                                             "fig3d_4cd_pulled-4d.png"]))
 
