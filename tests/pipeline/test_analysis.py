@@ -64,3 +64,20 @@ def test_demo_study_plots_and_report(tmp_path):
 def test_band_distance_is_the_distance_from_the_sliding_plane():
     y = xr.DataArray([1.0, 50.0, 99.0], dims="chain")
     assert an.band_distance(y, 100.0).values.tolist() == [1.0, 50.0, 1.0]
+
+
+def test_pulled_chain_studies_reproduce_the_papers_claims_in_the_report(tmp_path):
+    """The real study files of Figs. 3d, 4c, 4d and the drag-law comparison, run and reported."""
+    from pipeline import load_study, run_study
+    from pipeline.report import write_report
+
+    for name in ("fig3d_4cd_pulled", "claims_pulled_drag_law"):
+        run_study(load_study(f"studies/{name}.toml"), str(tmp_path), scheduler="sync", quiet=True, plot=False,
+                  log=lambda *a: None)
+    rows = [line for line in open(write_report(None, str(tmp_path))).read().splitlines()
+            if line.startswith("| Pulled chain")]
+    assert len(rows) == 5
+    for row in rows:
+        verdict = row.split("|")[4].strip()
+        assert verdict in ("**reproduced**", "**information**"), row
+    assert "softer-higher with: projected;" in [r for r in rows if "which drag law" in r][0]
