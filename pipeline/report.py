@@ -121,7 +121,8 @@ def _fig3a(r, ds):
             ", ".join(f"{k:g}: chain {_fmt(v[1])} vs free {_fmt(v[0])}" for k, v in out.items()),
             REPRODUCED if len(lower) == len(rates) - 1 else (PARTLY if lower else NOT),
             "" if len(lower) == len(rates) - 1 else "lower only at " + ", ".join(f"{k:g}" for k in lower) +
-            "; by the end of our runs the chain sample's stress has not come all the way down")
+            "; not a matter of run length: at 5e-2 the chain sample stays above chain-free up to γ = 12 "
+            "(README, notes)")
     r.sections.append(("Fig. 3a", ["fig3a_rate-a.png"]))
 
 
