@@ -93,10 +93,23 @@ def from_dict(cls, data, path=""):
         raise
 
 
+#: field metadata for a field added after scenes were first hashed, whose default reproduces the
+#: behaviour from before it existed: at that default it is left out of the dict (and so of every
+#: hash), so that results stored before the field existed stay valid.  Never give it to a field
+#: whose default changes what runs.
+ADDITIVE = {"omit_if_default": True}
+
+
+def _omitted(obj, f):
+    return f.metadata.get("omit_if_default") and getattr(obj, f.name) == f.default
+
+
 def to_dict(obj):
-    """The inverse of :func:`from_dict`: a dict of builtins (tuples become lists)."""
+    """The inverse of :func:`from_dict`: a dict of builtins (tuples become lists).  Fields marked
+    :data:`ADDITIVE` are left out at their default."""
     if dataclasses.is_dataclass(obj):
-        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                if f.init and not _omitted(obj, f)}
     if isinstance(obj, (list, tuple)):
         return [to_dict(v) for v in obj]
     return obj

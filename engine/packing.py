@@ -8,8 +8,10 @@ length) at ``orientation`` from x, centred at height ``y_center * Ly``; several 
 evenly spaced across the box (in x for chains steeper than 45 degrees, in y otherwise).  A chain
 longer than the box is tall would touch its own periodic image; it is then laid as a helix on
 the torus: tilted so that each wrap around y is shifted by ``wrap_spacing`` in x (the slope
-keeps the sign of cos(orientation), + for 90 degrees).  If beads of the placed chains still come
-closer than a bead diameter (other than bonded neighbours) the packing is refused.
+keeps the sign of cos(orientation), + for 90 degrees); or, with ``chains.placement = "zigzag"``,
+as a zigzag of straight runs spanning the box height once (see ``Chains``).  If beads of the
+placed chains still come closer than a bead diameter (other than bonded neighbours) the packing
+is refused.
 """
 
 import math
@@ -69,6 +71,8 @@ def chain_beads(scene, Lx, Ly):
 
     pts = lay(u)
     helix = False
+    if _closest_nonbonded(pts, ch.count, ch.length, Lx, Ly) < 0.99 * b and ch.placement == "zigzag":
+        return _zigzag(ch, Lx, Ly, b), False
     if _closest_nonbonded(pts, ch.count, ch.length, Lx, Ly) < 0.99 * b:
         helix = True
         if steep:
@@ -79,6 +83,36 @@ def chain_beads(scene, Lx, Ly):
             d = np.array([Lx, sy]) * (1.0 if u[0] > 0 else -1.0)
         pts = lay(d / np.linalg.norm(d))
     return pts, helix
+
+
+#: smallest cos(alpha) of a zigzag: an apex's second neighbours are 2 b cos(alpha) apart
+ZIGZAG_MIN_COS = 0.495
+
+
+def zigzag_cos(ch, Ly):
+    """cos(alpha) of the zigzag that spans the box height once, less 1.05 bead diameters (so the
+    chain's two ends do not meet across the periodic boundary)."""
+    b = 2.0 * ch.bead_radius
+    return (Ly - 1.05 * b) / ((ch.length - 1) * b)
+
+
+def _zigzag(ch, Lx, Ly, b):
+    """Chains laid as zigzags along y, evenly spaced in x, centred at ``y_center * Ly``."""
+    ca = min(zigzag_cos(ch, Ly), 1.0)
+    sa = math.sqrt(1.0 - ca * ca)
+    out = []
+    for c in range(ch.count):
+        pts = np.zeros((ch.length, 2))
+        sign = 1.0
+        for i in range(1, ch.length):
+            if i > 1 and (i - 1) % ch.zigzag_run == 0:
+                sign = -sign
+            pts[i] = pts[i - 1] + b * np.array([sign * sa, -ca])
+        pts += np.array([(c + 0.5) * Lx / ch.count, ch.y_center * Ly]) - pts.mean(axis=0)
+        pts[:, 0] %= Lx
+        pts[:, 1] %= Ly
+        out.append(pts)
+    return np.concatenate(out)
 
 
 def _closest_nonbonded(pts, count, length, Lx, Ly):
@@ -111,11 +145,16 @@ def check_placement(scene):
         return
     ch = scene.chains
     pts, helix = chain_beads(scene, L, L)
+    if ch.placement == "zigzag" and zigzag_cos(ch, L) < ZIGZAG_MIN_COS:
+        raise PlacementError("chains.length", ch.length,
+                             f"too long for one zigzag across the box (cos alpha = {zigzag_cos(ch, L):.3f} < "
+                             f"{ZIGZAG_MIN_COS}: the runs would fold onto themselves)",
+                             'use placement = "helix", a shorter chain or more n_particles')
     if _closest_nonbonded(pts, ch.count, ch.length, L, L) < 0.99 * 2 * ch.bead_radius:
         raise PlacementError("chains.length", ch.length,
                              f"{ch.count} chain(s) of {ch.length} beads at {ch.orientation} degrees do not fit "
                              f"in a {L:.4g} x {L:.4g} box without touching themselves or each other"
-                             + (" even as a helix" if helix else ""),
+                             + (" even as a helix" if helix else " as a zigzag" if ch.placement == "zigzag" else ""),
                              "use shorter or fewer chains, a larger chains.wrap_spacing, or more n_particles")
     if helix:
         wraps = math.ceil((ch.length - 1) * 2 * ch.bead_radius / L)

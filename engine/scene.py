@@ -48,10 +48,19 @@ class Chains:
                    the shear band forms and the band must stretch it; this is the placement
                    that gives the paper's overshoot.  0.5 centres it in the box (its free ends
                    then meet at the sliding plane and it barely changes the stress).
-    wrap_spacing   a chain longer than the box is tall is laid as a helix on the torus: each
-                   wrap around y is shifted by this distance in x (length units).  Default 8.0
-                   (four bead diameters): room for about two monomers between wraps, and the
-                   chain stays within 4 degrees of perpendicular.
+    placement      how a chain too long to lie straight in the box is laid.  "helix"
+                   (default): straight on the torus, each wrap around y shifted by
+                   ``wrap_spacing``; the chain is taut from the start and gives the paper's
+                   ~10x peak at L = 2W (with a near-linear rise).  "zigzag": straight runs of
+                   ``zigzag_run`` beads alternating +-alpha from the chain's axis, spanning the box
+                   height once (cos alpha = span / contour); the chain starts with slack, which
+                   shear takes up (a convex rise, a lower peak).  Only for perpendicular chains
+                   (orientation 90), and only while cos alpha >= 0.495 (an apex's second
+                   neighbours stay a bead diameter apart): up to L ~ 2W.
+    wrap_spacing   helix: each wrap around y is shifted by this distance in x (length units).
+                   Default 8.0 (four bead diameters): room for about two monomers between
+                   wraps, and the chain stays within 4 degrees of perpendicular.
+    zigzag_run     zigzag: beads per straight run (default 8: teeth about 14 wide at L = 2W).
     bonded_contacts  whether directly bonded beads also feel the contact force.  Default false:
                    the paper says chain beads have the contact force with the "surrounding"
                    disks plus the bond force with their chain neighbours; with false the bond
@@ -66,6 +75,8 @@ class Chains:
     y_center: float = 0.0
     wrap_spacing: float = 8.0
     bonded_contacts: bool = False
+    placement: str = field(default="helix", metadata=_f.ADDITIVE)
+    zigzag_run: int = field(default=8, metadata=_f.ADDITIVE)
 
     def __post_init__(self):
         require(self.count >= 0, "count", self.count, "must be >= 0", "use 0 for a chain-free packing")
@@ -77,6 +88,12 @@ class Chains:
         require(0.0 <= self.y_center < 1.0, "y_center", self.y_center, "must be in [0, 1)",
                 "0.0 puts the chain on the sliding plane, 0.5 in the box centre")
         require(self.wrap_spacing > 0, "wrap_spacing", self.wrap_spacing, "must be > 0", "use e.g. 8.0")
+        require(self.placement in ("helix", "zigzag"), "placement", self.placement, "unknown placement",
+                'use "helix" (default) or "zigzag"')
+        require(self.zigzag_run >= 2, "zigzag_run", self.zigzag_run, "a run needs at least 2 beads", "use e.g. 8")
+        require(self.placement == "helix" or self.orientation == 90.0, "placement", self.placement,
+                f"a zigzag is laid only for a perpendicular chain (orientation is {self.orientation})",
+                'use orientation = 90, or placement = "helix"')
 
     @property
     def active(self):

@@ -1,10 +1,10 @@
-"""Preparation: composition, chain placement (straight, helix, on or off the sliding plane)."""
+"""Preparation: composition, chain placement (straight, helix, zigzag, on or off the sliding plane)."""
 
 import numpy as np
 import pytest
 
-from engine import Chains, PlacementError, Scene, SceneError, prepare
-from engine.packing import chain_beads, composition
+from engine import Chains, PlacementError, Scene, SceneError, prepare, scene_from_dict
+from engine.packing import _closest_nonbonded, chain_beads, composition
 
 
 def test_composition_keeps_half_small_and_the_box_independent_of_chain_length():
@@ -71,3 +71,29 @@ def test_orientation_zero_lays_the_chain_along_the_flow():
     d -= np.array(pk.box) * np.round(d / np.array(pk.box))
     # relaxation among the monomers makes it meander a little (f_perp ~0.15, vs 1 when perpendicular)
     assert np.abs(d[:, 1]).sum() / np.hypot(d[:, 0], d[:, 1]).sum() < 0.25
+
+
+def test_long_chain_as_a_zigzag_spans_the_box_once_with_slack():
+    s = Scene(n_particles=4096, chains=Chains(length=128, placement="zigzag", zigzag_run=8))
+    L = s.box_length
+    pts, helix = chain_beads(s, L, L)
+    assert not helix
+    d = np.diff(pts, axis=0)
+    d -= L * np.round(d / L)
+    assert np.allclose(np.hypot(d[:, 0], d[:, 1]), 2.0)  # bonds at rest length
+    ca = -d[:, 1] / 2.0
+    assert np.allclose(ca, ca[0]) and ca[0] == pytest.approx((L - 2.1) / (127 * 2.0))
+    signs = np.sign(d[:, 0])
+    assert np.all(signs[:8] == signs[0]) and np.all(signs[8:16] == -signs[0])  # runs of 8 bonds
+    assert -d[:, 1].sum() == pytest.approx(L - 2.1)  # spans the height once (less 1.05 diameters)
+    assert _closest_nonbonded(pts, 1, 128, L, L) >= 0.99 * 2.0
+    prepare(s.replace(n_particles=4096))  # FIRE reaches a packing around it
+
+
+def test_zigzag_too_long_or_not_perpendicular_is_refused():
+    with pytest.raises(PlacementError) as err:
+        scene_from_dict({"n_particles": 4096, "chains": {"length": 140, "placement": "zigzag"}})
+    assert err.value.field == "chains.length" and "helix" in str(err.value)
+    with pytest.raises(SceneError) as err:
+        scene_from_dict({"n_particles": 4096, "chains": {"length": 128, "placement": "zigzag", "orientation": 60}})
+    assert err.value.field == "chains.placement"

@@ -1,4 +1,4 @@
-from engine import Scene
+from engine import Chains, Scene, scene_from_dict
 from pipeline.hashing import digest, normalise
 
 
@@ -18,3 +18,13 @@ def test_default_scene_hash_is_pinned():
 
 
 PINNED_SCENE_HASH = "b2e1c6221cc048db"  # Scene() of engine 0.1.0 (with numerics.plane_rows)
+
+
+def test_additive_fields_at_their_default_leave_hashes_unchanged():
+    """chains.placement and chains.zigzag_run came after the pinned hash: at their defaults they
+    are not in the dict, so stored results stay valid; set, they are, and round-trip."""
+    assert "placement" not in Scene().to_dict()["chains"]
+    z = Scene(n_particles=4096, chains=Chains(length=128, placement="zigzag"))
+    d = z.to_dict()
+    assert d["chains"]["placement"] == "zigzag" and scene_from_dict(d) == z
+    assert digest(d) != digest(z.replace(chains=Chains(length=128)).to_dict())
