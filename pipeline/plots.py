@@ -92,16 +92,16 @@ def _autoscale_y(a, lo, hi):
 
 def _finish(fig, ax, spec):
     for a in np.atleast_1d(ax):
+        if spec.get("logx"):  # scales first: the y autoscale below must know a log axis
+            a.set_xscale("log")
+        if spec.get("logy"):
+            a.set_yscale("log")
         if "xlim" in spec:
             a.set_xlim(*spec["xlim"])
             if "ylim" not in spec:
                 _autoscale_y(a, *spec["xlim"])
         if "ylim" in spec:
             a.set_ylim(*spec["ylim"])
-        if spec.get("logx"):
-            a.set_xscale("log")
-        if spec.get("logy"):
-            a.set_yscale("log")
     if "title" in spec:
         fig.suptitle(spec["title"])
     fig.tight_layout()

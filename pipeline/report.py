@@ -82,7 +82,8 @@ def _fig1(r, ds):
             f"exponent over 0.05 ≤ γ ≤ 0.4: L = 2W {_fmt(a_long)}, L = 0 {_fmt(a_free)}",
             REPRODUCED if a_long[0] > 1.3 and a_free[0] < 1.0 else (PARTLY if a_long[0] > a_free[0] else NOT),
             "" if a_long[0] > 1.3 else "the L = 2W rise is steeper than without a chain but close to linear; "
-            "with the helix placement (f⊥ ≈ 0.99) the long chain is taut from the start")
+            "with the helix placement (f⊥ ≈ 0.99) the long chain is taut from the start; a slack zigzag "
+            "does not give γ² either (placement row)")
     diffs = {int(L): _ms(an.plateau(s.sel(chain_length=L), (end - 1.0, end)) - late) for L in Ls[1:]}
     r.claim("After the peak the stress returns to the chain-free value", "σ(L) → σ(0) at large strain",
             f"σ({end - 1:g} ≤ γ ≤ {end:g}) minus chain-free: " + ", ".join(f"L={k}: {_fmt(v)}" for k, v in diffs.items()),
@@ -307,6 +308,25 @@ def _orientation(r, ds):
     r.sections.append(("Orientation", ["claims_orientation-lines0.png", "claims_orientation-peaks.png"]))
 
 
+def _placement(r, ds):
+    s = ds.sigma_xy
+    pk = an.peak(s.sel(strain=slice(0, 2.5)))
+    free = _ms(an.plateau(s.sel(case=0), (2.0, 3.0)))
+    parts = []
+    for k, name in ((1, "helix"), (2, "zigzag")):
+        excess = s.sel(case=k) - s.sel(case=0).mean("seed")
+        parts.append(f"{name}: peak {_fmt(_ms(pk.value.sel(case=k)))} ({_ms(pk.value.sel(case=k))[0] / free[0]:.1f}× "
+                     f"chain-free) at γ {_fmt(_ms(pk.at.sel(case=k)))}, exponent of σ over 0.05-0.4 "
+                     f"{_fmt(_ms(an.rise_exponent(s.sel(case=k), (0.05, 0.4))))}, of the excess over 0.2-1 "
+                     f"{_fmt(_ms(an.rise_exponent(excess, (0.2, 1.0))))}")
+    r.claim("Model choice: how an L = 2W chain is laid", "≈ 10× peak and σ ∝ γ² (placement not given)",
+            "; ".join(parts), "information",
+            "compare the peak ratios with the paper's ≈ 10 and the σ exponents with its 2: the taut helix "
+            "(the default) is the reading that gives the peak; the slack of the zigzag costs most of it")
+    r.sections.append(("Long-chain placement", ["claims_long_chain_placement-lines0.png",
+                                                 "claims_long_chain_placement-rise.png"]))
+
+
 def _position(r, ds):
     pk = an.peak(ds.sigma_xy.sel(strain=slice(0, 2.5))).value
     v = [_ms(pk.sel(case=k)) for k in range(3)]
@@ -343,6 +363,7 @@ def write_report(studies, store):
         ("fig1_chain_length", _fig1), ("fig3a_rate", _fig3a), ("fig3b_cyclic", _fig3b), ("fig3c_profile", _fig3c),
         ("fig3d_4cd_pulled", _pulled), ("claims_pulled_drag_law", _drag_law), ("claims_two_chains", _two_chains),
         ("claims_orientation", _orientation), ("claims_position", _position),
+        ("claims_long_chain_placement", _placement),
     ]
     timing = []
     for name, fn in plan:

@@ -28,3 +28,15 @@ def test_peaks_plot_shows_the_mean_peak_and_its_strain():
     np.testing.assert_allclose(left.get_xdata(), [0, 45, 90])
     np.testing.assert_allclose(left.get_ydata(), height.mean(axis=1), rtol=1e-3)
     np.testing.assert_allclose(right.get_ydata(), centre, atol=0.011)
+
+
+def test_log_axes_with_an_x_range_get_a_positive_y_range():
+    from pipeline.plots import lines
+
+    ds, _, _ = _synthetic()
+    ds["sigma_xy"] = 4 * ds.sigma_xy + 0.1  # positive, but a linear 5% pad would reach below zero
+    fig = lines(ds.isel(orientation=1), {"y": "sigma_xy", "spread": "seed", "logx": True, "logy": True,
+                                         "xlim": [0.1, 1.0]})
+    a = fig.axes[0]
+    lo, hi = a.get_ylim()
+    assert a.get_yscale() == "log" and 0 < lo < hi
