@@ -71,9 +71,9 @@ def chain_beads(scene, Lx, Ly):
 
     pts = lay(u)
     helix = False
-    if _closest_nonbonded(pts, ch.count, ch.length, Lx, Ly) < 0.99 * b and ch.placement == "zigzag":
-        return _zigzag(ch, Lx, Ly, b), False
     if _closest_nonbonded(pts, ch.count, ch.length, Lx, Ly) < 0.99 * b:
+        if ch.placement == "zigzag":
+            return _zigzag(ch, Lx, Ly, b), False
         helix = True
         if steep:
             sx = ch.wrap_spacing * (1.0 if u[0] >= -1e-12 else -1.0)
@@ -144,12 +144,12 @@ def check_placement(scene):
     if not scene.chains.active:
         return
     ch = scene.chains
-    pts, helix = chain_beads(scene, L, L)
     if ch.placement == "zigzag" and zigzag_cos(ch, L) < ZIGZAG_MIN_COS:
         raise PlacementError("chains.length", ch.length,
                              f"too long for one zigzag across the box (cos alpha = {zigzag_cos(ch, L):.3f} < "
                              f"{ZIGZAG_MIN_COS}: the runs would fold onto themselves)",
                              'use placement = "helix", a shorter chain or more n_particles')
+    pts, helix = chain_beads(scene, L, L)
     if _closest_nonbonded(pts, ch.count, ch.length, L, L) < 0.99 * 2 * ch.bead_radius:
         raise PlacementError("chains.length", ch.length,
                              f"{ch.count} chain(s) of {ch.length} beads at {ch.orientation} degrees do not fit "
