@@ -2,29 +2,41 @@
 
 The engine knows nothing of files, dask or studies: a scene in, arrays out.
 
-    from engine import Scene, Chains, Protocol, run
+    from chainshear.engine import Scene, Chains, Protocol, run
     scene = Scene(n_particles=1024, chains=Chains(count=1, length=32))
     result = run(scene)
     result.strain, result.sigma_xy
 
-Pieces, by plain names: ``space`` (Lees-Edwards box), ``partition`` (neighbour lists),
-``energy`` (force terms), ``integrate`` (leap-frog loop), ``observe`` (observables),
-``packing`` (preparation of packings), ``simulate`` (assembly), ``pulled`` (the pulled-chain model),
-``stability`` (time-step bound), ``interop`` (LAMMPS and extended-XYZ files).
+Pieces, by plain names:
+    space       the Lees-Edwards box (minimum image, wrapping, the strain protocol)
+    partition   neighbour lists (one named structure, ``NList``, refreshed one way everywhere)
+    terms/      force terms, one module each, registered (contacts, bonds, ...)
+    topology    the bonded structure the terms share (bonds, angles, exclusions)
+    integrate   the leap-frog loop over the scene's terms
+    catalogue   observables as registered declarations; ``observe`` declares the sheared
+                packing's, ``pulled`` the pulled chain's
+    kinds       scene kinds, registered: ``sheared`` (the paper's packings), ``pulled``
+    simulate    the one driver: sample plan, event loop, checkpoints, for every kind
+    packing     preparation of packings (placement, FIRE); ``stability`` the time-step bound;
+    interop     LAMMPS and extended-XYZ files; ``bench`` speed figures
 """
 
+from . import pulled, sheared  # noqa: F401  (each scene kind registers itself)
 from .errors import InstabilityError, PlacementError, SceneError
+from .kinds import scene_from_dict
 from .packing import Packing, prepare
-from .scene import (Chains, Numerics, Observables, ProfileSampling, Protocol, Relax, Sampling, Scene,
-                    StressSampling, scene_from_dict)
 from .pulled import PulledChainScene, PulledObservables
-from .simulate import Result, Simulation, run
+from .sampling import ProfileSampling, Sampling, StressSampling
+from .scene import Chains, Numerics, Observables, Protocol, Relax, Scene
+from .sheared import ShearedPacking
+from .simulate import Result, run
 from .stability import dt_bound
+from .status import Status
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "Chains", "InstabilityError", "Numerics", "Observables", "Packing", "PlacementError", "ProfileSampling",
-    "Protocol", "PulledChainScene", "PulledObservables", "Relax", "Result", "Sampling", "Scene", "SceneError", "Simulation", "StressSampling",
-    "dt_bound", "prepare", "run", "scene_from_dict",
+    "Protocol", "PulledChainScene", "PulledObservables", "Relax", "Result", "Sampling", "Scene", "SceneError",
+    "ShearedPacking", "Status", "StressSampling", "dt_bound", "prepare", "run", "scene_from_dict",
 ]

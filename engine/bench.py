@@ -1,6 +1,6 @@
 """Engine benchmark: prints speed figures (never asserted in tests).
 
-    chainshear bench            (or: python -m engine.bench)
+    chainshear bench            (or: python -m chainshear.engine.bench)
 
 1. JIT cost: a first run in a fresh process with an empty numba cache (cold) and again with
    the cache filled (warm).
@@ -18,14 +18,16 @@ import sys
 import tempfile
 import time
 
+from .observe import SHEARED
 from .packing import prepare
-from .scene import Chains, Observables, ProfileSampling, Protocol, Sampling, Scene, StressSampling
-from .simulate import Simulation, _measure, schedule
+from .scene import Chains, Observables, Protocol, Scene
+from .sheared import ShearedPacking
+from .simulate import schedule
 
 
 def _mpss(scene, steps, repeats=3, packing=None):
     pk = packing or prepare(scene)
-    sim = Simulation(scene, pk)
+    sim = ShearedPacking(scene, pk)
     sim.advance(min(500, steps))  # warm up: compile, let the band start
     best = float("inf")
     for _ in range(repeats):
@@ -37,37 +39,40 @@ def _mpss(scene, steps, repeats=3, packing=None):
 
 def _observable_cost(scene, packing, name, steps):
     """Seconds per strain unit an observable adds at its cadence (measured per call)."""
-    sim = Simulation(scene, packing)
+    sim = ShearedPacking(scene, packing)
     sim.advance(200)
     sim.ensure_list()
     spec = getattr(scene.observables, name)
     reps = 200
-    _measure(name, sim, spec)
+    measure = SHEARED[name].measure
+    measure(sim, spec, {})
     t = time.perf_counter()
     for _ in range(reps):
-        _measure(name, sim, spec)
+        measure(sim, spec, {})
     per_call = (time.perf_counter() - t) / reps
     calls_per_strain = 1.0 / spec.every
     return per_call * calls_per_strain
 
 
-def _bond_cost(scene, packing):
-    """Seconds per step of the bond term alone (too small to see in whole-step timings)."""
-    from .energy import bond_forces
-
-    sim = Simulation(scene, packing)
-    f = sim.force
-    off = sim.offset_at(0)
-    reps = 20000
-    bond_forces(sim.pos, sim.bi, sim.bj, sim.brest, sim.kb, sim.Lx, sim.Ly, off, f)
-    t = time.perf_counter()
-    for _ in range(reps):
-        bond_forces(sim.pos, sim.bi, sim.bj, sim.brest, sim.kb, sim.Lx, sim.Ly, off, f)
-    return (time.perf_counter() - t) / reps
+def _term_costs(scene, packing):
+    """{term: seconds per step} of each declared force term's kernel alone."""
+    sim = ShearedPacking(scene, packing)
+    sim.advance(200)
+    sim.ensure_list()
+    frame = sim.frame()
+    out = {}
+    for term, p in zip(sim.terms, sim.params):
+        reps = 20000 if term.name != "contacts" else 200
+        term.forces(p, frame, sim.force)
+        t = time.perf_counter()
+        for _ in range(reps):
+            term.forces(p, frame, sim.force)
+        out[term.name] = (time.perf_counter() - t) / reps
+    return out
 
 
 def jit_times():
-    code = ("import time; t=time.perf_counter(); import engine; "
+    code = ("import time; t=time.perf_counter(); import chainshear.engine as engine; "
             "engine.run(engine.Scene(n_particles=64, chains=engine.Chains(length=6), "
             "protocol=engine.Protocol(rate=0.5, strain=0.01))); print(time.perf_counter()-t)")
     with tempfile.TemporaryDirectory() as cache:
@@ -96,16 +101,15 @@ def main(quick=False, sizes=None):
     print("What each effect costs (N = 4096, one 64-bead chain; observables at every = 0.01):")
     pk = prepare(chain_scene)
     steps_per_strain = 1.0 / (0.05 * 0.005)
-    t_contacts = 1.0 / (free * 1e6) * 4096 * steps_per_strain
-    t_bonds = _bond_cost(chain_scene, pk) * steps_per_strain
-    print(f"  contacts + damping + Lees-Edwards   {t_contacts:7.3f} s per strain unit")
-    print(f"  + chain bonds                       {t_bonds:+7.3f} s  ({100 * t_bonds / t_contacts:.1f}%)")
-    t_bonds = t_contacts + t_bonds
-    obs = Observables(sigma_xy=StressSampling(every=0.01), pressure=Sampling(every=0.01),
-                      energy=Sampling(every=0.01), velocity_profile=ProfileSampling(every=0.01),
-                      f_perp=Sampling(every=0.01), chain_com=Sampling(every=0.01), snapshot=Sampling(every=0.01))
+    t_all = 1.0 / (free * 1e6) * 4096 * steps_per_strain
+    print(f"  a whole step without chain (contacts, damping, Lees-Edwards, list)  {t_all:7.3f} s per strain unit")
+    for name, sec in _term_costs(chain_scene, pk).items():
+        print(f"  {name + ' kernel alone':<35s} {sec * steps_per_strain:7.3f} s  "
+              f"({100 * sec * steps_per_strain / t_all:.1f}%)")
+    t_bonds = t_all
+    obs = Observables(**{o.name: o.sampling(every=0.01) for o in SHEARED})
     s2 = chain_scene.replace(observables=obs)
-    for name in schedule(s2)[0]:  # noqa: B007
+    for name in schedule(s2, ShearedPacking(s2, pk))[0]:  # noqa: B007
         c = _observable_cost(s2, pk, name, steps)
         print(f"  + {name:<33s} {c:+7.3f} s  ({100 * c / t_bonds:.1f}%)")
     print()

@@ -8,71 +8,63 @@ the damping at mid-step,
 which is second order, exact for a free damped particle's steady drift and stable for
 dt < 2 / omega_max whatever eta.  Velocities are the half-step ones.
 
-The kernel runs ``nsteps`` steps without returning to Python.  The chain terms are optional
-arguments: pass None and numba compiles a version with no bond code at all.  After every step
-the neighbour list is checked (see :func:`engine.partition.refresh`) and rebuilt where stale,
-so that on return it is valid for the current positions.  It returns a status code:
-    0 ok, 1 non-finite value, 2 overlap beyond the limit, 3 speed beyond the limit,
-    4 neighbour list too small (grow it, redo the returned rebuild mode, call again).
+The kernel runs ``nsteps`` steps without returning to Python.  Forces come from the tuple of
+the scene's force terms (:mod:`engine.terms`), so numba compiles one version per set of
+declared terms, with no code of the absent ones.  Each step first lets terms that change the
+bonded structure do so (a bond breaking), then keeps the neighbour list valid (see
+:func:`engine.partition.refresh`), so that on return it is valid for the current positions.  It
+returns a status code of :mod:`engine.status`: OK, NONFINITE, OVERLAP, SPEED, or LIST_FULL
+(grow the list, redo the returned rebuild mode, call again).
 """
 
 import math
+from collections import namedtuple
 
 from numba import njit
 
-from .energy import bond_forces, contact_forces
 from .partition import CHECK, FULL, refresh
 from .space import strain_and_rate, wrap_particles, wrapped_offset
+from .status import LIST_FULL, NONFINITE, OK, OVERLAP, SPEED
+from .terms import Frame, compute_forces, update_topology
 
-OK, NONFINITE, OVERLAP, SPEED, LIST_FULL = 0, 1, 2, 3, 4
-STATUS_TEXT = {
-    NONFINITE: "non-finite positions or velocities",
-    OVERLAP: "two disks closer than (1 - numerics.max_overlap) x their contact distance",
-    SPEED: "a speed beyond numerics.max_speed x max(rate*Ly, 1)",
-}
-
-
-@njit(cache=True, nogil=True)
-def compute_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, bi, bj, brest, kb, force, close=0.0):
-    """All forces of the scene's terms at the current positions; returns the number of pairs
-    closer than ``close`` x contact distance."""
-    force[:, :] = 0.0
-    worst = contact_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, force, close)
-    if bi is not None:
-        bond_forces(pos, bi, bj, brest, kb, Lx, Ly, offset, force)
-    return worst
+#: pos, vel, force (N, 2) [length, length / time, force]; rad (N,) [length]
+Particles = namedtuple("Particles", ["pos", "vel", "force", "rad"])
+#: dt [time], mass [mass], eta [mass / time]; box Lx, Ly [length]; protocol (0 steady, 1 cyclic),
+#: rate [1 / time], amplitude [1]; affine (bool: damping against the streaming profile);
+#: vmax [length / time]: the speed alarm
+Drive = namedtuple("Drive", ["dt", "mass", "eta", "Lx", "Ly", "protocol", "rate", "amplitude", "affine", "vmax"])
 
 
 @njit(cache=True, nogil=True)
-def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
-            proto_kind, rate, amplitude, affine,
-            skin, r_max, ncx, ncy, head, nxt, zone, pi, pj, counts,
-            ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp,
-            margin, bi, bj, brest, kb, excl_prev, excl_next,
-            close, vmax, plane_rows):
-    """Advance from step ``step0`` by ``nsteps``.  Returns (status, steps_done, pairs needed,
+def advance(particles, drive, nl, terms, step0, nsteps):
+    """Advance from step ``step0`` by ``nsteps``.  Returns (status, steps done, pairs needed,
     full rebuilds, cross rebuilds, rebuild mode to retry after growing the list)."""
+    pos, vel, force, rad = particles
+    dt, mass, eta, Lx, Ly = drive.dt, drive.mass, drive.eta, drive.Lx, drive.Ly
+    counts = nl.counts
+    margin = nl.margin
+    zone = nl.zone
     n = pos.shape[0]
     c = eta * dt / (2.0 * mass)
     a = 1.0 - c
     inv = 1.0 / (1.0 + c)
     dtm = dt / mass
-    vmax2 = vmax * vmax
+    vmax2 = drive.vmax * drive.vmax
     full = 0
     cross = 0
     for k in range(nsteps):
         t = (step0 + k) * dt
-        strain, rnow = strain_and_rate(t, proto_kind, rate, amplitude)
+        strain, rnow = strain_and_rate(t, drive.protocol, drive.rate, drive.amplitude)
         offset = wrapped_offset(strain, Lx, Ly)
+        if update_topology(terms, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, 0)) > 0:
+            counts[0] = -1  # the bonded structure changed: rebuild the list with the new exclusions
         if counts[0] < 0:
-            what, need = refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, zone,
-                                 excl_prev, excl_next, pi, pj, counts, ref_pos, ref_row, ref_strain,
-                                 cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, margin, plane_rows, FULL)
-            if need > pi.shape[0]:
+            what, need = refresh(nl, pos, rad, Lx, Ly, offset, strain, FULL)
+            if need > nl.pi.shape[0]:
                 return LIST_FULL, k, need, full, cross, FULL
             full += 1
         npairs = counts[0] + counts[1]
-        worst = compute_forces(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, bi, bj, brest, kb, force, close)
+        worst = compute_forces(terms, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, npairs), force)
         if worst > 0:
             return OVERLAP, k, npairs, full, cross, CHECK
         bad = False
@@ -81,7 +73,7 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
         vb2 = 0.0
         for i in range(n):
             ux = 0.0
-            if affine:
+            if drive.affine:
                 ux = rnow * (pos[i, 1] - 0.5 * Ly)
             vx = (vel[i, 0] * a + dtm * force[i, 0] + 2.0 * c * ux) * inv
             vy = (vel[i, 1] * a + dtm * force[i, 1]) * inv
@@ -103,7 +95,7 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
         if fast:
             return SPEED, k, npairs, full, cross, CHECK
         t2 = (step0 + k + 1) * dt
-        strain2, rate2 = strain_and_rate(t2, proto_kind, rate, amplitude)
+        strain2, rate2 = strain_and_rate(t2, drive.protocol, drive.rate, drive.amplitude)
         offset2 = wrapped_offset(strain2, Lx, Ly)
         wrap_particles(pos, vel, Lx, Ly, offset2, rate2 * Ly)
         # the most a bulk pair / a pair with a plane particle can have changed in this step
@@ -111,10 +103,8 @@ def advance(pos, vel, force, rad, step0, nsteps, dt, mass, eta, kg, Lx, Ly,
         vb = math.sqrt(vb2) * dt
         margin[0] -= 2.0 * vb
         margin[1] -= vz + max(vz, vb) + abs(rate2) * Ly * dt
-        what, need = refresh(pos, rad, Lx, Ly, offset2, strain2, skin, r_max, ncx, ncy, head, nxt, zone,
-                             excl_prev, excl_next, pi, pj, counts, ref_pos, ref_row, ref_strain,
-                             cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, margin, plane_rows, CHECK)
-        if need > pi.shape[0]:
+        what, need = refresh(nl, pos, rad, Lx, Ly, offset2, strain2, CHECK)
+        if need > nl.pi.shape[0]:
             return LIST_FULL, k + 1, need, full, cross, what
         if what == FULL:
             full += 1

@@ -1,7 +1,10 @@
-"""Observables: small pure kernels, each called only when a scene asks for it.
+"""Observables of the sheared packing: one declaration each, measured only when a scene asks.
 
-Each observable is declared once in ``CATALOGUE`` with its units, long name and the extra
-dimensions of one sample; the pipeline turns these declarations into CF attributes.
+Each ``SHEARED.declare(Observable(...))`` below is the whole of an observable: its variables with
+units and long names, what it needs, its layout in datasets and its measuring function (which
+calls the small pure kernels of this module or the force terms' sums).  Cadences are in strain
+(accumulated |strain| for cyclic runs).  The model passed to ``measure`` is
+:class:`engine.sheared.ShearedPacking` at a sample step, with a valid neighbour list.
 """
 
 import math
@@ -9,63 +12,20 @@ import math
 import numpy as np
 from numba import njit
 
-from .energy import bond_energy, bond_virial, contact_energy, contact_virial
+from . import terms
+from .catalogue import PER_PARTICLE, PROFILE, Catalogue, Observable, Variable
+from .sampling import ProfileSampling, Sampling, StressSampling
 from .space import displacement
 
-# name -> (variables: {var: (units, long_name, extra dims)}),  extra dims are named in Result
-CATALOGUE = {
-    "sigma_xy": {
-        "sigma_xy": ("force / length", "shear stress -(1/A) sum_pairs x_ij F_ij,y (virial)", ()),
-    },
-    "pressure": {
-        "pressure": ("force / length", "pressure (1/2A) sum_pairs r_ij . F_ij (virial)", ()),
-    },
-    "energy": {
-        "potential_energy": ("energy", "potential energy of contacts and bonds", ()),
-        "kinetic_energy": ("energy", "kinetic energy (1/2) m v^2, lab frame, half-step velocities", ()),
-    },
-    "velocity_profile": {
-        "v_x": ("length / time", "mean flow velocity <v_x> in a slab of height y", ("y",)),
-    },
-    "f_perp": {
-        "f_perp": ("1", "fraction of chain length perpendicular to the flow, sum|dy| / sum|dr|", ("chain",)),
-    },
-    "chain_com": {
-        "chain_x": ("length", "chain centre of mass x (unfolded, wrapped into the box)", ("chain",)),
-        "chain_y": ("length", "chain centre of mass y (unfolded, wrapped into the box)", ("chain",)),
-    },
-    "snapshot": {
-        "x": ("length", "particle position x", ("particle",)),
-        "y": ("length", "particle position y", ("particle",)),
-        "vx": ("length / time", "particle velocity x (half step)", ("particle",)),
-        "vy": ("length / time", "particle velocity y (half step)", ("particle",)),
-    },
-}
+SHEARED = Catalogue("sheared_packing", unit="strain")
 
 
-@njit(cache=True, nogil=True)
-def virial(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, bi, bj, brest, kb):
-    wxx, wyy, wxy, wyx = contact_virial(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg)
-    if bi is not None:
-        bxx, byy, bxy, byx = bond_virial(pos, bi, bj, brest, kb, Lx, Ly, offset)
-        wxx += bxx
-        wyy += byy
-        wxy += bxy
-        wyx += byx
-    return wxx, wyy, wxy, wyx
-
-
-@njit(cache=True, nogil=True)
-def potential_energy(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg, bi, bj, brest, kb):
-    e = contact_energy(pos, rad, pi, pj, npairs, Lx, Ly, offset, kg)
-    if bi is not None:
-        e += bond_energy(pos, bi, bj, brest, kb, Lx, Ly, offset)
-    return e
+# -- kernels ----------------------------------------------------------------------------------
 
 
 @njit(cache=True, nogil=True)
 def kinetic(vel, mass):
-    """(K, sum m v_x v_y)."""
+    """(K, sum m v_x v_y) of half-step velocities vel (N, 2) [energy]."""
     k = 0.0
     kxy = 0.0
     for i in range(vel.shape[0]):
@@ -76,7 +36,7 @@ def kinetic(vel, mass):
 
 @njit(cache=True, nogil=True)
 def velocity_profile(pos, vel, Ly, bins, out):
-    """Mean v_x in ``bins`` slabs of y; empty slabs are NaN."""
+    """Mean v_x [length / time] in ``bins`` slabs of y into out (bins,); empty slabs are NaN."""
     cnt = np.zeros(bins)
     out[:] = 0.0
     h = Ly / bins
@@ -92,7 +52,7 @@ def velocity_profile(pos, vel, Ly, bins, out):
 
 @njit(cache=True, nogil=True)
 def chain_orientation(pos, chain_start, chain_len, Lx, Ly, offset, out):
-    """f_perp of each chain: sum |dy| / sum |dr| over its bonds."""
+    """f_perp of each chain into out (chains,): sum |dy| / sum |dr| over its bonds."""
     for c in range(chain_start.shape[0]):
         sy = 0.0
         sr = 0.0
@@ -107,8 +67,8 @@ def chain_orientation(pos, chain_start, chain_len, Lx, Ly, offset, out):
 
 @njit(cache=True, nogil=True)
 def chain_centre(pos, chain_start, chain_len, Lx, Ly, offset, out_x, out_y):
-    """Centre of mass of each chain, unfolded along its bonds (each bond's minimum image is
-    taken once, so the offset is applied exactly once per crossing), then wrapped into the box
+    """Centre of mass of each chain [length], unfolded along its bonds (each bond's minimum image
+    is taken once, so the offset is applied exactly once per crossing), then wrapped into the box
     (crossing the sliding plane shifts x by the offset)."""
     for c in range(chain_start.shape[0]):
         s = chain_start[c]
@@ -131,3 +91,108 @@ def chain_centre(pos, chain_start, chain_len, Lx, Ly, offset, out_x, out_y):
         cx -= Lx * math.floor(cx / Lx)
         out_x[c] = cx
         out_y[c] = cy
+
+
+# -- declarations -----------------------------------------------------------------------------
+
+
+def _virial(m, shared):
+    if "virial" not in shared:
+        shared["virial"] = terms.virial(m.params, m.frame())
+    return shared["virial"]
+
+
+def _sigma_xy(m, spec, shared):
+    wxx, wyy, wxy, wyx = _virial(m, shared)
+    area = m.Lx * m.Ly
+    sxy = -wxy / area
+    if spec.kinetic:
+        sxy -= kinetic(m.vel, m.scene.mass)[1] / area
+    return {"sigma_xy": np.array(sxy)}
+
+
+SHEARED.declare(Observable(
+    "sigma_xy", "shear stress from the virial of every force term (kinetic part optional)",
+    (Variable("sigma_xy", "force / length", "shear stress -(1/A) sum_pairs x_ij F_ij,y (virial)"),),
+    _sigma_xy, sampling=StressSampling, default=StressSampling(every=0.01),
+    warm_up=StressSampling(every=0.01, kinetic=True)))
+
+
+def _pressure(m, spec, shared):
+    wxx, wyy, wxy, wyx = _virial(m, shared)
+    return {"pressure": np.array((wxx + wyy) / (2.0 * m.Lx * m.Ly))}
+
+
+SHEARED.declare(Observable(
+    "pressure", "pressure from the virial",
+    (Variable("pressure", "force / length", "pressure (1/2A) sum_pairs r_ij . F_ij (virial)"),), _pressure))
+
+
+def _energy(m, spec, shared):
+    return {"potential_energy": np.array(terms.potential_energy(m.params, m.frame())),
+            "kinetic_energy": np.array(kinetic(m.vel, m.scene.mass)[0])}
+
+
+SHEARED.declare(Observable(
+    "energy", "potential energy of every force term, and kinetic energy",
+    (Variable("potential_energy", "energy", "potential energy of contacts and bonds"),
+     Variable("kinetic_energy", "energy", "kinetic energy (1/2) m v^2, lab frame, half-step velocities")),
+    _energy))
+
+
+def _profile(m, spec, shared):
+    out = np.empty(spec.bins)
+    velocity_profile(m.pos, m.vel, m.Ly, spec.bins, out)
+    return {"v_x": out}
+
+
+def _profile_coords(m, spec):
+    return {"y": ((np.arange(spec.bins) + 0.5) * m.Ly / spec.bins, "length", "height of the slab centre")}
+
+
+SHEARED.declare(Observable(
+    "velocity_profile", "flow profile <v_x>(y) in equal slabs",
+    (Variable("v_x", "length / time", "mean flow velocity <v_x> in a slab of height y", ("y",)),),
+    _profile, sampling=ProfileSampling, layout=PROFILE, coords=_profile_coords,
+    warm_up=ProfileSampling(every=0.01, bins=4)))
+
+
+def _f_perp(m, spec, shared):
+    t = m.topology
+    out = np.empty(t.chain_start.size)
+    chain_orientation(m.pos, t.chain_start, t.chain_len, m.Lx, m.Ly, m.offset(), out)
+    return {"f_perp": out}
+
+
+SHEARED.declare(Observable(
+    "f_perp", "fraction of each chain's length perpendicular to the flow",
+    (Variable("f_perp", "1", "fraction of chain length perpendicular to the flow, sum|dy| / sum|dr|", ("chain",)),),
+    _f_perp, needs=("bonds",)))
+
+
+def _chain_com(m, spec, shared):
+    t = m.topology
+    ox = np.empty(t.chain_start.size)
+    oy = np.empty(t.chain_start.size)
+    chain_centre(m.pos, t.chain_start, t.chain_len, m.Lx, m.Ly, m.offset(), ox, oy)
+    return {"chain_x": ox, "chain_y": oy}
+
+
+SHEARED.declare(Observable(
+    "chain_com", "centre of mass of each chain",
+    (Variable("chain_x", "length", "chain centre of mass x (unfolded, wrapped into the box)", ("chain",)),
+     Variable("chain_y", "length", "chain centre of mass y (unfolded, wrapped into the box)", ("chain",))),
+    _chain_com, needs=("bonds",)))
+
+
+def _snapshot(m, spec, shared):
+    return {"x": m.pos[:, 0].copy(), "y": m.pos[:, 1].copy(), "vx": m.vel[:, 0].copy(), "vy": m.vel[:, 1].copy()}
+
+
+SHEARED.declare(Observable(
+    "snapshot", "every particle's position and velocity",
+    (Variable("x", "length", "particle position x", ("particle",)),
+     Variable("y", "length", "particle position y", ("particle",)),
+     Variable("vx", "length / time", "particle velocity x (half step)", ("particle",)),
+     Variable("vy", "length / time", "particle velocity y (half step)", ("particle",))),
+    _snapshot, layout=PER_PARTICLE, warm_up=Sampling(at=(0.0,))))

@@ -15,15 +15,23 @@ is refused.
 """
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from .errors import PlacementError, SceneError
-from .integrate import compute_forces
 from .partition import CHECK, FULL, NeighborList, grid_shape, refresh
 from .space import wrap_particles
+from .stability import dt_bound
+from .status import LIST_FULL, NOT_CONVERGED, OK
+from .terms import Frame, assemble, compute_forces
+from .topology import Topology
+
+#: FIRE's settings: mass [mass]; dt_max [time], its largest step; ftol [force], the convergence
+#: tolerance on the largest force; max_steps iterations; max_move [length] per iteration
+FireSettings = namedtuple("FireSettings", ["mass", "dt_max", "ftol", "max_steps", "max_move"])
 
 
 def composition(scene):
@@ -185,22 +193,8 @@ class Packing:
         """(bi, bj, rest) of all chain bonds, or None for a chain-free packing."""
         if self.chain_start.size == 0:
             return None
-        bi = np.concatenate([np.arange(s, s + L - 1) for s, L in zip(self.chain_start, self.chain_len)])
-        bi = bi.astype(np.int32)
-        bj = (bi + 1).astype(np.int32)
-        return bi, bj, self.rad[bi] + self.rad[bj]
-
-    def exclusions(self):
-        """Each particle's bonded partners (-1: none), or None when there are no bonds."""
-        bonds = self.bonds()
-        if bonds is None:
-            return None
-        prev = np.full(self.n, -1, dtype=np.int32)
-        nxt = np.full(self.n, -1, dtype=np.int32)
-        bi, bj, _ = bonds
-        nxt[bi] = bj
-        prev[bj] = bi
-        return prev, nxt
+        t = Topology.build(self.rad, self.chain_start, self.chain_len)
+        return t.bi, t.bj, t.rest
 
     def to_arrays(self):
         return {
@@ -221,28 +215,26 @@ class Packing:
 
 
 @njit(cache=True, nogil=True)
-def fire(pos, rad, mobile, mass, Lx, Ly, kg, bi, bj, brest, kb, excl_prev, excl_next,
-         skin, r_max, ncx, ncy, head, nxt, zone, pi, pj, counts, ref_pos, ref_row, ref_strain,
-         cref_pos, cref_row, cref_strain, row_sum, row_cnt, row_dev, disp, margin, plane_rows, dt_max, ftol, max_steps,
-         max_move):
-    """FIRE minimisation of the potential energy (box fixed, no shear).  Particles with
-    ``mobile`` false stay put.  Returns (status, steps, largest force); status 0 converged,
-    1 not converged, 4 neighbour list too small."""
+def fire(pos, rad, mobile, Lx, Ly, nl, terms, settings):
+    """FIRE minimisation of the potential energy of ``terms`` (box fixed, no shear).  Particles
+    with ``mobile`` false stay put.  Returns (status, steps, largest force): OK converged,
+    NOT_CONVERGED, or LIST_FULL (the neighbour list is too small)."""
     n = pos.shape[0]
+    mass = settings.mass
+    dt_max = settings.dt_max
+    max_move = settings.max_move
     vel = np.zeros_like(pos)
     force = np.zeros_like(pos)
     dt = 0.1 * dt_max
     alpha = 0.1
     npos = 0
-    what, need = refresh(pos, rad, Lx, Ly, 0.0, 0.0, skin, r_max, ncx, ncy, head, nxt, zone, excl_prev, excl_next,
-                         pi, pj, counts, ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain,
-                         row_sum, row_cnt, row_dev, disp, margin, plane_rows, FULL)
-    if need > pi.shape[0]:
-        return 4, 0, np.inf
+    what, need = refresh(nl, pos, rad, Lx, Ly, 0.0, 0.0, FULL)
+    if need > nl.pi.shape[0]:
+        return LIST_FULL, 0, np.inf
     npairs = need
     fmax = np.inf
-    for step in range(max_steps):
-        compute_forces(pos, rad, pi, pj, npairs, Lx, Ly, 0.0, kg, bi, bj, brest, kb, force)
+    for step in range(settings.max_steps):
+        compute_forces(terms, Frame(pos, rad, Lx, Ly, 0.0, nl.pi, nl.pj, npairs), force)
         fmax2 = 0.0
         p = 0.0
         vn = 0.0
@@ -260,8 +252,8 @@ def fire(pos, rad, mobile, mass, Lx, Ly, kg, bi, bj, brest, kb, excl_prev, excl_
             vn += vel[i, 0] ** 2 + vel[i, 1] ** 2
             fn += f2
         fmax = np.sqrt(fmax2)
-        if fmax < ftol:
-            return 0, step, fmax
+        if fmax < settings.ftol:
+            return OK, step, fmax
         if p > 0.0:
             mix = alpha * np.sqrt(vn / fn) if fn > 0 else 0.0
             for i in range(n):
@@ -290,41 +282,30 @@ def fire(pos, rad, mobile, mass, Lx, Ly, kg, bi, bj, brest, kb, excl_prev, excl_
             pos[i, 0] += mx
             pos[i, 1] += my
         wrap_particles(pos, vel, Lx, Ly, 0.0, 0.0)
-        margin[:] = -1.0  # FIRE's steps are irregular: test every iteration
-        what, need = refresh(pos, rad, Lx, Ly, 0.0, 0.0, skin, r_max, ncx, ncy, head, nxt, zone, excl_prev,
-                             excl_next, pi, pj, counts, ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain,
-                             row_sum, row_cnt, row_dev, disp, margin, plane_rows, CHECK)
-        if need > pi.shape[0]:
-            return 4, step, fmax
+        nl.margin[:] = -1.0  # FIRE's steps are irregular: test every iteration
+        what, need = refresh(nl, pos, rad, Lx, Ly, 0.0, 0.0, CHECK)
+        if need > nl.pi.shape[0]:
+            return LIST_FULL, step, fmax
         npairs = need
-    return 1, max_steps, fmax
+    return NOT_CONVERGED, settings.max_steps, fmax
 
 
-def relax(scene, pos, rad, chain_start, chain_len, mobile, kb):
-    """Run FIRE on ``pos`` in place (growing the neighbour list as needed)."""
-    from .stability import dt_bound
-
+def relax(scene, pos, rad, chain_start, chain_len, mobile):
+    """Run FIRE on ``pos`` in place (growing the neighbour list as needed), with the force terms
+    the scene declares for preparation.  Returns (status, steps, largest force)."""
     L = float(scene.box_length)
-    pk = Packing(pos, rad, (L, L), chain_start, chain_len)
-    bonds = pk.bonds()
-    excl = pk.exclusions() if not scene.chains.bonded_contacts else None
-    bi, bj, brest = bonds if bonds is not None else (None, None, None)
-    ep, en = excl if excl is not None else (None, None)
-    r_max = float(rad.max())
-    nl = NeighborList(pos.shape[0], L, L, r_max, scene.numerics.skin, plane_rows=scene.numerics.plane_rows)
-    dtm = scene.relax.dt_max * dt_bound(scene)
+    topo = Topology.build(rad, chain_start, chain_len, exclude_bonded=not scene.chains.bonded_contacts)
+    _, params = assemble(scene, topo, alarms=False, relax=True)
+    nl = NeighborList(pos.shape[0], L, L, float(rad.max()), scene.numerics.skin,
+                      plane_rows=scene.numerics.plane_rows, excl_prev=topo.excl_prev, excl_next=topo.excl_next)
+    settings = FireSettings(float(scene.mass), scene.relax.dt_max * dt_bound(scene), float(scene.relax.ftol),
+                            int(scene.relax.max_steps), 0.1)
     while True:
-        status, steps, fmax = fire(pos, rad, mobile, scene.mass, L, L, scene.contact_stiffness,
-                                   bi, bj, brest, kb, ep, en, nl.skin, r_max, nl.ncx, nl.ncy, nl.head,
-                                   nl.nxt, nl.zone, nl.pi, nl.pj, nl.counts, nl.ref_pos, nl.ref_row, nl.ref_strain,
-                                   nl.cref_pos, nl.cref_row, nl.cref_strain,
-                                   nl.row_sum, nl.row_cnt, nl.row_dev, nl.disp, nl.margin, nl.plane_rows, dtm,
-                                   scene.relax.ftol,
-                                   scene.relax.max_steps, 0.1)
-        if status != 4:
+        status, steps, fmax = fire(pos, rad, mobile, L, L, nl.t, params, settings)
+        if status != LIST_FULL:
             return status, steps, fmax
         nl.grow(nl.pi.shape[0] * 2)
-        nl.counts[0] = -1
+        nl.invalidate()
 
 
 def _spatial_order(pos, rad, nb, L):
@@ -359,19 +340,18 @@ def prepare(scene):
         chain_len = np.zeros(0, dtype=np.int64)
     pos[:, 0] %= L
     pos[:, 1] %= L
-    kb = ch.stiffness * scene.contact_stiffness
     steps = 0
     if nb:
         mobile = np.ones(scene.n_particles, dtype=np.bool_)
         mobile[:nb] = False
-        status, s1, fmax = relax(scene, pos, rad, chain_start, chain_len, mobile, kb)
+        status, s1, fmax = relax(scene, pos, rad, chain_start, chain_len, mobile)
         steps += s1
     mobile = np.ones(scene.n_particles, dtype=np.bool_)
-    status, s2, fmax = relax(scene, pos, rad, chain_start, chain_len, mobile, kb)
+    status, s2, fmax = relax(scene, pos, rad, chain_start, chain_len, mobile)
     steps += s2
-    if status == 0:
+    if status == OK:
         pos, rad = _spatial_order(pos, rad, nb, L)
-    if status != 0:
+    if status != OK:
         raise PlacementError("relax.max_steps", scene.relax.max_steps,
                              f"FIRE did not reach max force < {scene.relax.ftol} (reached {fmax:.3g})",
                              "raise relax.max_steps or relax.ftol")

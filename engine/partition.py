@@ -16,14 +16,37 @@ max(skin, g*h - 2 r_max) to come into contact, where g is the number of whole ro
 two particles' rows and h the row height; the change is at most D_a + D_b + |a_a - a_b| (plus
 the offset change for pairs across the sliding plane).  The list is rebuilt when any row pair
 violates that -- a rigorous test that lets band particles travel far between rebuilds.
+
+State travels as one named structure, :class:`NList` (a namedtuple of arrays and scalars that
+numba passes by value; the arrays are mutated in place).  Every caller keeps the list valid the
+same way: ``refresh(nl, pos, rad, Lx, Ly, offset, strain, mode)``.  Lengths are in small-disk
+radii; ``pos`` is (N, 2), ``rad`` (N,).
 """
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
 from .space import displacement
+
+#: what :func:`refresh` does / did: test only, rebuild the sliding-plane part, rebuild everything
+CHECK, CROSS, FULL = 0, 1, 2
+
+#: positions, cell rows and strain at a build: the origin of the skin check
+Reference = namedtuple("Reference", ["pos", "row", "strain"])
+#: scratch arrays of the skin check: per-row mean displacement (rows, 2), count (rows,),
+#: largest deviation (rows,), and each particle's displacement (N, 2)
+Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
+#: the neighbour list.  skin, r_max [length]; ncx, ncy cells; plane_rows cell rows per side of
+#: the sliding plane in the often-rebuilt part; head (cells,), nxt (N,) linked cells; zone (N,)
+#: particles of that part; pi, pj (capacity,) pairs; counts [bulk pairs, cross pairs] (-1: must
+#: be rebuilt); bulk/cross: :class:`Reference` of each part; margin (2,) each part's remaining
+#: slack [length]; excl_prev, excl_next (N,) bonded partners left out of the list (-1: none), or
+#: None when nothing is excluded.
+NList = namedtuple("NList", ["skin", "r_max", "ncx", "ncy", "plane_rows", "head", "nxt", "zone", "pi", "pj",
+                             "counts", "bulk", "cross", "margin", "scratch", "excl_prev", "excl_next"])
 
 
 def grid_shape(Lx, Ly, r_max, skin):
@@ -32,90 +55,90 @@ def grid_shape(Lx, Ly, r_max, skin):
     return int(math.floor(Lx / rc)), int(math.floor(Ly / rc))
 
 
+def _reference(n):
+    return Reference(np.zeros((n, 2)), np.zeros(n, dtype=np.int32), np.zeros(1))
+
+
 class NeighborList:
-    """State of a neighbour list: pair arrays, reference positions and strain at the build.
+    """Python owner of an :class:`NList`: creation, growth and checkpoints.  No jitted code
+    inside; the kernels take ``self.t``.  Attribute reads fall through to the tuple
+    (``nl.pi``, ``nl.counts``, ...).  ``npairs`` is -1 when the list must be rebuilt."""
 
-    A plain container (no jitted code inside); the kernels below take its arrays.  ``npairs``
-    is -1 when the list must be rebuilt before use.
-    """
-
-    def __init__(self, n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2):
-        self.ncx, self.ncy = grid_shape(Lx, Ly, r_max, skin)
-        if self.ncx < 3 or self.ncy < 3:
+    def __init__(self, n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=None, excl_next=None):
+        ncx, ncy = grid_shape(Lx, Ly, r_max, skin)
+        if ncx < 3 or ncy < 3:
             raise ValueError("box too small for the neighbour-list cut-off")
-        self.plane_rows = int(min(plane_rows, self.ncy // 3))
-        self.skin = float(skin)
-        self.r_max = float(r_max)
-        self.head = np.empty(self.ncx * self.ncy, dtype=np.int32)
-        self.nxt = np.empty(n, dtype=np.int32)
         cap = capacity or max(64, int(12 * n))
-        self.pi = np.empty(cap, dtype=np.int32)
-        self.pj = np.empty(cap, dtype=np.int32)
-        self.counts = np.array([-1, 0], dtype=np.int64)  # bulk pairs, cross pairs; -1: rebuild
-        self.zone = np.zeros(n, dtype=np.bool_)
-        self.ref_pos = np.zeros((n, 2))
-        self.ref_row = np.zeros(n, dtype=np.int32)
-        self.ref_strain = np.zeros(1)
-        self.cref_pos = np.zeros((n, 2))
-        self.cref_row = np.zeros(n, dtype=np.int32)
-        self.cref_strain = np.zeros(1)
-        self.margin = np.full(2, -1.0)  # remaining slack of the bulk and cross parts
-        self.row_sum = np.zeros((self.ncy, 2))
-        self.row_cnt = np.zeros(self.ncy)
-        self.row_dev = np.zeros(self.ncy)
-        self.disp = np.zeros((n, 2))
+        self.t = NList(
+            skin=float(skin), r_max=float(r_max), ncx=ncx, ncy=ncy, plane_rows=int(min(plane_rows, ncy // 3)),
+            head=np.empty(ncx * ncy, dtype=np.int32), nxt=np.empty(n, dtype=np.int32),
+            zone=np.zeros(n, dtype=np.bool_), pi=np.empty(cap, dtype=np.int32), pj=np.empty(cap, dtype=np.int32),
+            counts=np.array([-1, 0], dtype=np.int64), bulk=_reference(n), cross=_reference(n),
+            margin=np.full(2, -1.0),
+            scratch=Scratch(np.zeros((ncy, 2)), np.zeros(ncy), np.zeros(ncy), np.zeros((n, 2))),
+            excl_prev=excl_prev, excl_next=excl_next)
+
+    def __getattr__(self, name):
+        return getattr(self.__dict__["t"], name)
 
     @property
     def npairs(self):
         """Pairs in the list (bulk + cross), or -1 when it must be rebuilt."""
-        return -1 if self.counts[0] < 0 else int(self.counts[0] + self.counts[1])
+        c = self.t.counts
+        return -1 if c[0] < 0 else int(c[0] + c[1])
+
+    def invalidate(self):
+        """Force a full rebuild at the next refresh."""
+        self.t.counts[0] = -1
 
     def grow(self, needed):
         """Larger pair arrays, keeping the pairs (a rebuild at the same state refills them)."""
         cap = int(needed * 1.3) + 64
         pi = np.empty(cap, dtype=np.int32)
         pj = np.empty(cap, dtype=np.int32)
-        pi[: self.pi.shape[0]] = self.pi[: cap]
-        pj[: self.pj.shape[0]] = self.pj[: cap]
-        self.pi, self.pj = pi, pj
+        pi[: self.t.pi.shape[0]] = self.t.pi[: cap]
+        pj[: self.t.pj.shape[0]] = self.t.pj[: cap]
+        self.t = self.t._replace(pi=pi, pj=pj)
 
-    def refresh(self, pos, rad, Lx, Ly, offset, strain, excl_prev, excl_next, mode):
+    def refresh(self, pos, rad, Lx, Ly, offset, strain, mode):
         """Run :func:`refresh` (growing the arrays until the list fits); returns what it rebuilt."""
         while True:
-            what, need = refresh(pos, rad, Lx, Ly, offset, strain, self.skin, self.r_max, self.ncx, self.ncy,
-                                 self.head, self.nxt, self.zone, excl_prev, excl_next, self.pi, self.pj, self.counts,
-                                 self.ref_pos, self.ref_row, self.ref_strain, self.cref_pos, self.cref_row,
-                                 self.cref_strain, self.row_sum, self.row_cnt, self.row_dev, self.disp,
-                                 self.margin, self.plane_rows, mode)
-            if need <= self.pi.shape[0]:
+            what, need = refresh(self.t, pos, rad, Lx, Ly, offset, strain, mode)
+            if need <= self.t.pi.shape[0]:
                 return what
             self.grow(need)
             mode = what
 
-    _STATE = ("zone", "ref_pos", "ref_row", "ref_strain", "cref_pos", "cref_row", "cref_strain", "counts", "margin")
-
     def state(self):
         """Arrays needed to continue bit-for-bit from a checkpoint."""
+        t = self.t
         n = max(self.npairs, 0)
-        st = {"nl_pi": self.pi[:n].copy(), "nl_pj": self.pj[:n].copy(), "nl_capacity": np.array(self.pi.shape[0])}
-        st.update({f"nl_{k}": getattr(self, k).copy() for k in self._STATE})
+        st = {"nl_pi": t.pi[:n].copy(), "nl_pj": t.pj[:n].copy(), "nl_capacity": np.array(t.pi.shape[0])}
+        for key, arr in self._state_arrays().items():
+            st[f"nl_{key}"] = arr.copy()
         return st
+
+    def _state_arrays(self):
+        t = self.t
+        return {"zone": t.zone, "ref_pos": t.bulk.pos, "ref_row": t.bulk.row, "ref_strain": t.bulk.strain,
+                "cref_pos": t.cross.pos, "cref_row": t.cross.row, "cref_strain": t.cross.strain,
+                "counts": t.counts, "margin": t.margin}
 
     def restore(self, st):
         cap = int(st["nl_capacity"])
-        if cap != self.pi.shape[0]:  # same capacity as the saved run: overflows recur at the same steps
-            self.pi = np.empty(cap, dtype=np.int32)
-            self.pj = np.empty(cap, dtype=np.int32)
-        for k in self._STATE:
-            getattr(self, k)[...] = st[f"nl_{k}"]
+        if cap != self.t.pi.shape[0]:  # same capacity as the saved run: overflows recur at the same steps
+            self.t = self.t._replace(pi=np.empty(cap, dtype=np.int32), pj=np.empty(cap, dtype=np.int32))
+        for key, arr in self._state_arrays().items():
+            arr[...] = st[f"nl_{key}"]
         n = max(self.npairs, 0)
-        self.pi[:n] = st["nl_pi"]
-        self.pj[:n] = st["nl_pj"]
+        self.t.pi[:n] = st["nl_pi"]
+        self.t.pj[:n] = st["nl_pj"]
 
 
 @njit(cache=True, nogil=True)
-def fill_cells(pos, Lx, Ly, ncx, ncy, head, nxt):
+def fill_cells(nl, pos, Lx, Ly):
     """Linked cell lists; each cell lists its particles in increasing index order."""
+    ncx, ncy, head, nxt = nl.ncx, nl.ncy, nl.head, nl.nxt
     cw = Lx / ncx
     ch = Ly / ncy
     head[:] = -1
@@ -127,31 +150,40 @@ def fill_cells(pos, Lx, Ly, ncx, ncy, head, nxt):
         head[c] = i
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _try_pair(pos, rad, i, j, xi, yi, ri, Lx, Ly, offset, skin, excl_prev, excl_next, pi, pj, count):
+@njit(cache=True, nogil=True)
+def excluded(excl_prev, excl_next, i, j):
+    """Whether j is a bonded partner of i that the list leaves out (None: nothing excluded).
+    The arrays are arguments here, not tuple fields, so that numba prunes the None case."""
     if excl_prev is not None:
-        if j == excl_prev[i] or j == excl_next[i]:
-            return count
+        return j == excl_prev[i] or j == excl_next[i]
+    return False
+
+
+@njit(cache=True, nogil=True)
+def _try_pair(nl, pos, rad, i, j, xi, yi, ri, Lx, Ly, offset, count):
+    if excluded(nl.excl_prev, nl.excl_next, i, j):
+        return count
     dx, dy = displacement(xi, yi, pos[j, 0], pos[j, 1], Lx, Ly, offset)
-    rc = ri + rad[j] + skin
+    rc = ri + rad[j] + nl.skin
     if dx * dx + dy * dy < rc * rc:
-        if count < pi.shape[0]:
-            pi[count] = i
-            pj[count] = j
+        if count < nl.pi.shape[0]:
+            nl.pi[count] = i
+            nl.pj[count] = j
         count += 1
     return count
 
 
 @njit(cache=True, nogil=True)
-def build(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, skip, excl_prev, excl_next, pi, pj, start):
+def build(nl, pos, rad, Lx, Ly, offset, skip, start):
     """Write, from index ``start`` of ``pi``/``pj``, every pair closer than r_i + r_j + skin
     between particles not marked in ``skip`` (None: all), each pair once; cells must be filled
     (:func:`fill_cells`).  Returns the number of pairs written or, past the arrays' capacity,
-    counted.  ``excl_prev``/``excl_next`` (or None) give bonded partners, which are left out.
+    counted.  Bonded partners (``nl.excl_*``) are left out.
 
     Half stencil: from particle i, the later particles of its own cell, the next cell in its
     row, and the three cells of the row above -- for the top row, the bottom row seen through
     the sliding plane, i.e. the columns around x_i - offset.  Needs ncx, ncy >= 3."""
+    ncx, ncy, head, nxt = nl.ncx, nl.ncy, nl.head, nl.nxt
     n = pos.shape[0]
     cw = Lx / ncx
     ch = Ly / ncy
@@ -185,16 +217,16 @@ def build(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, skip, excl_prev, 
                 if skip is not None:
                     ok = not skip[j]
                 if ok:
-                    count = _try_pair(pos, rad, i, j, xi, yi, ri, Lx, Ly, offset, skin, excl_prev, excl_next,
-                                      pi, pj, count)
+                    count = _try_pair(nl, pos, rad, i, j, xi, yi, ri, Lx, Ly, offset, count)
                 j = nxt[j]
     return count - start
 
 
 @njit(cache=True, nogil=True)
-def build_cross(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, zone, excl_prev, excl_next, pi, pj, start):
-    """Every pair with at least one particle in ``zone`` (full 3 x 3 stencil around each zone
+def build_cross(nl, pos, rad, Lx, Ly, offset, start):
+    """Every pair with at least one particle in ``nl.zone`` (full 3 x 3 stencil around each zone
     particle, the sliding plane included), each pair once, written from ``start``."""
+    ncx, ncy, head, nxt, zone = nl.ncx, nl.ncy, nl.head, nl.nxt, nl.zone
     n = pos.shape[0]
     cw = Lx / ncx
     ch = Ly / ncy
@@ -220,17 +252,16 @@ def build_cross(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, zone, excl_
                 j = head[row * ncx + (c0 + dxc) % ncx]
                 while j >= 0:
                     if j != i and (not zone[j] or j > i):
-                        count = _try_pair(pos, rad, i, j, xi, yi, ri, Lx, Ly, offset, skin, excl_prev, excl_next,
-                                          pi, pj, count)
+                        count = _try_pair(nl, pos, rad, i, j, xi, yi, ri, Lx, Ly, offset, count)
                     j = nxt[j]
     return count - start
 
 
 @njit(cache=True, nogil=True)
-def build_all(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, excl_prev, excl_next, pi, pj):
-    """One list of all pairs (cells filled here); returns the count."""
-    fill_cells(pos, Lx, Ly, ncx, ncy, head, nxt)
-    return build(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, None, excl_prev, excl_next, pi, pj, 0)
+def build_all(nl, pos, rad, Lx, Ly, offset):
+    """One list of all pairs, in one part (cells filled here); returns the count."""
+    fill_cells(nl, pos, Lx, Ly)
+    return build(nl, pos, rad, Lx, Ly, offset, None, 0)
 
 
 @njit(cache=True, nogil=True)
@@ -251,26 +282,28 @@ def brute_force_pairs(pos, rad, Lx, Ly, offset, skin, excl_prev, excl_next):
 
 
 @njit(cache=True, nogil=True)
-def set_reference(pos, Ly, ncy, strain, ref_pos, ref_row, ref_strain):
+def set_reference(ref, pos, Ly, ncy, strain):
     """Record positions, rows and strain at a build (the origin of the skin check)."""
     ch = Ly / ncy
     for i in range(pos.shape[0]):
-        ref_pos[i, 0] = pos[i, 0]
-        ref_pos[i, 1] = pos[i, 1]
+        ref.pos[i, 0] = pos[i, 0]
+        ref.pos[i, 1] = pos[i, 1]
         r = int(pos[i, 1] / ch)
         if r >= ncy:
             r = ncy - 1
-        ref_row[i] = r
-    ref_strain[0] = strain
+        ref.row[i] = r
+    ref.strain[0] = strain
 
 
 @njit(cache=True, nogil=True)
-def slack(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_max,
-          row_sum, row_cnt, row_dev, disp, skip):
+def slack(nl, ref, pos, Lx, Ly, offset, strain, skip):
     """How much further (length) any unlisted pair's separation may still change before it could
-    reach contact, for the list built at ``ref_*`` (local-frame skin check) and the particles not
-    marked in ``skip`` (None: all).  Negative: the list may miss a contact now.  ``row_*`` and
-    ``disp`` (N x 2) are scratch arrays."""
+    reach contact, for the list built at ``ref`` (local-frame skin check) and the particles not
+    marked in ``skip`` (None: all).  Negative: the list may miss a contact now.  Uses the
+    list's scratch arrays."""
+    skin, r_max = nl.skin, nl.r_max
+    row_sum, row_cnt, row_dev, disp = nl.scratch
+    ref_pos, ref_row = ref.pos, ref.row
     nrows = row_cnt.shape[0]
     h = Ly / nrows
     row_sum[:, :] = 0.0
@@ -326,7 +359,7 @@ def slack(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_max
                 return least
         dmax = max(dmax, row_dev[r])
         amax = max(amax, math.sqrt(row_sum[r, 0] ** 2 + row_sum[r, 1] ** 2))
-    shift = (strain - ref_strain[0]) * Ly  # change of the image offset since the build
+    shift = (strain - ref.strain[0]) * Ly  # change of the image offset since the build
     worst = 2.0 * dmax + 2.0 * amax + abs(shift)
     for a in range(nrows):
         if row_cnt[a] == 0:  # no particle of this row takes part (all skipped, or none there)
@@ -355,16 +388,11 @@ def slack(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_max
     return least
 
 
-CHECK, CROSS, FULL = 0, 1, 2
-
-
 @njit(cache=True, nogil=True)
-def refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, zone, excl_prev, excl_next,
-            pi, pj, counts, ref_pos, ref_row, ref_strain, cref_pos, cref_row, cref_strain,
-            row_sum, row_cnt, row_dev, disp, margin, plane_rows, mode):
-    """Keep the two-part list valid.  Returns (what was rebuilt: 0 nothing, 1 cross, 2 full,
-    pairs needed).  If the pairs needed exceed the capacity, grow and call again with the
-    same ``mode`` as returned.
+def refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
+    """Keep the two-part list valid.  Returns (what was rebuilt: CHECK nothing, CROSS the
+    sliding-plane part, FULL everything; pairs needed).  If the pairs needed exceed the
+    capacity, grow and call again with the same ``mode`` as returned.
 
     The list is a bulk part (pairs between particles outside the sliding-plane ``zone``: the
     ``plane_rows`` top and bottom cell rows at the last full build) and a cross part (every
@@ -377,40 +405,40 @@ def refresh(pos, rad, Lx, Ly, offset, strain, skin, r_max, ncx, ncy, head, nxt, 
     the most any pair can have moved (from the largest speeds and the offset change), and
     the O(N) test (:func:`slack`) runs only when a margin is used up.  ``mode``: CHECK tests
     the parts whose margin is negative, CROSS or FULL rebuilds without testing."""
+    counts, margin, zone = nl.counts, nl.margin, nl.zone
+    ncy = nl.ncy
     if counts[0] < 0:
         mode = FULL
     if mode == CHECK:
         if margin[0] < 0.0:
-            margin[0] = slack(pos, ref_pos, ref_row, ref_strain, strain, Lx, Ly, offset, skin, r_max,
-                              row_sum, row_cnt, row_dev, disp, zone)
+            margin[0] = slack(nl, nl.bulk, pos, Lx, Ly, offset, strain, zone)
             if margin[0] < 0.0:
                 mode = FULL
         if mode == CHECK and margin[1] < 0.0:
-            margin[1] = slack(pos, cref_pos, cref_row, cref_strain, strain, Lx, Ly, offset, skin, r_max,
-                              row_sum, row_cnt, row_dev, disp, None)
+            margin[1] = slack(nl, nl.cross, pos, Lx, Ly, offset, strain, None)
             if margin[1] < 0.0:
                 mode = CROSS
         if mode == CHECK:
-            return 0, counts[0] + counts[1]
-    fill_cells(pos, Lx, Ly, ncx, ncy, head, nxt)
+            return CHECK, counts[0] + counts[1]
+    fill_cells(nl, pos, Lx, Ly)
     ch = Ly / ncy
     if mode == FULL:
         for i in range(pos.shape[0]):
             r = min(int(pos[i, 1] / ch), ncy - 1)
-            zone[i] = r < plane_rows or r >= ncy - plane_rows
-        nb = build(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, zone, excl_prev, excl_next, pi, pj, 0)
+            zone[i] = r < nl.plane_rows or r >= ncy - nl.plane_rows
+        nb = build(nl, pos, rad, Lx, Ly, offset, zone, 0)
     else:
         nb = counts[0]
-    nc = build_cross(pos, rad, Lx, Ly, offset, skin, ncx, ncy, head, nxt, zone, excl_prev, excl_next, pi, pj, nb)
-    if nb + nc > pi.shape[0]:
+    nc = build_cross(nl, pos, rad, Lx, Ly, offset, nb)
+    if nb + nc > nl.pi.shape[0]:
         if mode == FULL:
             counts[0] = -1
         return mode, nb + nc
     if mode == FULL:
-        set_reference(pos, Ly, ncy, strain, ref_pos, ref_row, ref_strain)
-        margin[0] = skin
-    set_reference(pos, Ly, ncy, strain, cref_pos, cref_row, cref_strain)
-    margin[1] = skin
+        set_reference(nl.bulk, pos, Ly, ncy, strain)
+        margin[0] = nl.skin
+    set_reference(nl.cross, pos, Ly, ncy, strain)
+    margin[1] = nl.skin
     counts[0] = nb
     counts[1] = nc
     return mode, nb + nc

@@ -52,8 +52,8 @@ Other model choices the paper leaves open, with their defaults:
 Units: the model's own (r_0 = 1, m = 1); time in those units.
 """
 
+import dataclasses
 import math
-import time
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -61,22 +61,56 @@ import numpy as np
 from numba import njit
 
 from . import fields as _f
+from . import kinds
+from .catalogue import Catalogue, Observable, Variable
 from .errors import InstabilityError, SceneError
 from .fields import require
-from .scene import Sampling
+from .sampling import Sampling
+from .status import NONFINITE, OK
 
 
 #: drag laws of the pulled-chain model -> the kernel's integer code
 DRAG_LAWS = {"horizontal": 0, "isotropic": 1, "projected": 2}
 
 
-@dataclass(frozen=True)
-class PulledObservables:
-    """Observables of the pulled-chain model; cadences in time units."""
+PULLED = Catalogue("pulled_chain", unit="time")
 
-    force: Optional[Sampling] = field(default_factory=lambda: Sampling(every=2.0))
-    f_perp: Optional[Sampling] = field(default_factory=lambda: Sampling(every=2.0))
-    configuration: Optional[Sampling] = None
+
+def _force(m, spec, shared):
+    d = m.pos[1] - m.pos[0]
+    r = float(np.hypot(*d))
+    g = m.scene.stiffness * (r - m.scene.rest_length) / r
+    fx, fy = -g * d  # force of the first spring on particle 1
+    return {"F_tot": np.array(math.hypot(fx, fy)), "F_x": np.array(fx)}
+
+
+def _f_perp(m, spec, shared):
+    d = np.diff(m.pos, axis=0)
+    return {"f_perp": np.array(np.abs(d[:, 1]).sum() / np.hypot(d[:, 0], d[:, 1]).sum())}
+
+
+def _configuration(m, spec, shared):
+    return {"bead_x": m.pos[:, 0].copy(), "bead_y": m.pos[:, 1].copy()}
+
+
+PULLED.declare(Observable(
+    "force", "the force the driven bead exerts on the chain",
+    (Variable("F_tot", "force", "magnitude of the force the driven bead exerts on the chain"),
+     Variable("F_x", "force", "x component of the force the driven bead exerts on the chain")),
+    _force, default=Sampling(every=2.0), warm_up=Sampling(every=0.5)))
+PULLED.declare(Observable(
+    "f_perp", "fraction of the chain's length perpendicular to the pulling",
+    (Variable("f_perp", "1", "fraction of chain length perpendicular to the pulling, sum|dy| / sum|dr|"),),
+    _f_perp, default=Sampling(every=2.0), warm_up=Sampling(every=0.5)))
+PULLED.declare(Observable(
+    "configuration", "every bead's position",
+    (Variable("bead_x", "length", "bead position x", ("bead",)),
+     Variable("bead_y", "length", "bead position y", ("bead",))),
+    _configuration, warm_up=Sampling(every=0.5)))
+
+#: which observables a pulled-chain scene records (cadences in time units)
+PulledObservables = PULLED.table_class(
+    "PulledObservables", __name__, """Observables of the pulled-chain model; cadences in time units.""")
 
 
 @dataclass(frozen=True)
@@ -163,26 +197,13 @@ class PulledChainScene(_f.SceneDict):
         return None
 
 
-PULLED_CATALOGUE = {
-    "force": {
-        "F_tot": ("force", "magnitude of the force the driven bead exerts on the chain", ()),
-        "F_x": ("force", "x component of the force the driven bead exerts on the chain", ()),
-    },
-    "f_perp": {"f_perp": ("1", "fraction of chain length perpendicular to the pulling, sum|dy| / sum|dr|", ())},
-    "configuration": {
-        "bead_x": ("length", "bead position x", ("bead",)),
-        "bead_y": ("length", "bead position y", ("bead",)),
-    },
-}
-
-
 @njit(cache=True, nogil=True)
 def pulled_advance(pos, vel, step0, nsteps, dt, mass, k, r0, c, eta, v_drive, W, bottom_upper, law):
     """Advance the pulled chain by ``nsteps`` steps of ``dt`` (in place).
 
     ``law``: 0 horizontal (x drag c|dy|), 1 isotropic (c|dy| on x and y), 2 projected (c|dy| on x,
     c|dx| on y); dy, dx are the extents of the segment to the lower neighbour (the upper one for the
-    bottom bead when ``bottom_upper``).  Returns 0, or 1 when a value became non-finite."""
+    bottom bead when ``bottom_upper``).  Returns OK, or NONFINITE when a value became non-finite."""
     n = pos.shape[0]
     f = np.zeros((n, 2))
     for s in range(nsteps):
@@ -225,92 +246,79 @@ def pulled_advance(pos, vel, step0, nsteps, dt, mass, k, r0, c, eta, v_drive, W,
             if not (math.isfinite(pos[i, 0]) and math.isfinite(pos[i, 1])):
                 bad = True
         if bad:
-            return 1
+            return NONFINITE
     t = (step0 + nsteps) * dt
     pos[0, 0] = v_drive * t
     pos[0, 1] = W
     vel[0, 0] = v_drive
     vel[0, 1] = 0.0
-    return 0
+    return OK
 
 
-def _measure(name, pos, scene):
-    if name == "force":
-        d = pos[1] - pos[0]
-        r = float(np.hypot(*d))
-        g = scene.stiffness * (r - scene.rest_length) / r
-        fx, fy = -g * d  # force of the first spring on particle 1
-        return {"F_tot": np.array(math.hypot(fx, fy)), "F_x": np.array(fx)}
-    if name == "f_perp":
-        d = np.diff(pos, axis=0)
-        return {"f_perp": np.array(np.abs(d[:, 1]).sum() / np.hypot(d[:, 0], d[:, 1]).sum())}
-    if name == "configuration":
-        return {"bead_x": pos[:, 0].copy(), "bead_y": pos[:, 1].copy()}
-    raise KeyError(name)
+class PulledChain:
+    """The state of one pulled-chain run (the model the driver steps).  Sample grids are in time;
+    their ``strain`` and ``strain_path`` hold the driven bead's displacement."""
+
+    def __init__(self, scene, packing=None):
+        self.scene = scene
+        n = scene.length
+        self.pos = scene.initial_positions()
+        self.vel = np.zeros((n, 2))
+        self.vel[0, 0] = scene.velocity
+        self.step = 0
+        self.extent = scene.duration
+        self.per_step = scene.dt
+
+    def features(self):
+        return set()
+
+    def advance(self, nsteps):
+        s = self.scene
+        if nsteps <= 0:
+            return
+        e = self.step + nsteps
+        st = pulled_advance(self.pos, self.vel, self.step, nsteps, s.dt, s.mass, s.stiffness, s.rest_length,
+                            s.drag, s.damping, s.velocity, s.W, s.bottom_drag == "upper", DRAG_LAWS[s.drag_law])
+        if st != OK:
+            raise InstabilityError("non-finite positions", e, e * s.dt * s.velocity, s.dt, s.dt / 2)
+        self.step = e
+
+    def ready(self):
+        pass
+
+    def state(self):
+        return {"pos": self.pos.copy(), "vel": self.vel.copy(), "step": np.array(self.step)}
+
+    def restore(self, st):
+        self.pos[:] = st["pos"]
+        self.vel[:] = st["vel"]
+        self.step = int(st["step"])
+
+    def grid(self, steps, marks):
+        return {"step": steps, "time": marks, "strain": marks * self.scene.velocity,
+                "strain_path": marks * self.scene.velocity}
+
+    def summary(self):
+        return {"n_builds": 0, "box": (np.nan, np.nan)}
 
 
-def run_pulled(scene, checkpoint=None, on_checkpoint=None, checkpoint_every=None):
-    """Run a :class:`PulledChainScene`; returns an :class:`engine.simulate.Result` whose sample
-    grids are in time (``strain`` and ``strain_path`` hold the driven bead's displacement)."""
-    from .simulate import Result
+def _warm_up(scene):
+    """A 4-bead chain with every observable on (the kernel has one specialisation)."""
+    obs = PulledObservables(**{o.name: o.warm_up for o in PULLED})
+    return dataclasses.replace(scene, length=4, duration=1.0, observables=obs, height=None)
 
-    t0 = time.perf_counter()
-    n = scene.length
-    pos = scene.initial_positions()
-    vel = np.zeros((n, 2))
-    vel[0, 0] = scene.velocity
-    total = int(round(scene.duration / scene.dt))
-    from .simulate import sample_plan
 
-    plan = {name: sample_plan(getattr(scene.observables, name), scene.duration, scene.dt)
-            for name in ("force", "f_perp", "configuration") if getattr(scene.observables, name) is not None}
-    sched = {name: steps for name, (steps, _) in plan.items()}
-    records = {name: {} for name in sched}
-    done = {name: 0 for name in sched}
-    step = 0
-    if checkpoint is not None:
-        pos[:] = checkpoint["pos"]
-        vel[:] = checkpoint["vel"]
-        step = int(checkpoint["step"])
-        for name in sched:
-            done[name] = int(checkpoint[f"n_{name}"])
-            for var in PULLED_CATALOGUE[name]:
-                if f"rec_{var}" in checkpoint:
-                    records[name][var] = list(np.asarray(checkpoint[f"rec_{var}"]))
-    ckpt = set()
-    if checkpoint_every:
-        kk = max(1, int(round(checkpoint_every / scene.dt)))
-        ckpt = set(range(kk, total, kk))
-    events = sorted(set().union(*[set(v.tolist()) for v in sched.values()], ckpt, {total}))
-    for e in events:
-        if e < step:
-            continue
-        if e > step:
-            st = pulled_advance(pos, vel, step, e - step, scene.dt, scene.mass, scene.stiffness, scene.rest_length,
-                                scene.drag, scene.damping, scene.velocity, scene.W, scene.bottom_drag == "upper",
-                                DRAG_LAWS[scene.drag_law])
-            if st != 0:
-                raise InstabilityError("non-finite positions", e, e * scene.dt * scene.velocity, scene.dt, scene.dt / 2)
-            step = e
-        for name, steps in sched.items():
-            if done[name] < len(steps) and steps[done[name]] == e:
-                for var, val in _measure(name, pos, scene).items():
-                    records[name].setdefault(var, []).append(val)
-                done[name] += 1
-        if e in ckpt and on_checkpoint is not None:
-            state = {"pos": pos.copy(), "vel": vel.copy(), "step": np.array(step)}
-            for name in sched:
-                state[f"n_{name}"] = np.array(done[name])
-                for var, vals in records[name].items():
-                    state[f"rec_{var}"] = np.array(vals)
-            on_checkpoint(state)
-    samples, data, meta = {}, {}, {}
-    for name, (steps, marks) in plan.items():
-        samples[name] = {"step": steps, "time": marks, "strain": marks * scene.velocity,
-                         "strain_path": marks * scene.velocity}
-        for var, (units, long_name, dims) in PULLED_CATALOGUE[name].items():
-            data[var] = np.array(records[name].get(var, []), dtype=np.float64)
-            meta[var] = (name, dims, units, long_name)
-    return Result(scene=scene, samples=samples, data=data, meta=meta, n_steps=total,
-                  wall_time=time.perf_counter() - t0, n_builds=0, box=(np.nan, np.nan),
-                  extra_coords={})
+kinds.register(kinds.SceneKind(
+    name=PulledChainScene.kind, scene_class=PulledChainScene, model=PulledChain, catalogue=PULLED,
+    sample_dim=lambda scene: "time",
+    axes={
+        "chain_length": ("length", "1", "beads per chain L"),
+        "chain_stiffness": ("stiffness", "force/length", "spring constant k_c"),
+        "orientation": ("orientation", "degree", "initial chain angle from the flow"),
+        "velocity": ("velocity", "length/time", "velocity of the driven bead"),
+        "drag": ("drag", "1", "drag prefactor c"),
+        "damping": ("damping", "mass/time", "damping eta"),
+        "seed": ("seed", "1", "sample seed"),
+        "dt": ("dt", "time", "time step"),
+    },
+    warm_up=_warm_up, checkpoint_every=500.0))

@@ -16,11 +16,13 @@ it (see ``docs`` in each field's comment and README "Model choices").
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Optional
 
 from . import fields as _f
-from .errors import SceneError
+from . import stability
 from .fields import require
+from .observe import SHEARED
+from .packing import check_placement, composition
+from .terms import declared
 
 # ----------------------------------------------------------------------------------------------
 # Pieces of a scene
@@ -159,67 +161,12 @@ class Protocol:
         return self.strain if self.kind == "steady" else 4.0 * self.amplitude * self.cycles
 
 
-@dataclass(frozen=True)
-class Sampling:
-    """When an observable is recorded: ``every`` strain units (0 = not periodically) and/or
-    ``at`` a list of strains.  For cyclic runs strains are measured along the strain path
-    (accumulated |strain|), so that cadences mean the same at every rate and protocol."""
-
-    every: float = 0.0
-    at: tuple[float, ...] = ()
-
-    def __post_init__(self):
-        require(self.every >= 0, "every", self.every, "must be >= 0", "give a cadence in strain units, e.g. 0.01")
-        require(self.every > 0 or len(self.at) > 0, "every", self.every, "nothing would be recorded",
-                "give every > 0 or a list at = [...], or switch the observable off with = false")
-        for a in self.at:
-            require(a >= 0, "at", self.at, "strains must be >= 0", "list non-negative strains")
-
-
-@dataclass(frozen=True)
-class StressSampling(Sampling):
-    """Stress from the virial, sigma_xy = -(1/A) sum_pairs x_ij F_ij,y (contacts and bonds),
-    positive under positive shear.  ``kinetic`` adds the kinetic term -(1/A) sum m v_x v_y (lab
-    frame); default false, as the paper's overdamped dynamics makes it negligible and the paper
-    reports the configurational stress."""
-
-    kinetic: bool = False
-
-
-@dataclass(frozen=True)
-class ProfileSampling(Sampling):
-    """Velocity profile <v_x>(y) in ``bins`` equal slabs of the box height, instantaneous."""
-
-    bins: int = 64
-
-    def __post_init__(self):
-        super().__post_init__()
-        require(self.bins >= 2, "bins", self.bins, "must be >= 2", "use e.g. 64")
-
-
-@dataclass(frozen=True)
-class Observables:
-    """Observables, each off (omitted or ``= false``) or a sampling.  Chain observables are
-    recorded only when the scene has chains."""
-
-    sigma_xy: Optional[StressSampling] = field(default_factory=lambda: StressSampling(every=0.01))
-    pressure: Optional[Sampling] = None
-    energy: Optional[Sampling] = None
-    velocity_profile: Optional[ProfileSampling] = None
-    f_perp: Optional[Sampling] = None
-    chain_com: Optional[Sampling] = None
-    snapshot: Optional[Sampling] = None
-
-    def active(self, has_chains):
-        out = {}
-        for f in dataclasses.fields(self):
-            s = getattr(self, f.name)
-            if s is None:
-                continue
-            if f.name in ("f_perp", "chain_com") and not has_chains:
-                continue
-            out[f.name] = s
-        return out
+#: which observables a sheared-packing scene records: one optional field per declared observable
+#: (engine/observe.py), made from the declarations
+Observables = SHEARED.table_class(
+    "Observables", __name__,
+    """Observables of a sheared packing, each off (omitted or ``= false``) or a sampling.  Chain
+    observables are recorded only when the scene has chains.""")
 
 
 @dataclass(frozen=True)
@@ -322,11 +269,7 @@ class Scene(_f.SceneDict):
             require(self.chains.count * self.chains.length <= self.n_particles // 2, "chains.length",
                     self.chains.length, "chains would take more than half of the disks",
                     "use fewer or shorter chains, or more n_particles")
-        from . import stability  # late import: stability reads scenes
-
         stability.check_scene(self)
-        from .packing import check_placement
-
         check_placement(self)
 
     def replace(self, **changes):
@@ -334,9 +277,11 @@ class Scene(_f.SceneDict):
 
     def omega_max(self):
         """Upper bound of the highest vibration frequency (1/time); see ``engine.stability``."""
-        from . import stability
-
         return stability.omega_max(self)
+
+    def features(self):
+        """Names of the force terms this scene declares (what observables may need)."""
+        return {t.name for t in declared(self)}
 
     # -- what determines the prepared sample ----------------------------------------------------
     def packing_dict(self):
@@ -357,19 +302,6 @@ class Scene(_f.SceneDict):
     # -- derived quantities ---------------------------------------------------------------------
     @property
     def box_length(self):
-        from .packing import composition
-
         radii = composition(self)
         area = float(sum(math.pi * r * r for r in radii))
         return math.sqrt(area / self.phi)
-
-
-def scene_from_dict(data):
-    """Build the right kind of scene from a dict (``kind`` selects it)."""
-    kind = data.get("kind", Scene.kind)
-    from .pulled import PulledChainScene
-
-    for cls in (Scene, PulledChainScene):
-        if kind == cls.kind:
-            return cls.from_dict(data)
-    raise SceneError("kind", kind, "unknown scene kind", f'use "{Scene.kind}" or "{PulledChainScene.kind}"')

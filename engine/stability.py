@@ -8,7 +8,9 @@ springs s touching one particle.  So
     contacts only:   omega_max^2 <= 2 * z * k_g / m
     chain bead:      omega_max^2 <= 2 * (2 * k_c * k_g + z_b * k_g) / m
 
-with z the contact number (``numerics.z_contact``, default 6, a dense 2D packing's typical
+Each force term states its share of that sum per particle class (monomer, chain bead), and the
+bound is the largest class sum; with
+z the contact number (``numerics.z_contact``, default 6, a dense 2D packing's typical
 maximum) and z_b = z - 2 contacts besides its two bonds (with bonded contacts on, each bond
 adds k_g in compression).  For an infinite chain the bond term is exact (its highest mode has
 omega^2 = 4 k / m).  Measured in LAMMPS on this model (field notes): no chain stable to
@@ -19,17 +21,18 @@ dt ~ 0.045 (our bound 0.033); k_c = 10 to ~0.0175 (bound 0.0178); k_c = 20 to ~0
 import math
 
 from .errors import SceneError
+from .terms import declared
 
 
 def omega_max(scene):
-    """Upper bound of the highest vibration frequency (1/time) of a sheared packing scene."""
-    kg = scene.contact_stiffness
-    z = scene.numerics.z_contact
-    w2 = 2.0 * z * kg / scene.mass
-    ch = scene.chains
-    if ch.active:
-        kb = ch.stiffness * kg + (kg if ch.bonded_contacts else 0.0)
-        w2 = max(w2, 2.0 * (2.0 * kb + max(z - 2, 0) * kg) / scene.mass)
+    """Upper bound of the highest vibration frequency (1/time) of a sheared packing scene: the
+    Gershgorin bound over the particle classes, summing each declared force term's
+    :meth:`~engine.terms.base.Term.stiffness`."""
+    rows = {}
+    for term in declared(scene):
+        for cls, k in term.stiffness(scene).items():
+            rows[cls] = rows[cls] + k if cls in rows else k
+    w2 = max(2.0 * k / scene.mass for k in rows.values())
     return math.sqrt(w2)
 
 

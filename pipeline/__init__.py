@@ -3,7 +3,7 @@
 The pipeline knows nothing of forces: it builds scenes from study files, calls the engine, and
 carries the engine's own variable declarations (units, long names) into CF-style datasets.
 
-    from pipeline import load_study, run_study
+    from chainshear.pipeline import load_study, run_study
     study = load_study("studies/demo.toml")
     run_study(study, "results")              # computes only what is missing
     import xarray as xr; ds = xr.open_dataset("results/demo.nc")

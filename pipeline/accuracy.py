@@ -12,13 +12,11 @@ Against the finest time step as the reference (same seed, so the same sample):
   * the cost: wall time of every task, as recorded by the pipeline.
 """
 
-import os
-
 import matplotlib.pyplot as plt
 import numpy as np
 
 from . import analysis as an
-from .plots import kind
+from .plotkinds import kind
 
 
 def metrics(ds):

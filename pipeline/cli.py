@@ -103,7 +103,7 @@ def cmd_export(args):
     import numpy as np
     import xarray as xr
 
-    from engine.interop import write_extxyz
+    from chainshear.engine.interop import write_extxyz
 
     from .study import StudyError
 
@@ -148,7 +148,7 @@ def cmd_bench(args):
         from .bench import main as pipeline_bench
 
         return pipeline_bench()
-    from engine.bench import main as bench_main
+    from chainshear.engine.bench import main as bench_main
 
     return bench_main(quick=args.quick, sizes=args.sizes)
 
@@ -199,7 +199,7 @@ def main(argv=None):
     b.set_defaults(func=cmd_bench)
 
     args = p.parse_args(argv)
-    from engine import InstabilityError, SceneError
+    from chainshear.engine import InstabilityError, SceneError
 
     from .store import StoreBusy
     from .study import StudyError

@@ -15,31 +15,31 @@ import json
 import numpy as np
 import xarray as xr
 
+from chainshear.engine import kinds
+from chainshear.engine.catalogue import PER_PARTICLE, PROFILE
+
 #: version of the task-file layout; part of every task's identity, so a layout change recomputes
 RESULT_FORMAT = 1
-PER_PARTICLE = ("snapshot",)
 SAMPLE_UNITS = {"strain": ("1", "shear strain"), "strain_path": ("1", "accumulated |shear strain|"),
                 "time": ("time", "time")}
 
 
-def _main_dim(scene):
-    if scene.kind == "pulled_chain":
-        return "time"
-    return "strain" if scene.protocol.kind == "steady" else "strain_path"
-
-
 def result_to_dataset(result, attrs=None):
-    """(task dataset, per-particle dataset or None) for one engine :class:`Result`."""
+    """(task dataset, per-particle dataset or None) for one engine :class:`Result`.
+
+    Every observable's layout comes from its declaration in the scene kind's catalogue."""
     scene = result.scene
-    main = _main_dim(scene)
+    kind = kinds.of(scene)
+    main = kind.sample_dim(scene)
+    layout = {name: kind.catalogue[name].layout for name in result.samples}
     groups = {}
     order = list(result.samples)
-    first_scalar = next((o for o in order if o not in PER_PARTICLE and o != "velocity_profile"), None)
+    first_scalar = next((o for o in order if layout[o] not in (PER_PARTICLE, PROFILE)), None)
     for obs in order:
         steps = result.samples[obs]["step"]
-        if obs in PER_PARTICLE:
+        if layout[obs] == PER_PARTICLE:
             dim = f"{obs}_{main}"
-        elif obs == "velocity_profile":
+        elif layout[obs] == PROFILE:
             dim = f"profile_{main}"
         elif first_scalar is not None and np.array_equal(steps, result.samples[first_scalar]["step"]):
             dim = main
@@ -50,7 +50,7 @@ def result_to_dataset(result, attrs=None):
     pvars, pcoords = {}, {}
     for obs, dim in groups.items():
         smp = result.samples[obs]
-        target_v, target_c = (pvars, pcoords) if obs in PER_PARTICLE else (data_vars, coords)
+        target_v, target_c = (pvars, pcoords) if layout[obs] == PER_PARTICLE else (data_vars, coords)
         key = "strain_path" if main == "strain_path" else main
         units, long_name = SAMPLE_UNITS[main]
         target_c[dim] = xr.Variable(dim, smp[key], {"units": units, "long_name": long_name})
@@ -63,21 +63,13 @@ def result_to_dataset(result, attrs=None):
         if obs not in groups:
             continue
         dims = (groups[obs],) + tuple(extra_dims)
-        target = pvars if obs in PER_PARTICLE else data_vars
+        target = pvars if layout[obs] == PER_PARTICLE else data_vars
         target[var] = xr.Variable(dims, result.data[var], {"units": units, "long_name": long_name})
-    ex = result.extra_coords
-    if "y" in ex:
-        coords["y"] = xr.Variable("y", ex["y"], {"units": "length", "long_name": "height of the slab centre"})
-    if any("chain" in v.dims for v in data_vars.values()):
-        coords["chain"] = xr.Variable("chain", np.arange(len(ex.get("chain_start", []))), {"long_name": "chain index"})
+    for dim, (values, units, long_name) in result.coords.items():
+        coords[dim] = xr.Variable(dim, values, {"units": units, "long_name": long_name})
     if pvars:
-        rad = ex["particle_radius"]
-        pcoords["particle"] = xr.Variable("particle", np.arange(rad.size), {"long_name": "particle index"})
-        pvars["radius"] = xr.Variable("particle", rad, {"units": "length", "long_name": "disk radius"})
-        cid = np.full(rad.size, -1, dtype=np.int32)
-        for c, (s, L) in enumerate(zip(ex.get("chain_start", []), ex.get("chain_len", []))):
-            cid[s:s + L] = c
-        pvars["chain_id"] = xr.Variable("particle", cid, {"units": "1", "long_name": "chain of the particle (-1: monomer)"})
+        for name, (values, units, long_name) in result.particle_fields.items():
+            pvars[name] = xr.Variable("particle", values, {"units": units, "long_name": long_name})
     common = {
         "scene_json": json.dumps(scene.to_dict(), sort_keys=True),
         "wall_time": float(result.wall_time),
@@ -150,11 +142,8 @@ def assemble(study, task_datasets, status, provenance):
     merged["task_hash"] = xr.Variable(sweep_dims, hashes.astype(str), {"long_name": "task identifier (scene hash)"})
     for name, (dim, values) in study.extra_coords.items():
         merged = merged.assign_coords({name: (dim, values)})
-    axis_units = {"chain_length": ("1", "beads per chain L"), "chain_stiffness": ("1", "bond stiffness k_c (x k_g)"),
-                  "rate": ("1/time", "shear rate"), "orientation": ("degree", "initial chain angle from the flow"),
-                  "n_chains": ("1", "number of chains"), "seed": ("1", "sample seed"), "dt": ("time", "time step"),
-                  "n_particles": ("1", "number of disks N"), "chain_position": ("1", "chain centre height / Ly"),
-                  "case": ("1", "case index")}
+    axis_units = {name: (units, long_name) for name, (_, units, long_name) in kinds.get(study.kind).axes.items()}
+    axis_units["case"] = ("1", "case index")
     for d in list(sweep_dims) + list(study.extra_coords):
         if d in merged.coords:
             u, ln = axis_units.get(d, ("1", d.replace("_", " ")))

@@ -30,31 +30,7 @@ import xarray as xr  # noqa: E402
 
 from . import analysis as an  # noqa: E402
 
-KINDS = {}
-#: the keys a [[plot]] table of each kind may hold (checked before any task runs)
-KEYS = {}
-#: kind -> function(dataset, spec, stem) -> [paths]: files a kind writes beside its figure
-SIDE_OUTPUTS = {}
-COMMON_KEYS = ("name", "kind", "title", "sel", "xlim", "ylim", "logx", "logy")
-
-
-#: kind -> keys a table of that kind must have; kind -> {key: allowed values}
-REQUIRED, CHOICES = {}, {}
-
-
-def kind(name, keys=(), side_output=None, required=(), choices=None):
-    """Register a plot kind: the keys its tables may hold (besides the common ones), the ones
-    they must hold, the allowed values of some, and what it writes beside its figure."""
-    def deco(fn):
-        KINDS[name] = fn
-        KEYS[name] = COMMON_KEYS + tuple(keys)
-        REQUIRED[name] = tuple(required)
-        CHOICES[name] = dict(choices or {})
-        if side_output is not None:
-            SIDE_OUTPUTS[name] = side_output
-        return fn
-
-    return deco
+from .plotkinds import CHOICES, COMMON_KEYS, KEYS, KINDS, REQUIRED, SIDE_OUTPUTS, kind  # noqa: E402,F401
 
 
 def _label(da):
@@ -358,8 +334,4 @@ def _one_plot(study, k, spec, ds, particles, out_dir):
     return written
 
 
-def _register_accuracy_kinds():
-    from . import accuracy  # noqa: F401  (its plot kinds register themselves)
-
-
-_register_accuracy_kinds()
+from . import accuracy  # noqa: E402,F401  (its plot kinds register themselves)

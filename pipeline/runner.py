@@ -33,7 +33,7 @@ def _git_commit():
 
 
 def provenance(study, scheduler):
-    import engine
+    from chainshear import engine
 
     return {
         "title": f"chainshear study {study.name}",
@@ -136,7 +136,7 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
     else:
         log(f"{study.name}: {len(todo)} task(s) to run, {len(datasets)} already in the store"
             + (f", {n_failed_before} failed earlier (skipped; --retry-failed reruns them)" if n_failed_before else ""))
-        T.warm_up()
+        T.warm_up([t.scene for t in todo])
         # packings: one per distinct sample, prepared once, reused by every task on it
         needed = {}
         for t in todo:

@@ -38,43 +38,18 @@ import math
 import os
 import tomllib
 
-from engine import SceneError, scene_from_dict
-from engine.fields import field_paths
-from engine.pulled import PulledChainScene
-from engine.scene import Scene
+from chainshear.engine import SceneError, kinds, scene_from_dict
+from chainshear.engine.fields import field_paths
 
 from .convert import RESULT_FORMAT
 from .hashing import digest
 
-#: named axes: dimension name -> dotted scene path, per scene kind
-AXES = {
-    "sheared_packing": {
-        "chain_length": "chains.length",
-        "chain_stiffness": "chains.stiffness",
-        "rate": "protocol.rate",
-        "orientation": "chains.orientation",
-        "n_chains": "chains.count",
-        "chain_position": "chains.y_center",
-        "seed": "seed",
-        "dt": "numerics.dt",
-        "skin": "numerics.skin",
-        "n_particles": "n_particles",
-        "final_strain": "protocol.strain",
-        "amplitude": "protocol.amplitude",
-        "damping": "damping",
-    },
-    "pulled_chain": {
-        "chain_length": "length",
-        "chain_stiffness": "stiffness",
-        "orientation": "orientation",
-        "velocity": "velocity",
-        "drag": "drag",
-        "damping": "damping",
-        "seed": "seed",
-        "dt": "dt",
-    },
-}
-SCENE_CLASS = {"sheared_packing": Scene, "pulled_chain": PulledChainScene}
+
+def axes_of(kind):
+    """Named sweep axes of a scene kind: {name: dotted scene path} (declared by the kind)."""
+    return {name: spec[0] for name, spec in kinds.get(kind).axes.items()}
+
+
 #: dimension names the datasets use for samples and per-sample axes; no sweep axis may take them
 RESERVED = ("strain", "strain_path", "time", "y", "chain", "particle", "bead")
 TOP_KEYS = ("name", "description", "kind", "checkpoint_every", "scene", "sweep", "plot", "report")
@@ -140,13 +115,13 @@ def _set_path(d, path, value):
 
 
 def _axis_path(kind, name, where):
-    axes = AXES[kind]
+    axes = axes_of(kind)
     if name.replace(".", "_") in RESERVED:
         _fail(where, f"sweep.{name}", None, "this name is a dimension of every dataset",
               "use final_strain for the strain a run ends at" if name == "strain" else "use the dotted scene path")
     if name in axes:
         return axes[name]
-    paths = field_paths(SCENE_CLASS[kind])
+    paths = field_paths(kinds.get(kind).scene_class)
     if name in paths:
         return name
     close = difflib.get_close_matches(name, list(axes) + paths, n=1, cutoff=0.5)
@@ -188,9 +163,9 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
             close = difflib.get_close_matches(key, TOP_KEYS, n=1, cutoff=0.5)
             _fail(where, key, data[key], "unknown key", f"did you mean '{close[0]}'?" if close else
                   f"valid keys are {', '.join(TOP_KEYS)}")
-    kind = data.get("kind", "sheared_packing")
-    if kind not in SCENE_CLASS:
-        _fail(where, "kind", kind, "unknown study kind", f"use one of {', '.join(SCENE_CLASS)}")
+    kind = data.get("kind", kinds.DEFAULT)
+    if kind not in kinds.KINDS:
+        _fail(where, "kind", kind, "unknown study kind", f"use one of {', '.join(kinds.KINDS)}")
     name = data.get("name", default_name)
     if not isinstance(name, str) or not name or any(c in name for c in "/\\ "):
         _fail(where, "name", name, "not a usable name", "use letters, digits, '-' and '_'")
@@ -199,7 +174,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
         _fail(where, "scene", base, "must be a table", "write [scene] with scene fields below it")
     base = dict(base)
     base["kind"] = kind
-    ck = data.get("checkpoint_every", 0.5 if kind == "sheared_packing" else 500.0)
+    ck = data.get("checkpoint_every", kinds.get(kind).checkpoint_every)
     if isinstance(ck, bool) or not isinstance(ck, (int, float)) or not ck > 0:
         _fail(where, "checkpoint_every", ck, "must be a positive number", "e.g. 0.5 (strain units)")
     sweep = dict(data.get("sweep", {}))

@@ -8,8 +8,8 @@ import os
 
 import numpy as np
 
-import engine
-from engine import Packing, scene_from_dict
+from chainshear import engine
+from chainshear.engine import kinds, scene_from_dict
 
 from .convert import result_to_dataset
 from .store import write_npz
@@ -24,7 +24,7 @@ def _single_threaded():
 def prepare_packing(scene_dict):
     _single_threaded()
     scene = scene_from_dict(scene_dict)
-    return engine.prepare(scene).to_arrays()
+    return kinds.of(scene).prepare(scene).to_arrays()
 
 
 def _load_checkpoint(path, task_hash):
@@ -42,7 +42,8 @@ def run_task(scene_dict, task_hash, packing_arrays=None, checkpoint_path=None, c
     """Run one task; returns (dataset, per-particle dataset or None, resumed_from_step)."""
     _single_threaded()
     scene = scene_from_dict(scene_dict)
-    packing = Packing.from_arrays(packing_arrays) if packing_arrays is not None else None
+    kind = kinds.of(scene)
+    packing = kind.packing_class.from_arrays(packing_arrays) if packing_arrays is not None else None
     ckpt = _load_checkpoint(checkpoint_path, task_hash)
     writable = [checkpoint_path is not None and os.path.isdir(os.path.dirname(checkpoint_path))]
 
@@ -63,16 +64,18 @@ def run_task(scene_dict, task_hash, packing_arrays=None, checkpoint_path=None, c
     return ds, pds, resumed
 
 
-def warm_up():
-    """Compile (or load from numba's cache) every kernel specialisation once, in the driver,
-    before fanning out -- so workers only read the cache and never race to write it."""
-    from engine import Chains, Observables, ProfileSampling, Protocol, Sampling, Scene, StressSampling
-
-    obs = Observables(sigma_xy=StressSampling(every=0.01), pressure=Sampling(every=0.01),
-                      energy=Sampling(every=0.01), velocity_profile=ProfileSampling(every=0.01, bins=4),
-                      f_perp=Sampling(every=0.01), chain_com=Sampling(every=0.01), snapshot=Sampling(at=(0.0,)))
-    for chains in (Chains(), Chains(count=1, length=6)):
-        s = Scene(n_particles=64, chains=chains, protocol=Protocol(rate=0.5, strain=0.01), observables=obs,
-                  relax=engine.Relax(max_steps=50, ftol=1e9), numerics=engine.Numerics(max_overlap=1.0))
-        engine.run(s)
-    engine.run(engine.PulledChainScene(length=4, duration=1.0))
+def warm_up(scene_dicts):
+    """Compile (or load from numba's cache) every kernel specialisation the given scenes need,
+    once, in the driver, before fanning out -- so workers only read the cache and never race to
+    write it.  Each scene kind makes a tiny scene with the same force terms and every observable
+    on (:attr:`engine.kinds.SceneKind.warm_up`); scenes that share one are compiled once."""
+    seen = set()
+    for d in scene_dicts:
+        scene = scene_from_dict(d)
+        tiny = kinds.of(scene).warm_up(scene)
+        key = tiny.to_dict()
+        key = repr(sorted(key.items()))
+        if key in seen:
+            continue
+        seen.add(key)
+        engine.run(tiny)

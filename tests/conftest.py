@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from engine import Chains, Protocol, Scene, prepare
+from chainshear.engine import Chains, Protocol, Scene, prepare
 
 
 @pytest.fixture(scope="session")

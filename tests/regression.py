@@ -58,8 +58,8 @@ def _api():
         from chainshear.engine import prepare, run, scene_from_dict
         from chainshear.pipeline import load_study
     except ImportError:  # before the project namespace existed
-        from engine import prepare, run, scene_from_dict
-        from pipeline import load_study
+        from chainshear.engine import prepare, run, scene_from_dict
+        from chainshear.pipeline import load_study
     return prepare, run, scene_from_dict, load_study
 
 

@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from engine.energy import (bond_energy, bond_forces, bond_virial, contact_energy, contact_forces,
-                           contact_virial)
-from engine.partition import brute_force_pairs
+from chainshear.engine import terms
+from chainshear.engine.partition import brute_force_pairs
+from chainshear.engine.terms.bonds import BondParams
+from chainshear.engine.terms.contacts import ContactParams
 from tests.conftest import random_config
 
 L = 12.0
@@ -22,15 +23,21 @@ def _system(seed, offset):
     return pos, rad, pairs, bi, bj, brest
 
 
+def _terms(bi, bj, brest):
+    return (ContactParams(KG, 0.0), BondParams(bi, bj, brest, KB, np.ones(bi.size, dtype=np.uint8)))
+
+
+def _frame(pos, rad, pairs, offset):
+    return terms.Frame(pos, rad, L, L, offset, pairs[:, 0].copy(), pairs[:, 1].copy(), len(pairs))
+
+
 def _energy(pos, rad, pairs, bi, bj, brest, offset):
-    return (contact_energy(pos, rad, pairs[:, 0], pairs[:, 1], len(pairs), L, L, offset, KG)
-            + bond_energy(pos, bi, bj, brest, KB, L, L, offset))
+    return terms.potential_energy(_terms(bi, bj, brest), _frame(pos, rad, pairs, offset))
 
 
 def _forces(pos, rad, pairs, bi, bj, brest, offset):
     f = np.zeros_like(pos)
-    contact_forces(pos, rad, pairs[:, 0], pairs[:, 1], len(pairs), L, L, offset, KG, f)
-    bond_forces(pos, bi, bj, brest, KB, L, L, offset, f)
+    terms.compute_forces(_terms(bi, bj, brest), _frame(pos, rad, pairs, offset), f)
     return f
 
 
@@ -67,8 +74,7 @@ def test_total_force_vanishes(offset):
 def test_virial_shear_stress_is_energy_derivative_under_affine_shear(offset):
     pos, rad, pairs, bi, bj, brest = _system(11, offset)
     A = L * L
-    w = np.add(contact_virial(pos, rad, pairs[:, 0], pairs[:, 1], len(pairs), L, L, offset, KG),
-               bond_virial(pos, bi, bj, brest, KB, L, L, offset))
+    w = np.array(terms.virial(_terms(bi, bj, brest), _frame(pos, rad, pairs, offset)))
     sigma_xy = -w[2] / A
     assert w[2] == pytest.approx(w[3], rel=1e-12, abs=1e-9)  # symmetric for central forces
 

@@ -4,7 +4,7 @@ import io
 
 import numpy as np
 
-from engine.interop import read_extxyz, read_lammps_data, write_extxyz, write_lammps_data
+from chainshear.engine.interop import read_extxyz, read_lammps_data, write_extxyz, write_lammps_data
 
 
 def test_lammps_data_round_trip(chain_packing, tmp_path):

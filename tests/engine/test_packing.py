@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from engine import Chains, PlacementError, Scene, SceneError, prepare, scene_from_dict
-from engine.packing import _closest_nonbonded, chain_beads, composition
+from chainshear.engine import Chains, PlacementError, Scene, SceneError, prepare, scene_from_dict
+from chainshear.engine.packing import _closest_nonbonded, chain_beads, composition
 
 
 def test_composition_keeps_half_small_and_the_box_independent_of_chain_length():

@@ -5,9 +5,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engine import Chains, Numerics, Protocol, Scene, prepare
-from engine.partition import NeighborList, brute_force_pairs, build_all
-from engine.simulate import Simulation
+from chainshear.engine import Chains, Numerics, Protocol, Scene, prepare
+from chainshear.engine.partition import NeighborList, brute_force_pairs, build_all
+from chainshear.engine import ShearedPacking
 from tests.conftest import random_config
 
 
@@ -16,8 +16,8 @@ def _as_set(pi, pj, n):
 
 
 def _list(pos, rad, L, offset, skin, excl=(None, None)):
-    nl = NeighborList(pos.shape[0], L, L, rad.max(), skin)
-    n = build_all(pos, rad, L, L, offset, skin, nl.ncx, nl.ncy, nl.head, nl.nxt, excl[0], excl[1], nl.pi, nl.pj)
+    nl = NeighborList(pos.shape[0], L, L, rad.max(), skin, excl_prev=excl[0], excl_next=excl[1])
+    n = build_all(nl.t, pos, rad, L, L, offset)
     assert n <= nl.pi.shape[0]
     return nl.pi[:n], nl.pj[:n], n
 
@@ -55,7 +55,7 @@ def test_list_stays_complete_during_a_long_sheared_run(plane_rows):
     often than the whole."""
     scene = Scene(n_particles=512, chains=Chains(count=1, length=22), protocol=Protocol(rate=0.2, strain=3.0),
                   numerics=Numerics(plane_rows=plane_rows))
-    sim = Simulation(scene, prepare(scene))
+    sim = ShearedPacking(scene, prepare(scene))
     sim.ensure_list()
     for _ in range(30):
         sim.advance(97)
@@ -64,18 +64,18 @@ def test_list_stays_complete_during_a_long_sheared_run(plane_rows):
         pairs = list(zip(nl.pi[:nl.npairs].tolist(), nl.pj[:nl.npairs].tolist()))
         listed = _as_set(nl.pi, nl.pj, nl.npairs)
         assert len(listed) == len(pairs)
-        contacts = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, 0.0, sim.excl_prev, sim.excl_next))
+        contacts = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, 0.0, sim.topology.excl_prev, sim.topology.excl_next))
         assert contacts <= listed
     assert sim.n_cross_builds > sim.n_builds >= 1
 
 
 def test_two_part_list_equals_brute_force_right_after_a_rebuild():
     scene = Scene(n_particles=512, protocol=Protocol(rate=0.1, strain=1.0))
-    sim = Simulation(scene, prepare(scene))
+    sim = ShearedPacking(scene, prepare(scene))
     sim.advance(1500)
     off = sim.offset_at(sim.step)
     nl = sim.nl
-    nl.counts[0] = -1
+    nl.invalidate()
     sim.ensure_list()
     got = _as_set(nl.pi, nl.pj, nl.npairs)
     assert len(got) == nl.npairs

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from engine import Chains, Observables, Protocol, Sampling, Scene, StressSampling, prepare, run
+from chainshear.engine import Chains, Observables, Protocol, Sampling, Scene, StressSampling, prepare, run
 
 
 def test_chain_free_stress_reaches_about_two_by_strain_two():

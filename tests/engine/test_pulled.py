@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from engine import PulledChainScene, SceneError, run
-from engine.pulled import DRAG_LAWS, pulled_advance
+from chainshear.engine import PulledChainScene, SceneError, run
+from chainshear.engine.pulled import DRAG_LAWS, pulled_advance
 
 
 def _peak(**kw):
@@ -128,15 +128,12 @@ def test_continued_pulled_run_equals_uninterrupted():
 def test_runs_only_its_own_effects_and_declared_observables():
     """No contact search, no Lees-Edwards stepping, no packing: in a fresh interpreter a pulled
     run compiles none of the sheared-packing kernels; only declared observables are recorded."""
-    import os
     import subprocess
     import sys
 
-    code = ("from engine import PulledChainScene, run, integrate, partition\n"
+    code = ("from chainshear.engine import PulledChainScene, run, integrate, partition\n"
             "r = run(PulledChainScene(length=5, duration=10.0, observables={'force': {'every': 1.0}, 'f_perp': None}))\n"
             "print(sorted(r.samples), len(integrate.advance.signatures), len(partition.build.signatures))\n")
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["['force']", "0", "0"]

@@ -2,7 +2,7 @@
 
 import pytest
 
-from engine import Chains, Protocol, PulledChainScene, Scene, SceneError, scene_from_dict
+from chainshear.engine import Chains, Protocol, PulledChainScene, Scene, SceneError, scene_from_dict
 
 
 def test_round_trip_through_builtins():

@@ -3,9 +3,8 @@
 import numpy as np
 import pytest
 
-from engine import (Chains, Numerics, Observables, ProfileSampling, Protocol, Sampling, Scene, StressSampling,
-                    integrate, prepare, run)
-from engine.simulate import Simulation
+from chainshear.engine import (Numerics, Observables, ProfileSampling, Protocol, Sampling, Scene,
+                               StressSampling, run)
 
 ALL_OBS = Observables(sigma_xy=StressSampling(every=0.05), pressure=Sampling(every=0.05),
                       energy=Sampling(every=0.1), velocity_profile=ProfileSampling(every=0.1, bins=16),
@@ -53,15 +52,22 @@ def test_results_do_not_depend_on_skin(chain_scene, chain_packing, skin):
     assert np.allclose(a.sigma_xy, b.sigma_xy, rtol=1e-8, atol=1e-10)
 
 
-def test_chain_free_scene_compiles_without_bond_code(small_scene):
-    sim = Simulation(small_scene, prepare(small_scene))
-    assert sim.bi is None and sim.excl_prev is None
-    sim.advance(3)
-    import inspect
+def test_chain_free_scene_compiles_without_bond_code():
+    """In a fresh interpreter, a chain-free run assembles only the contact term, and the bond
+    kernels are never compiled (numba specialised ``advance`` on the tuple of declared terms)."""
+    import subprocess
+    import sys
 
-    k = list(inspect.signature(integrate.advance.py_func).parameters).index("bi")
-    none_sigs = [s for s in integrate.advance.signatures if str(s[k]) == "none"]
-    assert none_sigs, "advance was not specialised for a scene without bonds"
+    code = ("from chainshear.engine import Scene, Protocol, run, ShearedPacking, prepare\n"
+            "from chainshear.engine.terms import bonds\n"
+            "s = Scene(n_particles=64, protocol=Protocol(rate=0.5, strain=0.01))\n"
+            "m = ShearedPacking(s)\n"
+            "run(s)\n"
+            "print([t.name for t in m.terms], len(bonds.forces.signatures), len(bonds.virial.signatures))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    names, nf, nv = out.stdout.strip().splitlines()[-1].split(" ")
+    assert names == "['contacts']" and nf == "0" and nv == "0"
 
 
 def test_only_declared_observables_are_recorded(small_scene):

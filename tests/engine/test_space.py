@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from engine.space import displacement, strain_and_rate, wrap_particles, wrapped_offset
+from chainshear.engine.space import displacement, strain_and_rate, wrap_particles, wrapped_offset
 
 
 def test_pair_across_top_takes_offset_image():

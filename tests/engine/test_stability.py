@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from engine import (Chains, InstabilityError, Numerics, Observables, Packing, Protocol, Relax, Sampling, Scene,
+from chainshear.engine import (Chains, InstabilityError, Numerics, Observables, Packing, Protocol, Relax, Sampling, Scene,
                     SceneError, StressSampling, dt_bound, prepare, run)
-from engine.partition import brute_force_pairs
-from engine.simulate import Simulation
+from chainshear.engine.partition import brute_force_pairs
+from chainshear.engine import ShearedPacking, terms
 
 
 def test_bound_matches_lammps_measurements():
@@ -89,14 +89,10 @@ def test_random_overlaps_at_full_density_are_stable():
     rad = np.where(np.arange(512) < 256, 1.0, 1.4)
     raw = Packing(pos=rng.uniform(0, L, (512, 2)), rad=rad, box=(L, L), chain_start=np.zeros(0, np.int64),
                   chain_len=np.zeros(0, np.int64))
-    sim = Simulation(scene, raw)
-    from engine.observe import potential_energy
-
+    sim = ShearedPacking(scene, raw)
     def energy():
         sim.ensure_list()
-        nl = sim.nl
-        return potential_energy(sim.pos, sim.rad, nl.pi, nl.pj, nl.npairs, sim.Lx, sim.Ly, sim.offset_at(sim.step),
-                                300.0, None, None, None, 0.0)
+        return terms.potential_energy(sim.params, sim.frame())
 
     e0 = energy()
     sim.advance(2000)
@@ -120,22 +116,20 @@ def test_nve_energy_is_conserved():
     scene = Scene(n_particles=128, damping=0.0, protocol=Protocol(rate=1e-9, strain=1e-9),
                   observables=Observables(sigma_xy=None))
     pk = prepare(scene)
-    sim = Simulation(scene, pk)
-    sim.proto = (0, 0.0, 1.0)  # no shear at all
+    sim = ShearedPacking(scene, pk)
+    sim.drive = sim.drive._replace(protocol=0, rate=0.0)  # no shear at all
     rng = np.random.default_rng(0)
     sim.vel[:] = rng.normal(0, 0.3, sim.vel.shape)
     sim.vel -= sim.vel.mean(axis=0)
-    from engine.observe import kinetic, potential_energy
+    from chainshear.engine.observe import kinetic
 
     def energy():
-        nl = sim.nl
         sim.ensure_list()
         # kinetic energy at integer steps from the half-step velocities' neighbours
         v_prev = sim.vel.copy()
         f = sim.forces()
         v_now = v_prev + 0.5 * scene.numerics.dt * f / scene.mass
-        return kinetic(v_now, 1.0)[0] + potential_energy(sim.pos, sim.rad, nl.pi, nl.pj, nl.npairs, sim.Lx, sim.Ly,
-                                                        0.0, 300.0, None, None, None, 0.0)
+        return kinetic(v_now, 1.0)[0] + terms.potential_energy(sim.params, sim.frame())
 
     e0 = energy()
     es = []
@@ -164,12 +158,12 @@ def test_several_chains_and_the_longest_chain():
 
 def test_chain_crossing_the_sliding_plane_keeps_its_bonds(chain_scene, chain_packing):
     """Default placement crosses the Lees-Edwards boundary; bonds stay near rest length."""
-    sim = Simulation(chain_scene, chain_packing)
+    sim = ShearedPacking(chain_scene, chain_packing)
     ys = chain_packing.pos[:32, 1]
     assert ys.min() < 2.0 and ys.max() > chain_packing.box[1] - 2.0  # beads on both sides
     sim.advance(4000)
     off = sim.offset_at(sim.step)
-    from engine.space import displacement
+    from chainshear.engine.space import displacement
 
     lengths = [np.hypot(*displacement(*sim.pos[i], *sim.pos[i + 1], sim.Lx, sim.Ly, off)) for i in range(31)]
     assert 1.5 < min(lengths) and max(lengths) < 2.5

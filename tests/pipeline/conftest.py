@@ -17,8 +17,7 @@ def write_study(tmp_path, text, name="s"):
 def cli(*args, timeout=600, **kw):
     """Run the chainshear command in a subprocess, as a user would."""
     env = dict(os.environ)
-    env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
-    return subprocess.run([sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "chainshear.pipeline.cli", *args], capture_output=True, text=True,
                           timeout=timeout, env=env, **kw)
 
 

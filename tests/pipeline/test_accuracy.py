@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from pipeline import accuracy
-from pipeline.plots import SIDE_OUTPUTS
+from chainshear.pipeline import accuracy
+from chainshear.pipeline.plots import SIDE_OUTPUTS
 
 
 def _ladder(order, C=0.5):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from pipeline import analysis as an
+from chainshear.pipeline import analysis as an
 
 
 def _curve():
@@ -47,8 +47,8 @@ def test_decay_length_of_an_exponential_profile():
 
 
 def test_demo_study_plots_and_report(tmp_path):
-    from pipeline import load_study, run_study
-    from pipeline.report import write_report
+    from chainshear.pipeline import load_study, run_study
+    from chainshear.pipeline.report import write_report
 
     st = load_study("studies/demo.toml")
     summary = run_study(st, str(tmp_path), scheduler="sync", quiet=True, log=lambda *a: None)
@@ -68,8 +68,8 @@ def test_band_distance_is_the_distance_from_the_sliding_plane():
 
 def test_pulled_chain_studies_reproduce_the_papers_claims_in_the_report(tmp_path):
     """The real study files of Figs. 3d, 4c, 4d and the drag-law comparison, run and reported."""
-    from pipeline import load_study, run_study
-    from pipeline.report import write_report
+    from chainshear.pipeline import load_study, run_study
+    from chainshear.pipeline.report import write_report
 
     for name in ("fig3d_4cd_pulled", "claims_pulled_drag_law"):
         run_study(load_study(f"studies/{name}.toml"), str(tmp_path), scheduler="sync", quiet=True, plot=False,

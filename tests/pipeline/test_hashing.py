@@ -1,5 +1,5 @@
-from engine import Chains, Scene, scene_from_dict
-from pipeline.hashing import digest, normalise
+from chainshear.engine import Chains, Scene, scene_from_dict
+from chainshear.pipeline.hashing import digest, normalise
 
 
 def test_numbers_are_normalised_before_hashing():

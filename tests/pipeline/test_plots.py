@@ -6,7 +6,7 @@ matplotlib.use("Agg")
 import numpy as np
 import xarray as xr
 
-from pipeline.plots import peaks
+from chainshear.pipeline.plots import peaks
 
 
 def _synthetic():
@@ -31,7 +31,7 @@ def test_peaks_plot_shows_the_mean_peak_and_its_strain():
 
 
 def test_log_axes_with_an_x_range_get_a_positive_y_range():
-    from pipeline.plots import lines
+    from chainshear.pipeline.plots import lines
 
     ds, _, _ = _synthetic()
     ds["sigma_xy"] = 4 * ds.sigma_xy + 0.1  # positive, but a linear 5% pad would reach below zero

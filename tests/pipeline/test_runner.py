@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from pipeline import Store, load_study, run_study
-from pipeline.convert import assemble
-from tests.pipeline.conftest import ROOT, SMALL, cli, write_study
+from chainshear.pipeline import Store, load_study, run_study
+from chainshear.pipeline.convert import assemble
+from tests.pipeline.conftest import SMALL, cli, write_study
 
 
 def _values(path):
@@ -171,8 +171,7 @@ seed = [0, 1, 2, 3]
 
 def _start(path, out, *extra):
     env = dict(os.environ)
-    env["PYTHONPATH"] = ROOT + os.pathsep + env.get("PYTHONPATH", "")
-    return subprocess.Popen([sys.executable, "-m", "pipeline.cli", "run", path, "--out", out, "--quiet",
+    return subprocess.Popen([sys.executable, "-m", "chainshear.pipeline.cli", "run", path, "--out", out, "--quiet",
                              "--no-plot", *extra], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             start_new_session=True)
 
@@ -235,7 +234,7 @@ def test_task_killed_mid_run_continues_from_its_checkpoint_bitwise(tmp_path):
 
 
 def test_snapshots_go_to_a_companion_file_and_export_to_extxyz(tmp_path):
-    from engine.interop import read_extxyz
+    from chainshear.engine.interop import read_extxyz
 
     path = write_study(tmp_path, """
         name = "snap"
@@ -267,7 +266,7 @@ def test_snapshots_go_to_a_companion_file_and_export_to_extxyz(tmp_path):
 def test_pulled_chain_study_over_drag_laws_matches_the_engine_and_plots(tmp_path):
     """A pulled-chain study with a string-valued axis: labelled dataset, values equal to a direct
     engine run, and its figures (the beads plot in the driven bead's frame) drawn."""
-    from engine import PulledChainScene, run
+    from chainshear.engine import PulledChainScene, run
 
     path = write_study(tmp_path, """
         name = "pull"

@@ -2,7 +2,7 @@
 
 import os
 
-from pipeline import Store
+from chainshear.pipeline import Store
 
 
 def test_quarantine_never_overwrites_an_earlier_corrupt_file(tmp_path):

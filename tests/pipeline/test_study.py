@@ -4,7 +4,7 @@ import os
 
 import pytest
 
-from pipeline import StudyError, load_study
+from chainshear.pipeline import StudyError, load_study
 from tests.pipeline.conftest import cli, write_study
 
 

@@ -1,0 +1,69 @@
+"""Scene kinds: each registered with its scene class, its model and its sample dimension.
+
+A scene kind is what a study's ``kind`` names: the sheared packing (:mod:`engine.sheared`) and
+the pulled chain (:mod:`engine.pulled`).  Its :class:`SceneKind` record is everything the
+driver (:mod:`engine.simulate`) and the pipeline need to know about it:
+
+    scene_class   the frozen scene dataclass (``scene_class.kind`` is the registry key)
+    model         ``model(scene, packing=None)``: the object the driver steps (see
+                  :mod:`engine.simulate` for what it provides)
+    catalogue     its observables (:class:`engine.catalogue.Catalogue`)
+    sample_dim    ``sample_dim(scene)``: the dimension its samples are indexed by: "strain",
+                  "strain_path" (accumulated |strain|, for cyclic shear) or "time"
+    axes          named sweep axes of studies: {name: (dotted scene path, units, long_name)}
+    warm_up       ``warm_up(scene)``: a tiny scene with the same force terms and every
+                  observable on, to compile its kernels once before fanning out
+    prepare       ``prepare(scene)``: the packing the model starts from, or None when the kind
+                  has nothing to prepare; ``packing_class`` rebuilds one from its arrays
+    checkpoint_every  default sample units between checkpoints of a study's tasks
+"""
+
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+from .errors import SceneError
+
+
+@dataclass(frozen=True)
+class SceneKind:
+    name: str
+    scene_class: type
+    model: Callable
+    catalogue: object
+    sample_dim: Callable
+    axes: dict
+    warm_up: Callable
+    prepare: Optional[Callable] = None
+    packing_class: Optional[type] = None
+    checkpoint_every: float = 0.5
+
+
+KINDS = {}
+#: the kind of a scene or study that does not name one
+DEFAULT = "sheared_packing"
+
+
+def register(kind):
+    if kind.name in KINDS:
+        raise ValueError(f"scene kind {kind.name!r} is registered already")
+    if kind.scene_class.kind != kind.name:
+        raise ValueError(f"{kind.scene_class.__name__}.kind is {kind.scene_class.kind!r}, not {kind.name!r}")
+    KINDS[kind.name] = kind
+    return kind
+
+
+def get(name):
+    """The :class:`SceneKind` called ``name``; a SceneError naming the known kinds otherwise."""
+    if name not in KINDS:
+        raise SceneError("kind", name, "unknown scene kind", "use " + " or ".join(f'"{k}"' for k in KINDS))
+    return KINDS[name]
+
+
+def of(scene):
+    """The :class:`SceneKind` of a scene."""
+    return get(scene.kind)
+
+
+def scene_from_dict(data):
+    """Build the right kind of scene from a dict (``kind`` selects it; :data:`DEFAULT` if absent)."""
+    return get(data.get("kind", DEFAULT)).scene_class.from_dict(data)

@@ -1,0 +1,190 @@
+"""The sheared-packing scene kind: its model (the arrays of one run, the assembled force terms
+and the neighbour list) and its registration.
+
+:class:`ShearedPacking` is Python glue only: the physics is in the force terms
+(:mod:`engine.terms`), the integrator (:mod:`engine.integrate`) and the observables
+(:mod:`engine.observe`).  It assembles exactly the terms the scene declares, so a scene without
+chains never compiles or runs bond code.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from . import kinds, terms
+from .errors import InstabilityError
+from .integrate import Drive, Particles, advance
+from .observe import SHEARED
+from .packing import Packing, prepare
+from .partition import CROSS, FULL, NeighborList
+from .scene import Protocol, Relax, Scene
+from .space import strain_and_rate, wrapped_offset
+from .stability import dt_bound
+from .status import LIST_FULL, OK, TEXT, Status
+from .topology import Topology
+
+PROTOCOLS = {"steady": 0, "cyclic": 1}
+
+
+class ShearedPacking:
+    """The state of one sheared-packing run.  Arrays in simulation units (see ``engine.scene``)."""
+
+    def __init__(self, scene, packing=None):
+        self.scene = scene
+        self.packing = packing = packing if packing is not None else prepare(scene)
+        self.pos = packing.pos.copy()
+        self.vel = np.zeros_like(self.pos)
+        self.force = np.zeros_like(self.pos)
+        self.rad = packing.rad
+        self.Lx, self.Ly = packing.box
+        self.step = 0
+        self.n_builds = 0  # full neighbour-list rebuilds
+        self.n_cross_builds = 0  # rebuilds of the sliding-plane part alone
+        self.topology = Topology.of(packing, scene)
+        self.terms, self.params = terms.assemble(scene, self.topology)
+        self.nl = NeighborList(packing.n, self.Lx, self.Ly, float(self.rad.max()), scene.numerics.skin,
+                               plane_rows=scene.numerics.plane_rows, excl_prev=self.topology.excl_prev,
+                               excl_next=self.topology.excl_next)
+        p = scene.protocol
+        self.particles = Particles(self.pos, self.vel, self.force, self.rad)
+        self.drive = Drive(float(scene.numerics.dt), float(scene.mass), float(scene.damping), float(self.Lx),
+                           float(self.Ly), PROTOCOLS[p.kind], float(p.rate), float(p.amplitude),
+                           scene.drive == "affine", scene.numerics.max_speed * max(p.rate * self.Ly, 1.0))
+        self.extent = p.strain_path
+        self.per_step = p.rate * scene.numerics.dt
+
+    def features(self):
+        return {t.name for t in self.terms}
+
+    # -- time ---------------------------------------------------------------------------------
+    def strain_at(self, step):
+        d = self.drive
+        return strain_and_rate(step * d.dt, d.protocol, d.rate, d.amplitude)[0]
+
+    def offset_at(self, step):
+        return wrapped_offset(self.strain_at(step), self.Lx, self.Ly)
+
+    def offset(self):
+        """The Lees-Edwards offset [length] at the current step."""
+        return self.offset_at(self.step)
+
+    def frame(self):
+        """The configuration as the force terms see it (the list must be valid: :meth:`ready`)."""
+        nl = self.nl
+        return terms.Frame(self.pos, self.rad, self.Lx, self.Ly, self.offset(), nl.pi, nl.pj, nl.npairs)
+
+    # -- the neighbour list -------------------------------------------------------------------
+    def ensure_list(self):
+        """Build the neighbour list if there is none (it is kept valid by ``advance``)."""
+        if self.nl.npairs < 0:
+            s = self.strain_at(self.step)
+            self.nl.refresh(self.pos, self.rad, self.Lx, self.Ly, wrapped_offset(s, self.Lx, self.Ly), s, FULL)
+            self.n_builds += 1
+
+    ready = ensure_list
+
+    # -- stepping -----------------------------------------------------------------------------
+    def advance(self, nsteps):
+        num, nl = self.scene.numerics, self.nl
+        while nsteps > 0:
+            status, done, need, full, cross, retry = advance(self.particles, self.drive, nl.t, self.params,
+                                                             self.step, nsteps)
+            self.step += done
+            nsteps -= done
+            self.n_builds += full
+            self.n_cross_builds += cross
+            if status == LIST_FULL:
+                # grow, then redo the rebuild that did not fit, at the same state
+                nl.grow(need)
+                st = self.strain_at(self.step)
+                what = nl.refresh(self.pos, self.rad, self.Lx, self.Ly, wrapped_offset(st, self.Lx, self.Ly), st,
+                                  retry)
+                self.n_builds += what == FULL
+                self.n_cross_builds += what == CROSS
+                continue
+            if status != OK:
+                bound = dt_bound(self.scene)
+                raise InstabilityError(TEXT[Status(status)], self.step, self.strain_at(self.step),
+                                       num.dt, min(num.dt / 2, num.dt_safety * bound / 2))
+
+    def forces(self):
+        """Total force on every particle at the current state (for tests and analysis)."""
+        self.ensure_list()
+        terms.compute_forces(self.params_without_alarms(), self.frame(), self.force)
+        return self.force.copy()
+
+    def params_without_alarms(self):
+        return terms.assemble(self.scene, self.topology, alarms=False)[1]
+
+    # -- checkpoints ----------------------------------------------------------------------------
+    def state(self):
+        st = {"pos": self.pos.copy(), "vel": self.vel.copy(), "step": np.array(self.step),
+              "n_builds": np.array(self.n_builds), "n_cross_builds": np.array(self.n_cross_builds)}
+        st.update(self.nl.state())
+        for term, p in zip(self.terms, self.params):
+            for key, arr in term.state(p).items():
+                st[f"term_{term.name}_{key}"] = arr.copy()
+        return st
+
+    def restore(self, st):
+        self.pos[:] = st["pos"]
+        self.vel[:] = st["vel"]
+        self.step = int(st["step"])
+        self.n_builds = int(st["n_builds"])
+        self.n_cross_builds = int(st["n_cross_builds"])
+        self.nl.restore(st)
+        for term, p in zip(self.terms, self.params):
+            for key, arr in term.state(p).items():
+                arr[...] = st[f"term_{term.name}_{key}"]
+
+    # -- what the driver records ------------------------------------------------------------------
+    def grid(self, steps, marks):
+        p = self.scene.protocol
+        d = self.drive
+        signed = (marks if p.kind == "steady" else
+                  np.array([strain_and_rate(m / p.rate, d.protocol, p.rate, p.amplitude)[0] for m in marks]))
+        return {"step": steps, "time": steps * d.dt, "strain": signed, "strain_path": marks}
+
+    def summary(self):
+        cid = np.full(self.rad.size, -1, dtype=np.int32)
+        for c, (s, L) in enumerate(zip(self.topology.chain_start, self.topology.chain_len)):
+            cid[s:s + L] = c
+        return {"n_builds": self.n_builds, "box": (self.Lx, self.Ly),
+                "particle_fields": {"radius": (self.rad.copy(), "length", "disk radius"),
+                                    "chain_id": (cid, "1", "chain of the particle (-1: monomer)")}}
+
+
+def _sample_dim(scene):
+    return "strain" if scene.protocol.kind == "steady" else "strain_path"
+
+
+def _warm_up(scene):
+    """A 64-disk scene with the same force terms as ``scene`` and every observable on: the chain
+    keeps every field of ``scene``'s (so every term it switches on), only shorter."""
+    ch = scene.chains
+    if ch.active:
+        ch = dataclasses.replace(ch, count=1, length=6, orientation=90.0, y_center=0.0, placement="helix")
+    obs = scene.observables.__class__(**{o.name: o.warm_up for o in SHEARED})
+    return Scene(n_particles=64, chains=ch, protocol=Protocol(rate=0.5, strain=0.01), observables=obs,
+                 relax=Relax(max_steps=50, ftol=1e9), numerics=dataclasses.replace(scene.numerics, max_overlap=1.0),
+                 drive=scene.drive, contact_stiffness=scene.contact_stiffness, mass=scene.mass)
+
+
+kinds.register(kinds.SceneKind(
+    name=Scene.kind, scene_class=Scene, model=ShearedPacking, catalogue=SHEARED, sample_dim=_sample_dim,
+    axes={
+        "chain_length": ("chains.length", "1", "beads per chain L"),
+        "chain_stiffness": ("chains.stiffness", "1", "bond stiffness k_c (x k_g)"),
+        "rate": ("protocol.rate", "1/time", "shear rate"),
+        "orientation": ("chains.orientation", "degree", "initial chain angle from the flow"),
+        "n_chains": ("chains.count", "1", "number of chains"),
+        "chain_position": ("chains.y_center", "1", "chain centre height / Ly"),
+        "seed": ("seed", "1", "sample seed"),
+        "dt": ("numerics.dt", "time", "time step"),
+        "skin": ("numerics.skin", "length", "neighbour-list skin"),
+        "n_particles": ("n_particles", "1", "number of disks N"),
+        "final_strain": ("protocol.strain", "1", "final strain"),
+        "amplitude": ("protocol.amplitude", "1", "cyclic strain amplitude"),
+        "damping": ("damping", "mass/time", "damping eta"),
+    },
+    warm_up=_warm_up, prepare=prepare, packing_class=Packing))

@@ -1,0 +1,203 @@
+"""The force-term registry and the generic kernels that sum whatever terms a scene declares.
+
+A force term is one module (``engine/terms/<name>.py``) holding, in one place:
+
+* a params namedtuple class (module level, so that numba can cache code that takes it),
+* its kernels, small and pure, with one signature each:
+      ``forces(p, frame, force) -> int``     add the term's forces into ``force`` (N, 2); return
+                                             the number of blow-up alarms it raised (0: none)
+      ``energy(p, frame) -> float``          its potential energy [energy]
+      ``virial(p, frame) -> (W_xx, W_yy, W_xy, W_yx)``   sum_k r_k,a F_k,b over its interactions,
+                                             with relative vectors (minimum image) [energy]
+      ``topology(p, frame) -> int``          optional: change the bonded structure in place (break a
+                                             bond ...) and return how many changes were made; the
+                                             integrator then rebuilds the neighbour list
+* a :class:`Term` subclass instance passed to :func:`register`, which says when a scene
+  declares the term, builds its params from the scene, and states its share of the stability
+  bound.
+
+The integrator, FIRE, the observables and the stability bound only ever see the tuple of the
+declared terms' params: :func:`compute_forces` (and friends) loop over it with
+``numba.literal_unroll``, and each element dispatches at compile time, by its params class, to
+its own term's kernel.  So a scene without a term never compiles or runs any of that term's
+code: numba specialises ``advance`` on the tuple's types.
+
+``Frame`` is what every kernel sees of the configuration: positions (N, 2) [length], radii (N,)
+[length], the box Lx, Ly [length] and Lees-Edwards offset [length], and the neighbour pairs
+``pi[:npairs]``, ``pj[:npairs]``.
+"""
+
+from collections import namedtuple
+
+from numba import literal_unroll, njit
+from numba.extending import overload
+
+Frame = namedtuple("Frame", ["pos", "rad", "Lx", "Ly", "offset", "pi", "pj", "npairs"])
+
+#: particle classes the stability bound distinguishes
+MONOMER, BEAD = "monomer", "bead"
+
+
+class Term:
+    """One force term.  Subclasses set the class attributes and override what they need.
+
+    name          registry key, and the name in docs and errors.
+    order         position in the force sum (lower first); fixed per term, so the summation
+                  order -- and with it every result bit -- does not depend on the scene.
+    params_class  the namedtuple class of its kernel parameters.
+    forces, energy, virial, topology   its jitted kernels (``topology`` may stay None).
+    in_relax      whether FIRE's preparation includes the term (a bond-breaking rule does not:
+                  the prepared packing is the same whatever the threshold).
+    """
+
+    name = ""
+    order = 0
+    params_class = None
+    forces = energy = virial = topology = None
+    in_relax = True
+
+    def declared(self, scene):
+        """Whether ``scene`` declares this term."""
+        raise NotImplementedError
+
+    def params(self, scene, topology, alarms=True):
+        """The kernel parameters for ``scene`` on a packing with ``topology``
+        (:class:`engine.topology.Topology`); ``alarms`` false switches blow-up alarms off."""
+        raise NotImplementedError
+
+    def stiffness(self, scene):
+        """{particle class: sum of spring constants k_s [force / length] this term attaches to one
+        particle of that class}, for the Gershgorin bound omega_max^2 <= 2 sum_s k_s / m (see
+        :mod:`engine.stability`).  Terms that only remove stiffness return {}."""
+        return {}
+
+    def state(self, params):
+        """{name: array} of the term's mutable state, carried by checkpoints (default: none)."""
+        return {}
+
+
+REGISTRY = {}      # name -> Term, in registration order
+_BY_PARAMS = {}    # params class -> Term
+
+
+def register(term):
+    """Add a term to the registry (once per name); returns it."""
+    if term.name in REGISTRY:
+        raise ValueError(f"a force term named {term.name!r} is registered already")
+    REGISTRY[term.name] = term
+    _BY_PARAMS[term.params_class] = term
+    return term
+
+
+def declared(scene, relax=False):
+    """The terms ``scene`` declares, in summation order (``relax``: those FIRE uses)."""
+    out = [t for t in REGISTRY.values() if t.declared(scene) and (t.in_relax or not relax)]
+    return sorted(out, key=lambda t: t.order)
+
+
+def assemble(scene, topology, alarms=True, relax=False):
+    """(terms, params tuple) of what ``scene`` declares, ready for the kernels."""
+    terms = declared(scene, relax)
+    return terms, tuple(t.params(scene, topology, alarms) for t in terms)
+
+
+# -- dispatch: each params class to its own term's kernel, at compile time ---------------------
+
+
+def _term_of(p):
+    cls = getattr(p, "instance_class", None)
+    if cls not in _BY_PARAMS:
+        raise TypeError(f"{p} is not the params of a registered force term")
+    return _BY_PARAMS[cls]
+
+
+def term_forces(p, frame, force):
+    raise NotImplementedError("jitted code only")
+
+
+def term_energy(p, frame):
+    raise NotImplementedError("jitted code only")
+
+
+def term_virial(p, frame):
+    raise NotImplementedError("jitted code only")
+
+
+def term_topology(p, frame):
+    raise NotImplementedError("jitted code only")
+
+
+_JIT = {"cache": True, "nogil": True}
+
+
+@overload(term_forces, jit_options=_JIT)
+def _forces(p, frame, force):
+    fn = _term_of(p).forces
+    return lambda p, frame, force: fn(p, frame, force)
+
+
+@overload(term_energy, jit_options=_JIT)
+def _energy(p, frame):
+    fn = _term_of(p).energy
+    return lambda p, frame: fn(p, frame)
+
+
+@overload(term_virial, jit_options=_JIT)
+def _virial(p, frame):
+    fn = _term_of(p).virial
+    return lambda p, frame: fn(p, frame)
+
+
+@overload(term_topology, jit_options=_JIT)
+def _topology(p, frame):
+    fn = _term_of(p).topology
+    if fn is None:
+        return lambda p, frame: 0
+    return lambda p, frame: fn(p, frame)
+
+
+# -- the sums over a scene's terms --------------------------------------------------------------
+
+
+@njit(cache=True, nogil=True)
+def compute_forces(terms, frame, force):
+    """Zero ``force`` and add every term's forces; returns the number of alarms raised."""
+    force[:, :] = 0.0
+    alarms = 0
+    for p in literal_unroll(terms):
+        alarms += term_forces(p, frame, force)
+    return alarms
+
+
+@njit(cache=True, nogil=True)
+def potential_energy(terms, frame):
+    """Total potential energy of the terms [energy]."""
+    e = 0.0
+    for p in literal_unroll(terms):
+        e += term_energy(p, frame)
+    return e
+
+
+@njit(cache=True, nogil=True)
+def virial(terms, frame):
+    """(W_xx, W_yy, W_xy, W_yx) summed over the terms [energy]."""
+    wxx = 0.0
+    wyy = 0.0
+    wxy = 0.0
+    wyx = 0.0
+    for p in literal_unroll(terms):
+        a, b, c, d = term_virial(p, frame)
+        wxx += a
+        wyy += b
+        wxy += c
+        wyx += d
+    return wxx, wyy, wxy, wyx
+
+
+@njit(cache=True, nogil=True)
+def update_topology(terms, frame):
+    """Let the terms that change the bonded structure do so; returns the number of changes."""
+    changes = 0
+    for p in literal_unroll(terms):
+        changes += term_topology(p, frame)
+    return changes

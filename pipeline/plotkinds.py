@@ -1,0 +1,32 @@
+"""The plot-kind registry: each kind of ``[[plot]]`` table, the keys it takes, and its function.
+
+Plot kinds register with :func:`kind` (``pipeline.plots`` and ``pipeline.accuracy`` hold them);
+studies check their ``[[plot]]`` tables against these declarations before any task runs.  A module
+of its own, so that every module defining plot kinds imports it and none imports another.
+"""
+
+KINDS = {}
+#: the keys a [[plot]] table of each kind may hold (checked before any task runs)
+KEYS = {}
+#: kind -> function(dataset, spec, stem) -> [paths]: files a kind writes beside its figure
+SIDE_OUTPUTS = {}
+COMMON_KEYS = ("name", "kind", "title", "sel", "xlim", "ylim", "logx", "logy")
+
+
+#: kind -> keys a table of that kind must have; kind -> {key: allowed values}
+REQUIRED, CHOICES = {}, {}
+
+
+def kind(name, keys=(), side_output=None, required=(), choices=None):
+    """Register a plot kind: the keys its tables may hold (besides the common ones), the ones
+    they must hold, the allowed values of some, and what it writes beside its figure."""
+    def deco(fn):
+        KINDS[name] = fn
+        KEYS[name] = COMMON_KEYS + tuple(keys)
+        REQUIRED[name] = tuple(required)
+        CHOICES[name] = dict(choices or {})
+        if side_output is not None:
+            SIDE_OUTPUTS[name] = side_output
+        return fn
+
+    return deco
