@@ -67,6 +67,11 @@ class Chains:
                    the paper says chain beads have the contact force with the "surrounding"
                    disks plus the bond force with their chain neighbours; with false the bond
                    is a symmetric harmonic spring of constant k_c k_g about r_i + r_k.
+    bending        bending rigidity, dimensionless: a harmonic angle term kappa_b / 2 psi^2 on
+                   the turning angle psi between consecutive bonds, kappa_b = bending k_g b^2
+                   (b = 2 bead_radius; see ``engine.terms.bending``).  Default 0 (off): the
+                   paper's chains are flexible and its k_c is a stretching stiffness.  A bead's
+                   sideways stiffness is 16 bending k_g, so 1/16 matches one contact.
     """
 
     count: int = 1
@@ -79,6 +84,7 @@ class Chains:
     bonded_contacts: bool = False
     placement: str = field(default="helix", metadata=_f.ADDITIVE)
     zigzag_run: int = field(default=8, metadata=_f.ADDITIVE)
+    bending: float = field(default=0.0, metadata=_f.ADDITIVE)
 
     def __post_init__(self):
         require(self.count >= 0, "count", self.count, "must be >= 0", "use 0 for a chain-free packing")
@@ -92,6 +98,8 @@ class Chains:
         require(self.wrap_spacing > 0, "wrap_spacing", self.wrap_spacing, "must be > 0", "use e.g. 8.0")
         require(self.placement in ("helix", "zigzag"), "placement", self.placement, "unknown placement",
                 'use "helix" (default) or "zigzag"')
+        require(self.bending >= 0, "bending", self.bending, "must be >= 0",
+                "use 0 for flexible chains (the paper), e.g. 0.1 for semiflexible ones")
         require(self.zigzag_run >= 2, "zigzag_run", self.zigzag_run, "a run needs at least 2 beads", "use e.g. 8")
         require(self.placement == "helix" or self.orientation == 90.0, "placement", self.placement,
                 f"a zigzag is laid only for a perpendicular chain (orientation is {self.orientation})",

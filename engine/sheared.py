@@ -186,5 +186,6 @@ kinds.register(kinds.SceneKind(
         "final_strain": ("protocol.strain", "1", "final strain"),
         "amplitude": ("protocol.amplitude", "1", "cyclic strain amplitude"),
         "damping": ("damping", "mass/time", "damping eta"),
+        **{name: axis for term in terms.REGISTRY.values() for name, axis in term.axes.items()},
     },
     warm_up=_warm_up, prepare=prepare, packing_class=Packing))

@@ -356,6 +356,34 @@ def _migration(r, ds, particles):
     r.sections.append(("Fig. 2", ["fig2_snapshots-configurations.png", "fig2_snapshots-stress.png"]))
 
 
+def _change(a, b, what):
+    """'what rises/falls from a to b' or 'what does not change beyond the seed spread'."""
+    (m0, s0), (m1, s1) = a, b
+    spread = float(np.hypot(np.nan_to_num(s0), np.nan_to_num(s1)))
+    if abs(m1 - m0) <= spread:
+        return f"{what} does not change beyond the seed spread ({m0:.2f} vs {m1:.2f})"
+    return f"{what} {'rises' if m1 > m0 else 'falls'} from {m0:.2f} to {m1:.2f}"
+
+
+def _bending(r, ds):
+    """Extension: the overshoot against the bending rigidity, set beside Fig. 4's k_c trend."""
+    s = ds.sigma_xy
+    pk = an.peak(s.sel(strain=slice(0, 2.5)))
+    late = an.plateau(s, (2.0, 3.0))
+    fp = an.first_crossing(ds.f_perp.isel(chain=0), 0.5)
+    ks = [float(k) for k in ds.chain_bending.values]
+    sel = [{"chain_bending": k} for k in ks]
+    parts = [f"{k:g}: σ_peak {_fmt(_ms(pk.value.sel(q)))} at γ {_fmt(_ms(pk.at.sel(q)))}, σ(2-3) "
+             f"{_fmt(_ms(late.sel(q)))}, f⊥ = 1/2 at γ {_fmt(_ms(fp.sel(q)))}" for k, q in zip(ks, sel)]
+    trend = "; ".join([_change(_ms(pk.value.sel(sel[0])), _ms(pk.value.sel(sel[-1])), "the peak"),
+                       _change(_ms(pk.at.sel(sel[0])), _ms(pk.at.sel(sel[-1])), "its strain"),
+                       _change(_ms(late.sel(sel[0])), _ms(late.sel(sel[-1])), "the stress after it")])
+    r.claim("Extension: bending rigidity of the chain (chains.bending)", "(not in the paper; k_c: softer "
+            "bonds give higher, later peaks)", "; ".join(parts), "information",
+            f"from bending {ks[0]:g} to {ks[-1]:g}: {trend}; compare with k_c's effect in Fig. 4a")
+    r.sections.append(("Extension: bending rigidity", ["ext_bending-lines0.png", "ext_bending-peaks.png"]))
+
+
 def write_report(studies, store):
     """Write ``<store>/report.md``; ``studies`` is ignored beyond naming (the paper's set is fixed)."""
     r = Report(store)
@@ -363,7 +391,7 @@ def write_report(studies, store):
         ("fig1_chain_length", _fig1), ("fig3a_rate", _fig3a), ("fig3b_cyclic", _fig3b), ("fig3c_profile", _fig3c),
         ("fig3d_4cd_pulled", _pulled), ("claims_pulled_drag_law", _drag_law), ("claims_two_chains", _two_chains),
         ("claims_orientation", _orientation), ("claims_position", _position),
-        ("claims_long_chain_placement", _placement),
+        ("claims_long_chain_placement", _placement), ("ext_bending", _bending),
     ]
     timing = []
     for name, fn in plan:

@@ -45,9 +45,12 @@ class Term:
     order         position in the force sum (lower first); fixed per term, so the summation
                   order -- and with it every result bit -- does not depend on the scene.
     params_class  the namedtuple class of its kernel parameters.
-    forces, energy, virial, topology   its jitted kernels (``topology`` may stay None).
+    forces, energy, virial, topology   its jitted kernels; any may stay None (a term that only
+                  changes the topology has no force, energy or virial of its own).
     in_relax      whether FIRE's preparation includes the term (a bond-breaking rule does not:
                   the prepared packing is the same whatever the threshold).
+    axes          named sweep axes the term adds to studies: {name: (dotted scene path, units,
+                  long_name)}.
     """
 
     name = ""
@@ -55,6 +58,7 @@ class Term:
     params_class = None
     forces = energy = virial = topology = None
     in_relax = True
+    axes = {}
 
     def declared(self, scene):
         """Whether ``scene`` declares this term."""
@@ -133,18 +137,24 @@ _JIT = {"cache": True, "nogil": True}
 @overload(term_forces, jit_options=_JIT)
 def _forces(p, frame, force):
     fn = _term_of(p).forces
+    if fn is None:  # a term with no force of its own (a rule such as bond breaking)
+        return lambda p, frame, force: 0
     return lambda p, frame, force: fn(p, frame, force)
 
 
 @overload(term_energy, jit_options=_JIT)
 def _energy(p, frame):
     fn = _term_of(p).energy
+    if fn is None:
+        return lambda p, frame: 0.0
     return lambda p, frame: fn(p, frame)
 
 
 @overload(term_virial, jit_options=_JIT)
 def _virial(p, frame):
     fn = _term_of(p).virial
+    if fn is None:
+        return lambda p, frame: (0.0, 0.0, 0.0, 0.0)
     return lambda p, frame: fn(p, frame)
 
 

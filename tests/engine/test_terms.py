@@ -1,0 +1,174 @@
+"""Every registered force term, checked the same way: forces against energy gradients, momentum
+conservation, the virial against dE/dgamma -- across the sliding plane at offsets over the whole
+period; its share of the stability bound against the integrator; and 'absent, never compiled'."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from chainshear.engine import Chains, Numerics, Observables, Protocol, Sampling, Scene, StressSampling, dt_bound, run
+from chainshear.engine import terms
+from chainshear.engine.partition import brute_force_pairs
+from chainshear.engine.space import displacement
+from chainshear.engine.sheared import ShearedPacking
+from chainshear.engine.terms import REGISTRY
+from chainshear.engine.topology import Topology
+from tests.conftest import random_config
+
+L = 12.0
+#: a scene that declares every term (its fields set the terms' constants)
+ALL = Scene(n_particles=256, chains=Chains(count=1, length=10, bending=0.3))
+FORCE_TERMS = [name for name, t in REGISTRY.items() if t.forces is not None]
+
+
+def test_the_scene_declares_every_registered_term():
+    assert ALL.features() == set(REGISTRY)
+
+
+def _system(seed, offset):
+    """40 random disks in an L x L box; particles 0..9 form a chain whose bonds are within 5 % of
+    rest length and whose beads 4, 5 sit on either side of the sliding plane (so bonds and angles
+    cross it at this offset)."""
+    pos, rad = random_config(40, L, seed)
+    rad[:10] = 1.0  # beads of the small radius: bond rest length 2
+    rng = np.random.default_rng(seed + 100)
+
+    def step():
+        a = rng.uniform(-0.6, 0.6)
+        return 2.0 * rng.uniform(0.95, 1.05) * np.array([np.sin(a), np.cos(a)])
+
+    p = np.array([0.37 * L, 0.5])
+    for k in range(5, 10):  # beads 5..9 upwards from just above the bottom
+        pos[k] = p
+        p = p + step()
+    p = np.array([0.37 * L + offset, L - 1.4]) % [L, 2 * L]  # beads 4..0 downwards from the top
+    for k in range(4, -1, -1):
+        pos[k] = p
+        p = p - step()
+    pos[:, 0] %= L
+    pos[:, 1] %= L
+    topo = Topology.build(rad, np.array([0]), np.array([10]))
+    pairs = np.array(brute_force_pairs(pos, rad, L, L, offset, 0.5, topo.excl_prev, topo.excl_next),
+                     dtype=np.int32).reshape(-1, 2)
+    return pos, rad, pairs, topo
+
+
+def _frame(pos, rad, pairs, offset):
+    return terms.Frame(pos, rad, L, L, offset, pairs[:, 0].copy(), pairs[:, 1].copy(), len(pairs))
+
+
+def _params(name, topo):
+    return (REGISTRY[name].params(ALL, topo, alarms=False),)
+
+
+OFFSETS = [0.0, 1e-3, L / 3, 0.5 * L - 1e-3, 0.5 * L, 0.5 * L + 1e-3, L - 1e-3]
+
+
+@pytest.mark.parametrize("offset", OFFSETS)
+@pytest.mark.parametrize("name", FORCE_TERMS)
+def test_forces_are_minus_the_energy_gradient(name, offset):
+    pos, rad, pairs, topo = _system(3, offset)
+    p = _params(name, topo)
+    f = np.zeros_like(pos)
+    terms.compute_forces(p, _frame(pos, rad, pairs, offset), f)
+    h = 1e-6
+    num = np.zeros_like(pos)
+    for i in range(pos.shape[0]):
+        for a in range(2):
+            q = pos.copy()
+            q[i, a] += h
+            ep = terms.potential_energy(p, _frame(q, rad, pairs, offset))
+            q[i, a] -= 2 * h
+            em = terms.potential_energy(p, _frame(q, rad, pairs, offset))
+            num[i, a] = -(ep - em) / (2 * h)
+    assert np.abs(f).max() > 0, "the term exerts no force on this configuration: the check would be empty"
+    assert np.abs(f - num).max() < 1e-5 * max(1.0, np.abs(f).max())
+    assert np.abs(f.sum(axis=0)).max() < 1e-9 * np.abs(f).sum()  # momentum conservation
+
+
+@pytest.mark.parametrize("offset", OFFSETS)
+@pytest.mark.parametrize("name", FORCE_TERMS)
+def test_virial_is_the_energy_derivative_under_affine_shear(name, offset):
+    pos, rad, pairs, topo = _system(5, offset)
+    p = _params(name, topo)
+    w = terms.virial(p, _frame(pos, rad, pairs, offset))
+    assert w[2] == pytest.approx(w[3], rel=1e-10, abs=1e-9)  # symmetric: no net torque
+
+    def energy_at(dg):
+        q = pos.copy()
+        q[:, 0] += dg * q[:, 1]  # x -> x + dgamma y, and the images slide by dgamma Ly
+        return terms.potential_energy(p, _frame(q, rad, pairs, offset + dg * L))
+
+    h = 1e-7
+    dEdg = (energy_at(h) - energy_at(-h)) / (2 * h)
+    assert abs(w[2]) > 1e-3
+    assert -w[2] == pytest.approx(dEdg, rel=1e-5, abs=1e-8)  # sigma_xy A = -W_xy = dE/dgamma
+
+
+def test_bending_share_of_the_bound_is_the_zigzag_mode_of_a_long_chain():
+    """Leap-frog on a straight 64-bead chain with bending alone: a small zigzag perturbation stays
+    bounded at dt = 0.97 x 2/omega_bend and grows at 1.03 x, with omega_bend^2 = 2 x (the term's
+    stiffness) / m = 16 kappa_b / (b^2 m)."""
+    n = 64
+    rad = np.ones(n)
+    topo = Topology.build(rad, np.array([0]), np.array([n]))
+    scene = Scene(n_particles=256, chains=Chains(count=1, length=16, bending=1.0))  # sets kappa_b only
+    k = REGISTRY["bending"].stiffness(scene)["bead"]
+    omega = np.sqrt(2.0 * k / scene.mass)
+    p = (REGISTRY["bending"].params(scene, topo),)
+    Lbox = 4.0 * n
+
+    def growth(factor):
+        dt = factor * 2.0 / omega
+        pos = np.stack([10.0 + 2.0 * np.arange(n), np.full(n, 0.5 * Lbox)], axis=1)
+        pos[:, 1] += 1e-7 * (-1.0) ** np.arange(n)
+        vel = np.zeros_like(pos)
+        f = np.zeros_like(pos)
+        empty = np.zeros(0, dtype=np.int32)
+        for _ in range(3000):
+            terms.compute_forces(p, terms.Frame(pos, rad, Lbox, Lbox, 0.0, empty, empty, 0), f)
+            vel += dt * f / scene.mass
+            pos += dt * vel
+        return np.abs(pos[:, 1] - 0.5 * Lbox).max() / 1e-7
+
+    assert growth(0.97) < 10
+    assert growth(1.03) > 1e6
+
+
+def test_bound_sums_every_declared_term():
+    kg = 300.0
+    base = Scene(n_particles=1024, chains=Chains(count=1, length=32, stiffness=10.0))
+    bent = base.replace(chains=Chains(count=1, length=32, stiffness=10.0, bending=0.5))
+    w2 = 2.0 * ((6 - 2) * kg + 2 * 10.0 * kg + 8 * 0.5 * kg)
+    assert dt_bound(bent) == pytest.approx(2.0 / np.sqrt(w2), rel=1e-12)
+    assert dt_bound(bent) < dt_bound(base)
+
+
+def test_stiffest_bending_at_its_default_dt_limit_stays_stable():
+    """bending = 10 (a bead 160x stiffer sideways than a contact) at 0.9 of the bound: the whole
+    sheared run stays finite and the chain stays a chain."""
+    ch = Chains(count=1, length=32, bending=10.0)
+    probe = Scene(n_particles=1024, chains=ch)
+    dt = 0.9 * dt_bound(probe)
+    scene = probe.replace(numerics=Numerics(dt=dt), protocol=Protocol(rate=0.05, strain=1.0),
+                          observables=Observables(sigma_xy=StressSampling(every=0.05), f_perp=Sampling(every=0.05)))
+    res = run(scene)
+    assert np.all(np.isfinite(res.sigma_xy)) and np.all((res.f_perp > 0) & (res.f_perp <= 1))
+
+
+@pytest.mark.parametrize("absent", ["bending"])
+def test_a_term_the_scene_does_not_declare_is_never_compiled(absent):
+    others = {"bending": "stiffness=5.0"}[absent]
+    module = {"bending": "bending"}[absent]
+    kernel = {"bending": "forces"}[absent]
+    code = ("from chainshear.engine import Scene, Chains, Protocol, run\n"
+            f"from chainshear.engine.terms import {module}\n"
+            f"s = Scene(n_particles=64, chains=Chains(length=6, {others}), protocol=Protocol(rate=0.5, strain=0.02))\n"
+            "run(s)\n"
+            f"print(sorted(s.features()), len({module}.{kernel}.signatures))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    feats, n = out.stdout.strip().splitlines()[-1].rsplit(" ", 1)
+    assert absent not in feats and n == "0"
