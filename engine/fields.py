@@ -100,8 +100,28 @@ def from_dict(cls, data, path=""):
 ADDITIVE = {"omit_if_default": True}
 
 
+#: field metadata for an ADDITIVE field that does not change the prepared packing (a rule applied
+#: only while shearing): :func:`prepared_fields` leaves it out of the packing's identity, so runs
+#: that differ only in it share one prepared sample.
+RUN_ONLY = {"omit_if_default": True, "prepared": False}
+
+
+def prepared_fields(obj, d):
+    """``d`` (``to_dict(obj)``) without the fields of ``obj`` marked :data:`RUN_ONLY`."""
+    drop = {f.name for f in dataclasses.fields(obj) if f.metadata.get("prepared", True) is False}
+    return {k: v for k, v in d.items() if k not in drop}
+
+
+def _default(f):
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return dataclasses.MISSING
+
+
 def _omitted(obj, f):
-    return f.metadata.get("omit_if_default") and getattr(obj, f.name) == f.default
+    return f.metadata.get("omit_if_default") and getattr(obj, f.name) == _default(f)
 
 
 def to_dict(obj):

@@ -196,3 +196,19 @@ SHEARED.declare(Observable(
      Variable("vx", "length / time", "particle velocity x (half step)", ("particle",)),
      Variable("vy", "length / time", "particle velocity y (half step)", ("particle",))),
     _snapshot, layout=PER_PARTICLE, warm_up=Sampling(at=(0.0,))))
+
+
+def _broken(m, spec, shared):
+    t = m.topology
+    out = np.zeros(t.chain_start.size)
+    first = 0
+    for c, L in enumerate(t.chain_len):  # bonds are stored chain by chain, L - 1 each
+        out[c] = float((t.alive[first:first + L - 1] == 0).sum())
+        first += L - 1
+    return {"broken_bonds": out}
+
+
+SHEARED.declare(Observable(
+    "broken_bonds", "number of broken bonds of each chain (scenes with chains.break_strain)",
+    (Variable("broken_bonds", "1", "number of broken bonds of the chain", ("chain",)),),
+    _broken, needs=("bond_breaking",), additive=True))

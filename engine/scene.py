@@ -16,6 +16,7 @@ it (see ``docs`` in each field's comment and README "Model choices").
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Optional
 
 from . import fields as _f
 from . import stability
@@ -72,6 +73,9 @@ class Chains:
                    (b = 2 bead_radius; see ``engine.terms.bending``).  Default 0 (off): the
                    paper's chains are flexible and its k_c is a stretching stiffness.  A bead's
                    sideways stiffness is 16 bending k_g, so 1/16 matches one contact.
+    break_strain   a bond breaks, permanently, when stretched beyond (1 + break_strain) x its
+                   rest length (see ``engine.terms.breaking``).  Default unset (= false): the
+                   paper's bonds never break.  Does not change the prepared packing.
     """
 
     count: int = 1
@@ -85,6 +89,7 @@ class Chains:
     placement: str = field(default="helix", metadata=_f.ADDITIVE)
     zigzag_run: int = field(default=8, metadata=_f.ADDITIVE)
     bending: float = field(default=0.0, metadata=_f.ADDITIVE)
+    break_strain: Optional[float] = field(default=None, metadata=_f.RUN_ONLY)
 
     def __post_init__(self):
         require(self.count >= 0, "count", self.count, "must be >= 0", "use 0 for a chain-free packing")
@@ -98,6 +103,8 @@ class Chains:
         require(self.wrap_spacing > 0, "wrap_spacing", self.wrap_spacing, "must be > 0", "use e.g. 8.0")
         require(self.placement in ("helix", "zigzag"), "placement", self.placement, "unknown placement",
                 'use "helix" (default) or "zigzag"')
+        require(self.break_strain is None or self.break_strain > 0, "break_strain", self.break_strain,
+                "must be > 0", "give the bond strain at which a bond breaks, e.g. 0.2, or leave it unset")
         require(self.bending >= 0, "bending", self.bending, "must be >= 0",
                 "use 0 for flexible chains (the paper), e.g. 0.1 for semiflexible ones")
         require(self.zigzag_run >= 2, "zigzag_run", self.zigzag_run, "a run needs at least 2 beads", "use e.g. 8")
@@ -302,7 +309,7 @@ class Scene(_f.SceneDict):
             "phi": d["phi"],
             "radii": d["radii"],
             "small_fraction": d["small_fraction"],
-            "chains": d["chains"] if self.chains.active else None,
+            "chains": _f.prepared_fields(self.chains, d["chains"]) if self.chains.active else None,
             "relax": d["relax"],
             "seed": d["seed"],
         }

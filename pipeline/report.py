@@ -384,6 +384,31 @@ def _bending(r, ds):
     r.sections.append(("Extension: bending rigidity", ["ext_bending-lines0.png", "ext_bending-peaks.png"]))
 
 
+def _breaking(r, ds):
+    """Extension: breakable bonds -- the peak, the stress after it and how many bonds broke."""
+    s = ds.sigma_xy
+    pk = an.peak(s.sel(strain=slice(0, 2.5)))
+    late = an.plateau(s, (2.0, 3.0))
+    nb = ds.broken_bonds.isel(chain=0)
+    first = an.first_crossing(nb, 0.5, downward=False)
+    parts = []
+    for e in [float(v) for v in ds.break_strain.values]:
+        parts.append(f"ε_break {e:g}: σ_peak {_fmt(_ms(pk.value.sel(break_strain=e)))}, σ(2-3) "
+                     f"{_fmt(_ms(late.sel(break_strain=e)))}, broken bonds at γ = 3: "
+                     f"{_fmt(_ms(nb.sel(break_strain=e).isel(strain=-1)), 1)}, first break at γ "
+                     f"{_fmt(_ms(first.sel(break_strain=e)))}")
+    end = nb.isel(strain=-1)
+    breaking = end.where(end > 0)
+    single = float((breaking == 1).sum() / max(int(breaking.count()), 1))
+    r.claim("Extension: breakable bonds (chains.break_strain)", "experiments: the post-peak drop comes from "
+            "chains breaking (the paper's model cannot break)", "; ".join(parts), "information",
+            f"in {100 * single:.0f}% of the samples where bonds broke exactly one broke, and the stress fell "
+            "at once; ε_break = 1.0 is never reached and stands for "
+            "unbreakable bonds; a nan first-break strain means no bond broke in that sample")
+    r.sections.append(("Extension: breakable bonds", ["ext_breaking-lines0.png", "ext_breaking-broken.png",
+                                                      "ext_breaking-peaks.png"]))
+
+
 def write_report(studies, store):
     """Write ``<store>/report.md``; ``studies`` is ignored beyond naming (the paper's set is fixed)."""
     r = Report(store)
@@ -391,7 +416,7 @@ def write_report(studies, store):
         ("fig1_chain_length", _fig1), ("fig3a_rate", _fig3a), ("fig3b_cyclic", _fig3b), ("fig3c_profile", _fig3c),
         ("fig3d_4cd_pulled", _pulled), ("claims_pulled_drag_law", _drag_law), ("claims_two_chains", _two_chains),
         ("claims_orientation", _orientation), ("claims_position", _position),
-        ("claims_long_chain_placement", _placement), ("ext_bending", _bending),
+        ("claims_long_chain_placement", _placement), ("ext_bending", _bending), ("ext_breaking", _breaking),
     ]
     timing = []
     for name, fn in plan:

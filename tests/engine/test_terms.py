@@ -19,7 +19,7 @@ from tests.conftest import random_config
 
 L = 12.0
 #: a scene that declares every term (its fields set the terms' constants)
-ALL = Scene(n_particles=256, chains=Chains(count=1, length=10, bending=0.3))
+ALL = Scene(n_particles=256, chains=Chains(count=1, length=10, bending=0.3, break_strain=10.0))
 FORCE_TERMS = [name for name, t in REGISTRY.items() if t.forces is not None]
 
 
@@ -107,6 +107,47 @@ def test_virial_is_the_energy_derivative_under_affine_shear(name, offset):
     assert -w[2] == pytest.approx(dEdg, rel=1e-5, abs=1e-8)  # sigma_xy A = -W_xy = dE/dgamma
 
 
+def test_a_broken_bond_adds_nothing_and_frees_its_beads():
+    pos, rad, pairs, topo = _system(3, 0.0)
+    brk = REGISTRY["bond_breaking"].params(ALL, topo)
+    # bond lengths as laid are within 5 % of rest, except the one we stretch now
+    pos[7:] += 0.3 * (pos[7] - pos[6])  # bond 6-7 stretched by 30 %, the rest of the chain moved along
+    p = REGISTRY["bond_breaking"].params_class(brk.bi, brk.bj, brk.rest, 1.2, brk.alive, brk.excl_prev,
+                                               brk.excl_next)
+    pos %= L
+    fr = _frame(pos, rad, pairs, 0.0)
+    r = np.array([np.hypot(*displacement(*pos[i], *pos[j], L, L, 0.0)) for i, j in zip(topo.bi, topo.bj)])
+    expect = r > 1.2 * topo.rest
+    changes = terms.update_topology((p,), fr)
+    assert changes == expect.sum() >= 1
+    assert np.array_equal(topo.alive == 0, expect)
+    assert terms.update_topology((p,), fr) == 0  # permanent: nothing breaks twice
+    for b in np.flatnonzero(expect):
+        i, j = topo.bi[b], topo.bj[b]
+        assert topo.excl_next[i] == -1 and topo.excl_prev[j] == -1
+    # the bond and the angles on a broken bond add no force, energy or virial: the broken chain
+    # is exactly two chains, 0..6 and 7..9
+    assert np.flatnonzero(expect).tolist() == [6]
+    split = Topology.build(rad, np.array([0, 7]), np.array([7, 3]))
+    out = []
+    for t in (topo, split):
+        both = (REGISTRY["bonds"].params(ALL, t), REGISTRY["bending"].params(ALL, t))
+        f = np.zeros_like(pos)
+        terms.compute_forces(both, fr, f)
+        out.append((f, terms.potential_energy(both, fr), terms.virial(both, fr)))
+    assert np.array_equal(out[0][0], out[1][0]) and out[0][1:] == out[1][1:]
+
+
+def test_breaking_has_no_force_energy_or_virial_of_its_own():
+    pos, rad, pairs, topo = _system(3, 0.0)
+    p = _params("bond_breaking", topo)
+    fr = _frame(pos, rad, pairs, 0.0)
+    f = np.ones_like(pos)
+    assert terms.compute_forces(p, fr, f) == 0 and np.all(f == 0)
+    assert terms.potential_energy(p, fr) == 0.0 and terms.virial(p, fr) == (0.0, 0.0, 0.0, 0.0)
+    assert REGISTRY["bond_breaking"].stiffness(ALL) == {}
+
+
 def test_bending_share_of_the_bound_is_the_zigzag_mode_of_a_long_chain():
     """Leap-frog on a straight 64-bead chain with bending alone: a small zigzag perturbation stays
     bounded at dt = 0.97 x 2/omega_bend and grows at 1.03 x, with omega_bend^2 = 2 x (the term's
@@ -144,6 +185,8 @@ def test_bound_sums_every_declared_term():
     w2 = 2.0 * ((6 - 2) * kg + 2 * 10.0 * kg + 8 * 0.5 * kg)
     assert dt_bound(bent) == pytest.approx(2.0 / np.sqrt(w2), rel=1e-12)
     assert dt_bound(bent) < dt_bound(base)
+    # breaking only removes stiffness
+    assert dt_bound(base.replace(chains=Chains(count=1, length=32, break_strain=0.3))) == dt_bound(base)
 
 
 def test_stiffest_bending_at_its_default_dt_limit_stays_stable():
@@ -158,11 +201,11 @@ def test_stiffest_bending_at_its_default_dt_limit_stays_stable():
     assert np.all(np.isfinite(res.sigma_xy)) and np.all((res.f_perp > 0) & (res.f_perp <= 1))
 
 
-@pytest.mark.parametrize("absent", ["bending"])
+@pytest.mark.parametrize("absent", ["bending", "bond_breaking"])
 def test_a_term_the_scene_does_not_declare_is_never_compiled(absent):
-    others = {"bending": "stiffness=5.0"}[absent]
-    module = {"bending": "bending"}[absent]
-    kernel = {"bending": "forces"}[absent]
+    others = {"bending": "break_strain=0.5", "bond_breaking": "bending=0.2"}[absent]
+    module = {"bending": "bending", "bond_breaking": "breaking"}[absent]
+    kernel = {"bending": "forces", "bond_breaking": "topology"}[absent]
     code = ("from chainshear.engine import Scene, Chains, Protocol, run\n"
             f"from chainshear.engine.terms import {module}\n"
             f"s = Scene(n_particles=64, chains=Chains(length=6, {others}), protocol=Protocol(rate=0.5, strain=0.02))\n"
@@ -172,3 +215,70 @@ def test_a_term_the_scene_does_not_declare_is_never_compiled(absent):
     assert out.returncode == 0, out.stderr
     feats, n = out.stdout.strip().splitlines()[-1].rsplit(" ", 1)
     assert absent not in feats and n == "0"
+
+
+# -- bond breaking in whole runs -------------------------------------------------------------------
+
+BREAK_OBS = Observables(sigma_xy=StressSampling(every=0.01), broken_bonds=Sampling(every=0.01),
+                        f_perp=Sampling(every=0.05))
+
+
+@pytest.fixture(scope="module")
+def breaking_runs():
+    base = Scene(n_particles=1024, chains=Chains(count=1, length=32), protocol=Protocol(rate=0.05, strain=1.0),
+                 observables=BREAK_OBS)
+    from chainshear.engine import prepare
+
+    pk = prepare(base)
+    intact = run(base, packing=pk)
+    brk = base.replace(chains=Chains(count=1, length=32, break_strain=0.02))
+    broken = run(brk, packing=pk)
+    return base, brk, pk, intact, broken
+
+
+def test_breaking_threshold_shares_the_packing_and_changes_nothing_until_a_bond_breaks(breaking_runs):
+    base, brk, pk, intact, broken = breaking_runs
+    assert brk.packing_dict() == base.packing_dict()
+    n = broken.broken_bonds[:, 0]
+    assert np.all(np.diff(n) >= 0) and n[-1] >= 1, "no bond broke: the test would be empty"
+    first = int(np.argmax(n > 0))
+    assert first > 0
+    # bitwise equal up to the sample before the first break (the test itself adds no arithmetic)
+    assert np.array_equal(intact.sigma_xy[:first], broken.sigma_xy[:first])
+    assert not np.array_equal(intact.sigma_xy, broken.sigma_xy)
+    assert "broken_bonds" not in intact.data or intact.broken_bonds.size == 0  # needs the term
+
+
+def test_a_run_continued_across_breaks_is_bitwise_the_uninterrupted_one(breaking_runs):
+    """The broken bonds travel with the checkpoint: continuing from one taken before the first
+    break and from one taken after it both give the uninterrupted run bit for bit."""
+    base, brk, pk, intact, broken = breaking_runs
+    saved = []
+    run(brk, packing=pk, on_checkpoint=saved.append, checkpoint_every=0.02)
+    has_broken = [bool((st["term_bond_breaking_alive"] == 0).any()) for st in saved]
+    assert any(has_broken) and not all(has_broken), "the checkpoints do not straddle a break"
+    for k in (has_broken.index(True) - 1, has_broken.index(True)):
+        cont = run(brk, packing=pk, checkpoint=saved[k])
+        for var in broken.data:
+            assert np.array_equal(broken.data[var], cont.data[var], equal_nan=True), (k, var)
+
+
+def test_freed_beads_meet_as_disks_and_the_list_stays_complete():
+    scene = Scene(n_particles=1024, chains=Chains(count=1, length=32, break_strain=0.02),
+                  protocol=Protocol(rate=0.05, strain=1.0))
+    sim = ShearedPacking(scene)
+    sim.advance(4000)
+    topo = sim.topology
+    assert (topo.alive == 0).sum() >= 1
+    broken = np.flatnonzero(topo.alive == 0)
+    assert np.all(topo.excl_next[topo.bi[broken]] == -1) and np.all(topo.excl_prev[topo.bj[broken]] == -1)
+    sim.ensure_list()
+    off = sim.offset()
+    nl = sim.nl
+    listed = {(min(a, b), max(a, b)) for a, b in zip(nl.pi[:nl.npairs].tolist(), nl.pj[:nl.npairs].tolist())}
+    near = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, 0.0, topo.excl_prev, topo.excl_next))
+    assert near <= listed
+    # the freed pairs are candidates of the list again (they are no longer excluded)
+    freed = {(int(topo.bi[b]), int(topo.bj[b])) for b in broken}
+    everything = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, 1e6, topo.excl_prev, topo.excl_next))
+    assert freed <= everything
