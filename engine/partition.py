@@ -150,40 +150,39 @@ def fill_cells(nl, pos, Lx, Ly):
         head[c] = i
 
 
-@njit(cache=True, nogil=True)
-def excluded(excl_prev, excl_next, i, j):
-    """Whether j is a bonded partner of i that the list leaves out (None: nothing excluded).
-    The arrays are arguments here, not tuple fields, so that numba prunes the None case."""
+@njit(cache=True, nogil=True, inline="always")
+def _try_pair(pos, rad, i, j, xi, yi, ri, geo, excl_prev, excl_next, pi, pj, count):
+    """List pair (i, j) if it is closer than r_i + r_j + skin; ``geo`` = (Lx, Ly, offset, skin).
+    Inlined into :func:`build` and :func:`build_cross`, whose *arguments* ``excl_prev`` and
+    ``excl_next`` are, so that numba prunes the test when they are None."""
     if excl_prev is not None:
-        return j == excl_prev[i] or j == excl_next[i]
-    return False
-
-
-@njit(cache=True, nogil=True)
-def _try_pair(nl, pos, rad, i, j, xi, yi, ri, Lx, Ly, offset, count):
-    if excluded(nl.excl_prev, nl.excl_next, i, j):
-        return count
+        if j == excl_prev[i] or j == excl_next[i]:
+            return count
+    Lx, Ly, offset, skin = geo
     dx, dy = displacement(xi, yi, pos[j, 0], pos[j, 1], Lx, Ly, offset)
-    rc = ri + rad[j] + nl.skin
+    rc = ri + rad[j] + skin
     if dx * dx + dy * dy < rc * rc:
-        if count < nl.pi.shape[0]:
-            nl.pi[count] = i
-            nl.pj[count] = j
+        if count < pi.shape[0]:
+            pi[count] = i
+            pj[count] = j
         count += 1
     return count
 
 
 @njit(cache=True, nogil=True)
-def build(nl, pos, rad, Lx, Ly, offset, skip, start):
+def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
     """Write, from index ``start`` of ``pi``/``pj``, every pair closer than r_i + r_j + skin
     between particles not marked in ``skip`` (None: all), each pair once; cells must be filled
     (:func:`fill_cells`).  Returns the number of pairs written or, past the arrays' capacity,
-    counted.  Bonded partners (``nl.excl_*``) are left out.
+    counted.  Bonded partners (``excl_prev``/``excl_next``, the list's exclusions, or None) are
+    left out.
 
     Half stencil: from particle i, the later particles of its own cell, the next cell in its
     row, and the three cells of the row above -- for the top row, the bottom row seen through
     the sliding plane, i.e. the columns around x_i - offset.  Needs ncx, ncy >= 3."""
-    ncx, ncy, head, nxt = nl.ncx, nl.ncy, nl.head, nl.nxt
+    # the list's arrays as locals: the hot loop then touches no tuple fields
+    ncx, ncy, head, nxt, pi, pj = nl.ncx, nl.ncy, nl.head, nl.nxt, nl.pi, nl.pj
+    geo = (Lx, Ly, offset, nl.skin)
     n = pos.shape[0]
     cw = Lx / ncx
     ch = Ly / ncy
@@ -217,16 +216,17 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, start):
                 if skip is not None:
                     ok = not skip[j]
                 if ok:
-                    count = _try_pair(nl, pos, rad, i, j, xi, yi, ri, Lx, Ly, offset, count)
+                    count = _try_pair(pos, rad, i, j, xi, yi, ri, geo, excl_prev, excl_next, pi, pj, count)
                 j = nxt[j]
     return count - start
 
 
 @njit(cache=True, nogil=True)
-def build_cross(nl, pos, rad, Lx, Ly, offset, start):
+def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
     """Every pair with at least one particle in ``nl.zone`` (full 3 x 3 stencil around each zone
     particle, the sliding plane included), each pair once, written from ``start``."""
-    ncx, ncy, head, nxt, zone = nl.ncx, nl.ncy, nl.head, nl.nxt, nl.zone
+    ncx, ncy, head, nxt, zone, pi, pj = nl.ncx, nl.ncy, nl.head, nl.nxt, nl.zone, nl.pi, nl.pj
+    geo = (Lx, Ly, offset, nl.skin)
     n = pos.shape[0]
     cw = Lx / ncx
     ch = Ly / ncy
@@ -252,7 +252,7 @@ def build_cross(nl, pos, rad, Lx, Ly, offset, start):
                 j = head[row * ncx + (c0 + dxc) % ncx]
                 while j >= 0:
                     if j != i and (not zone[j] or j > i):
-                        count = _try_pair(nl, pos, rad, i, j, xi, yi, ri, Lx, Ly, offset, count)
+                        count = _try_pair(pos, rad, i, j, xi, yi, ri, geo, excl_prev, excl_next, pi, pj, count)
                     j = nxt[j]
     return count - start
 
@@ -261,7 +261,7 @@ def build_cross(nl, pos, rad, Lx, Ly, offset, start):
 def build_all(nl, pos, rad, Lx, Ly, offset):
     """One list of all pairs, in one part (cells filled here); returns the count."""
     fill_cells(nl, pos, Lx, Ly)
-    return build(nl, pos, rad, Lx, Ly, offset, None, 0)
+    return build(nl, pos, rad, Lx, Ly, offset, None, nl.excl_prev, nl.excl_next, 0)
 
 
 @njit(cache=True, nogil=True)
@@ -426,10 +426,10 @@ def refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
         for i in range(pos.shape[0]):
             r = min(int(pos[i, 1] / ch), ncy - 1)
             zone[i] = r < nl.plane_rows or r >= ncy - nl.plane_rows
-        nb = build(nl, pos, rad, Lx, Ly, offset, zone, 0)
+        nb = build(nl, pos, rad, Lx, Ly, offset, zone, nl.excl_prev, nl.excl_next, 0)
     else:
         nb = counts[0]
-    nc = build_cross(nl, pos, rad, Lx, Ly, offset, nb)
+    nc = build_cross(nl, pos, rad, Lx, Ly, offset, nl.excl_prev, nl.excl_next, nb)
     if nb + nc > nl.pi.shape[0]:
         if mode == FULL:
             counts[0] = -1

@@ -22,12 +22,12 @@ ContactParams = namedtuple("ContactParams", ["kg", "close"])
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _pair(fr, p):
-    """(dx, dy, contact distance s = r_i + r_j, squared distance) of listed pair ``p``."""
-    i = fr.pi[p]
-    j = fr.pj[p]
-    dx, dy = displacement(fr.pos[i, 0], fr.pos[i, 1], fr.pos[j, 0], fr.pos[j, 1], fr.Lx, fr.Ly, fr.offset)
-    return i, j, dx, dy, fr.rad[i] + fr.rad[j], dx * dx + dy * dy
+def _pair(pos, rad, pi, pj, p, Lx, Ly, offset):
+    """(i, j, dx, dy, contact distance s = r_i + r_j, squared distance) of listed pair ``p``."""
+    i = pi[p]
+    j = pj[p]
+    dx, dy = displacement(pos[i, 0], pos[i, 1], pos[j, 0], pos[j, 1], Lx, Ly, offset)
+    return i, j, dx, dy, rad[i] + rad[j], dx * dx + dy * dy
 
 
 @njit(cache=True, nogil=True)
@@ -35,9 +35,10 @@ def forces(cp, fr, force):
     """Add contact forces to ``force``; returns how many pairs are closer than close x (r_i + r_j)."""
     kg = cp.kg
     close = cp.close
+    pos, rad, Lx, Ly, offset, pi, pj, npairs = fr  # locals: the loop touches no tuple fields
     worst = 0
-    for p in range(fr.npairs):
-        i, j, dx, dy, s, r2 = _pair(fr, p)
+    for p in range(npairs):
+        i, j, dx, dy, s, r2 = _pair(pos, rad, pi, pj, p, Lx, Ly, offset)
         if r2 < s * s:
             r = math.sqrt(r2)
             if r > 1e-12:
@@ -57,9 +58,10 @@ def forces(cp, fr, force):
 
 @njit(cache=True, nogil=True)
 def energy(cp, fr):
+    pos, rad, Lx, Ly, offset, pi, pj, npairs = fr
     e = 0.0
-    for p in range(fr.npairs):
-        i, j, dx, dy, s, r2 = _pair(fr, p)
+    for p in range(npairs):
+        i, j, dx, dy, s, r2 = _pair(pos, rad, pi, pj, p, Lx, Ly, offset)
         if r2 < s * s:
             d = s - math.sqrt(r2)
             e += 0.5 * cp.kg * d * d
@@ -72,8 +74,9 @@ def virial(cp, fr):
     wyy = 0.0
     wxy = 0.0
     wyx = 0.0
-    for p in range(fr.npairs):
-        i, j, dx, dy, s, r2 = _pair(fr, p)
+    pos, rad, Lx, Ly, offset, pi, pj, npairs = fr
+    for p in range(npairs):
+        i, j, dx, dy, s, r2 = _pair(pos, rad, pi, pj, p, Lx, Ly, offset)
         if r2 < s * s:
             r = math.sqrt(r2)
             f = cp.kg * (s - r) / r if r > 1e-12 else 0.0
