@@ -1,7 +1,14 @@
 """Engine benchmark: prints speed figures (never asserted in tests).
 
     chainshear bench            (or: python -m chainshear.engine.bench)
+    chainshear bench --vs-lammps
 
+0. Whole runs, the headline: the paper's scenes sheared from rest as a user runs them (the
+   model built, the neighbour list built, every step), on one pinned core, with the kernels
+   compiled beforehand (as the pipeline's warm-up does) and the preparation (FIRE) listed
+   apart; with the neighbour-list rebuild counts.  ``--vs-lammps`` runs each Fig. 1 scene in
+   LAMMPS too, one after the other in the same process, on the same packing, and prints the
+   ratio.  Everything below is a best-of-repeats window, labelled as such.
 1. JIT cost: a first run in a fresh process with an empty numba cache (cold) and again with
    the cache filled (warm).
 2. The Fig. 1 scene (N = 4096, rate 5e-2, default dt) without and with a 64-bead chain, on one
@@ -84,8 +91,89 @@ def jit_times():
     return out
 
 
-def main(quick=False, sizes=None):
-    print("chainshear engine benchmark (one core; best of repeats)\n")
+def _pin_one_core():
+    """Pin this process to one core; returns (core, the affinity to restore) or (None, None)."""
+    try:
+        before = os.sched_getaffinity(0)
+        core = min(before)
+        os.sched_setaffinity(0, {core})
+        return core, before
+    except (AttributeError, OSError):
+        return None, None
+
+
+def whole_run_scenes(quick=False):
+    """(label, scene) of the whole-run table: Fig. 1 at L = 0, W, 2W; a cyclic run; large boxes."""
+    fig1 = Scene(n_particles=4096, protocol=Protocol(rate=0.05, strain=2.0), observables=Observables(sigma_xy=None))
+    out = [("Fig. 1, no chain", fig1), ("Fig. 1, L = W = 64", fig1.replace(chains=Chains(count=1, length=64))),
+           ("Fig. 1, L = 2W = 128", fig1.replace(chains=Chains(count=1, length=128)))]
+    out.append(("cyclic, L = W, A = 1, 1 cycle", fig1.replace(chains=Chains(count=1, length=64),
+                                                              protocol=Protocol(kind="cyclic", rate=0.05, cycles=1))))
+    out.append(("N = 16384, no chain", fig1.replace(n_particles=16384)))
+    if not quick:
+        out.append(("N = 65536, no chain", fig1.replace(n_particles=65536)))
+    return out
+
+
+def whole_runs(quick=False, vs_lammps=False, scenes=None):
+    """Print (and return) the whole-run table."""
+    core, before = _pin_one_core()
+    try:
+        return _whole_runs(quick, vs_lammps, scenes, core)
+    finally:
+        if before is not None:
+            os.sched_setaffinity(0, before)
+
+
+def _whole_runs(quick, vs_lammps, scenes, core):
+    from . import kinds
+    from . import lammps as lmp
+    from .simulate import run
+
+    if vs_lammps and not lmp.available():
+        print('LAMMPS is not installed: pip install ".[lammps]"; measuring chainshear alone\n')
+        vs_lammps = False
+    scenes = scenes or whole_run_scenes(quick)
+    if vs_lammps:
+        scenes = [(k, s) for k, s in scenes if k.startswith("Fig. 1")]
+    print(f"Whole runs from rest to strain 2 (cyclic: 4 strain units), rate 5e-2, dt = 0.005, observables off, "
+          f"one core (pinned: {core}); preparation excluded and listed apart"
+          + (f"; LAMMPS {lmp.version()} (stock styles, skin 1.0) on the same packing" if vs_lammps else ""))
+    head = f"  {'scene':32s} {'prep [s]':>9s} {'run [s]':>8s} {'M p-steps/s':>12s} {'rebuilds':>9s}"
+    if vs_lammps:
+        head += f" {'LAMMPS [s]':>11s} {'LAMMPS M/s':>11s} {'ratio':>6s}"
+    print(head)
+    rows = []
+    for label, scene in scenes:
+        run(kinds.of(scene).warm_up(scene))  # compile (or load) this scene's kernels first
+        t0 = time.perf_counter()
+        pk = prepare(scene)
+        prep = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = run(scene, packing=pk)
+        wall = time.perf_counter() - t0
+        mps = scene.n_particles * res.n_steps / wall / 1e6
+        row = {"scene": label, "prep": prep, "run": wall, "mps": mps, "rebuilds": res.n_builds, "steps": res.n_steps}
+        line = f"  {label:32s} {prep:9.1f} {wall:8.2f} {mps:12.1f} {res.n_builds:9d}"
+        if vs_lammps:
+            t0 = time.perf_counter()
+            with lmp.LammpsRun(scene, pk) as lr:
+                lr.shear(every=0)
+            lw = time.perf_counter() - t0
+            lm = scene.n_particles * res.n_steps / lw / 1e6
+            row.update(lammps=lw, lammps_mps=lm, ratio=mps / lm)
+            line += f" {lw:11.2f} {lm:11.1f} {mps / lm:5.2f}x"
+        print(line)
+        rows.append(row)
+    print()
+    return rows
+
+
+def main(quick=False, sizes=None, vs_lammps=False):
+    whole_runs(quick=quick, vs_lammps=vs_lammps)
+    if vs_lammps:
+        return 0
+    print("chainshear engine benchmark, best windows (one core; best of repeats, after a warm-up)\n")
     cold, warm = jit_times()
     print(f"JIT: cold start {cold:.1f} s (empty cache), warm start {warm:.2f} s (cached)\n")
     steps = 1000 if quick else 3000

@@ -8,6 +8,8 @@
     chainshear bench                    engine speed figures (particle-steps per second)
     chainshear bench --pipeline         parallel efficiency and per-task overhead of the pipeline
     chainshear export STUDY.toml        snapshots of one task as extended XYZ (OVITO)
+    chainshear crosscheck STUDY.toml --sel DIM=VALUE ...   one task in chainshear and LAMMPS
+    chainshear bench --vs-lammps        whole Fig. 1 runs in both engines, one core, side by side
 
 Exit codes: 0 success, 1 some task failed, 2 bad input (nothing was run or changed),
 3 the store is busy.
@@ -98,6 +100,29 @@ def cmd_report(args):
     return 0
 
 
+def _parse_sel(items):
+    from .study import StudyError
+
+    sel = {}
+    for item in items:
+        if "=" not in item:
+            raise StudyError(f"--sel {item!r}: expected DIM=VALUE. Fix: e.g. --sel seed=0")
+        k, v = item.split("=", 1)
+        try:
+            sel[k] = int(v) if k == "case" else float(v)
+        except ValueError:
+            sel[k] = v
+    return sel
+
+
+def cmd_crosscheck(args):
+    from .crosscheck import crosscheck
+
+    (st,) = _load([args.study])
+    crosscheck(st, _parse_sel(args.sel), args.out, tol=args.tol, seeds=args.seeds)
+    return 0
+
+
 def cmd_export(args):
     """Snapshots of one task as extended XYZ frames (OVITO opens them)."""
     import numpy as np
@@ -112,12 +137,7 @@ def cmd_export(args):
     if not os.path.exists(path):
         raise StudyError(f"{path}: no snapshots. Fix: add snapshot = {{ every = ... }} to [scene.observables] "
                          "and run the study")
-    sel = {}
-    for item in args.sel:
-        if "=" not in item:
-            raise StudyError(f"--sel {item!r}: expected DIM=VALUE. Fix: e.g. --sel seed=0")
-        k, v = item.split("=", 1)
-        sel[k] = float(v) if k not in ("case",) else int(v)
+    sel = _parse_sel(args.sel)
     with xr.open_dataset(path) as ds:
         p = ds.load()
     for d, _ in st.dims:
@@ -150,7 +170,7 @@ def cmd_bench(args):
         return pipeline_bench()
     from chainshear.engine.bench import main as bench_main
 
-    return bench_main(quick=args.quick, sizes=args.sizes)
+    return bench_main(quick=args.quick, sizes=args.sizes, vs_lammps=args.vs_lammps)
 
 
 def main(argv=None):
@@ -196,7 +216,19 @@ def main(argv=None):
     b.add_argument("--sizes", type=int, nargs="*", default=None, help="system sizes N")
     b.add_argument("--pipeline", action="store_true",
                    help="instead: parallel efficiency and overhead of the pipeline (8 tasks of ~10 s)")
+    b.add_argument("--vs-lammps", action="store_true",
+                   help="whole runs of the Fig. 1 scenes in chainshear and LAMMPS, one core, side by side")
     b.set_defaults(func=cmd_bench)
+
+    c = sub.add_parser("crosscheck", parents=[common],
+                       help="one task of a study in chainshear and in LAMMPS, from the same packing")
+    c.add_argument("study")
+    c.add_argument("--sel", nargs="*", default=[], help="DIM=VALUE for each sweep dimension, e.g. chain_length=64")
+    c.add_argument("--tol", type=float, default=0.02,
+                   help="agreement: |difference| <= tol x max|sigma| (default 0.02)")
+    c.add_argument("--seeds", type=int, default=0,
+                   help="also compare seed-averaged peak and plateau over seeds 0..N-1 (seed need not be selected)")
+    c.set_defaults(func=cmd_crosscheck)
 
     args = p.parse_args(argv)
     from chainshear.engine import InstabilityError, SceneError
