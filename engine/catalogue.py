@@ -30,12 +30,14 @@ PER_PARTICLE = "per_particle"  # on snapshot_<main>, in the per-particle compani
 @dataclass(frozen=True)
 class Variable:
     """One recorded variable: ``units`` (reduced units, see the scene's docs), ``long_name``,
-    and ``dims``, the named extra dimensions of one sample (``("chain",)``, ``("particle",)``)."""
+    ``dims``, the named extra dimensions of one sample (``("chain",)``, ``("particle",)``), and
+    ``symbol``, a short label for figures (matplotlib mathtext; default: the name)."""
 
     name: str
     units: str
     long_name: str
     dims: tuple = ()
+    symbol: str = ""
 
 
 @dataclass(frozen=True)

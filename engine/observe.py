@@ -113,7 +113,8 @@ def _sigma_xy(m, spec, shared):
 
 SHEARED.declare(Observable(
     "sigma_xy", "shear stress from the virial of every force term (kinetic part optional)",
-    (Variable("sigma_xy", "force / length", "shear stress -(1/A) sum_pairs x_ij F_ij,y (virial)"),),
+    (Variable("sigma_xy", "force / length", "shear stress -(1/A) sum_pairs x_ij F_ij,y (virial)",
+              symbol=r"$\sigma_{xy}$"),),
     _sigma_xy, sampling=StressSampling, default=StressSampling(every=0.01),
     warm_up=StressSampling(every=0.01, kinetic=True)))
 
@@ -125,7 +126,7 @@ def _pressure(m, spec, shared):
 
 SHEARED.declare(Observable(
     "pressure", "pressure from the virial",
-    (Variable("pressure", "force / length", "pressure (1/2A) sum_pairs r_ij . F_ij (virial)"),), _pressure))
+    (Variable("pressure", "force / length", "pressure (1/2A) sum_pairs r_ij . F_ij (virial)", symbol="P"),), _pressure))
 
 
 def _energy(m, spec, shared):
@@ -152,7 +153,7 @@ def _profile_coords(m, spec):
 
 SHEARED.declare(Observable(
     "velocity_profile", "flow profile <v_x>(y) in equal slabs",
-    (Variable("v_x", "length / time", "mean flow velocity <v_x> in a slab of height y", ("y",)),),
+    (Variable("v_x", "length / time", "mean flow velocity <v_x> in a slab of height y", ("y",), r"$v_x$"),),
     _profile, sampling=ProfileSampling, layout=PROFILE, coords=_profile_coords,
     warm_up=ProfileSampling(every=0.01, bins=4)))
 
@@ -166,7 +167,8 @@ def _f_perp(m, spec, shared):
 
 SHEARED.declare(Observable(
     "f_perp", "fraction of each chain's length perpendicular to the flow",
-    (Variable("f_perp", "1", "fraction of chain length perpendicular to the flow, sum|dy| / sum|dr|", ("chain",)),),
+    (Variable("f_perp", "1", "fraction of chain length perpendicular to the flow, sum|dy| / sum|dr|", ("chain",),
+              r"$f_\perp$"),),
     _f_perp, needs=("bonds",)))
 
 

@@ -54,6 +54,7 @@ Units: the model's own (r_0 = 1, m = 1); time in those units.
 
 import dataclasses
 import math
+from collections import namedtuple
 from dataclasses import dataclass, field
 from typing import Optional
 
@@ -95,12 +96,13 @@ def _configuration(m, spec, shared):
 
 PULLED.declare(Observable(
     "force", "the force the driven bead exerts on the chain",
-    (Variable("F_tot", "force", "magnitude of the force the driven bead exerts on the chain"),
+    (Variable("F_tot", "force", "magnitude of the force the driven bead exerts on the chain", symbol=r"$F_{tot}$"),
      Variable("F_x", "force", "x component of the force the driven bead exerts on the chain")),
     _force, default=Sampling(every=2.0), warm_up=Sampling(every=0.5)))
 PULLED.declare(Observable(
     "f_perp", "fraction of the chain's length perpendicular to the pulling",
-    (Variable("f_perp", "1", "fraction of chain length perpendicular to the pulling, sum|dy| / sum|dr|"),),
+    (Variable("f_perp", "1", "fraction of chain length perpendicular to the pulling, sum|dy| / sum|dr|",
+              symbol=r"$f_\perp$"),),
     _f_perp, default=Sampling(every=2.0), warm_up=Sampling(every=0.5)))
 PULLED.declare(Observable(
     "configuration", "every bead's position",
@@ -197,13 +199,26 @@ class PulledChainScene(_f.SceneDict):
         return None
 
 
+#: the pulled chain's constants: dt [time], mass, k [force / length] spring constant, r0 [length]
+#: rest length, c drag prefactor, eta [mass / time] damping, v_drive [length / time], W [length]
+#: the driven bead's height, bottom_upper (bool), law (the drag law's code, DRAG_LAWS)
+PulledParams = namedtuple("PulledParams", ["dt", "mass", "k", "r0", "c", "eta", "v_drive", "W", "bottom_upper", "law"])
+
+
+def pulled_params(scene):
+    return PulledParams(float(scene.dt), float(scene.mass), float(scene.stiffness), float(scene.rest_length),
+                        float(scene.drag), float(scene.damping), float(scene.velocity), float(scene.W),
+                        scene.bottom_drag == "upper", DRAG_LAWS[scene.drag_law])
+
+
 @njit(cache=True, nogil=True)
-def pulled_advance(pos, vel, step0, nsteps, dt, mass, k, r0, c, eta, v_drive, W, bottom_upper, law):
-    """Advance the pulled chain by ``nsteps`` steps of ``dt`` (in place).
+def pulled_advance(pos, vel, step0, nsteps, params):
+    """Advance the pulled chain by ``nsteps`` steps of ``params.dt`` (in place).
 
     ``law``: 0 horizontal (x drag c|dy|), 1 isotropic (c|dy| on x and y), 2 projected (c|dy| on x,
     c|dx| on y); dy, dx are the extents of the segment to the lower neighbour (the upper one for the
     bottom bead when ``bottom_upper``).  Returns OK, or NONFINITE when a value became non-finite."""
+    dt, mass, k, r0, c, eta, v_drive, W, bottom_upper, law = params
     n = pos.shape[0]
     f = np.zeros((n, 2))
     for s in range(nsteps):
@@ -268,6 +283,7 @@ class PulledChain:
         self.step = 0
         self.extent = scene.duration
         self.per_step = scene.dt
+        self.params = pulled_params(scene)
 
     def features(self):
         return set()
@@ -277,8 +293,7 @@ class PulledChain:
         if nsteps <= 0:
             return
         e = self.step + nsteps
-        st = pulled_advance(self.pos, self.vel, self.step, nsteps, s.dt, s.mass, s.stiffness, s.rest_length,
-                            s.drag, s.damping, s.velocity, s.W, s.bottom_drag == "upper", DRAG_LAWS[s.drag_law])
+        st = pulled_advance(self.pos, self.vel, self.step, nsteps, self.params)
         if st != OK:
             raise InstabilityError("non-finite positions", e, e * s.dt * s.velocity, s.dt, s.dt / 2)
         self.step = e

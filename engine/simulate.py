@@ -61,7 +61,7 @@ class Result:
     step), and the nominal ``strain_path`` (accumulated |strain|) and signed ``strain`` it was
     requested at (the step is the nearest one, within half a step); for the pulled chain these
     two hold the driven bead's displacement.  ``data[var]`` is an array of shape
-    (samples, *extra dims) with ``meta[var] = (observable, dims, units, long_name)``.
+    (samples, *extra dims) with ``meta[var] = (observable, dims, units, long_name, symbol)``.
     ``coords[dim] = (values, units, long_name)`` labels extra dimensions that have values (the
     profile's ``y``); ``particle_fields[name] = (values, units, long_name)`` are per-particle
     constants (radius, chain id) for the per-particle file.  Attribute access
@@ -147,7 +147,7 @@ def run(scene, packing=None, checkpoint=None, on_checkpoint=None, checkpoint_eve
         samples[name] = model.grid(steps, marks)
         for v in obs.variables:
             data[v.name] = np.array(records[name].get(v.name, []), dtype=np.float64)
-            meta[v.name] = (name, v.dims, v.units, v.long_name)
+            meta[v.name] = (name, v.dims, v.units, v.long_name, v.symbol)
         if obs.coords is not None:
             coords.update(obs.coords(model, getattr(scene.observables, name)))
     info = model.summary()

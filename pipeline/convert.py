@@ -22,6 +22,8 @@ from chainshear.engine.catalogue import PER_PARTICLE, PROFILE
 RESULT_FORMAT = 1
 SAMPLE_UNITS = {"strain": ("1", "shear strain"), "strain_path": ("1", "accumulated |shear strain|"),
                 "time": ("time", "time")}
+#: figure labels of the sample dimensions (variables bring their own, declared with them)
+SAMPLE_SYMBOLS = {"strain": r"$\gamma$", "strain_path": r"accumulated $|\gamma|$", "time": "t"}
 
 
 def result_to_dataset(result, attrs=None):
@@ -53,18 +55,22 @@ def result_to_dataset(result, attrs=None):
         target_v, target_c = (pvars, pcoords) if layout[obs] == PER_PARTICLE else (data_vars, coords)
         key = "strain_path" if main == "strain_path" else main
         units, long_name = SAMPLE_UNITS[main]
-        target_c[dim] = xr.Variable(dim, smp[key], {"units": units, "long_name": long_name})
+        target_c[dim] = xr.Variable(dim, smp[key], {"units": units, "long_name": long_name,
+                                                     "symbol": SAMPLE_SYMBOLS[main]})
         if main != "time" and dim == main:
             target_c["time"] = xr.Variable(dim, smp["time"], {"units": "time", "long_name": "time"})
         if main == "strain_path":
             target_c[f"{dim}_strain" if dim != main else "strain"] = xr.Variable(
                 dim, smp["strain"], {"units": "1", "long_name": "shear strain"})
-    for var, (obs, extra_dims, units, long_name) in result.meta.items():
+    for var, (obs, extra_dims, units, long_name, symbol) in result.meta.items():
         if obs not in groups:
             continue
         dims = (groups[obs],) + tuple(extra_dims)
         target = pvars if layout[obs] == PER_PARTICLE else data_vars
-        target[var] = xr.Variable(dims, result.data[var], {"units": units, "long_name": long_name})
+        attrs = {"units": units, "long_name": long_name}
+        if symbol:
+            attrs["symbol"] = symbol
+        target[var] = xr.Variable(dims, result.data[var], attrs)
     for dim, (values, units, long_name) in result.coords.items():
         coords[dim] = xr.Variable(dim, values, {"units": units, "long_name": long_name})
     if pvars:

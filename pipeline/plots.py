@@ -34,11 +34,10 @@ from .plotkinds import CHOICES, COMMON_KEYS, KEYS, KINDS, REQUIRED, SIDE_OUTPUTS
 
 
 def _label(da):
+    """Axis label: the variable's declared symbol (or a short long_name, or its name) and units."""
     u = da.attrs.get("units", "")
     ln = da.attrs.get("long_name", da.name)
-    short = {"sigma_xy": r"$\sigma_{xy}$", "f_perp": r"$f_\perp$", "strain": r"$\gamma$", "F_tot": r"$F_{tot}$",
-             "time": "t", "strain_path": r"accumulated $|\gamma|$", "pressure": "P", "v_x": r"$v_x$"}
-    name = short.get(da.name, ln if len(str(ln)) < 30 else da.name)
+    name = da.attrs.get("symbol") or (ln if len(str(ln)) < 30 else da.name)
     return f"{name} [{u}]" if u and u != "1" else str(name)
 
 

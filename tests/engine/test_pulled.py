@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from chainshear.engine import PulledChainScene, SceneError, run
-from chainshear.engine.pulled import DRAG_LAWS, pulled_advance
+from chainshear.engine.pulled import DRAG_LAWS, PulledParams, pulled_advance
 
 
 def _peak(**kw):
@@ -75,7 +75,7 @@ def test_drag_law_uses_the_segment_extent_it_names(law, drag_x, drag_y):
     pos = np.array([[0.0, 10.0] + i * seg for i in range(n)])
     vel = np.tile([0.3, -0.2], (n, 1))
     v0 = vel.copy()
-    assert pulled_advance(pos, vel, 0, 1, dt, 1.0, 0.3, 1.0, c, eta, 0.0, 10.0, True, DRAG_LAWS[law]) == 0
+    assert pulled_advance(pos, vel, 0, 1, PulledParams(dt, 1.0, 0.3, 1.0, c, eta, 0.0, 10.0, True, DRAG_LAWS[law])) == 0
     ext = {"dx": 0.6, "dy": 0.8, None: 0.0}
     for axis, name in ((0, drag_x), (1, drag_y)):
         g = (eta + c * ext[name]) * dt / 2
