@@ -61,10 +61,31 @@ class Observable:
             raise ValueError(f"observable {self.name}: unknown layout {self.layout!r}")
 
 
+#: the most samples one observable may record in one run (beyond it a cadence is surely a typo)
+MAX_SAMPLES = 10_000_000
+
+
 class _Table:
     """Base of the generated observables tables: which observables a scene records."""
 
     catalogue = None
+
+    def check(self, extent, features, error):
+        """Refuse samplings that would record nothing useful or far too much, for a run of
+        ``extent`` (in the catalogue's unit), raising ``error(field, value, problem, fix)``."""
+        unit = self.catalogue.unit
+        for name, spec in self.active(features).items():
+            where = f"observables.{name}"
+            late = [a for a in spec.at if a > extent * (1 + 1e-12)]
+            if late:
+                raise error(f"{where}.at", list(spec.at), f"{late[0]:g} is past the end of the run ({unit} {extent:g})",
+                      f"list {unit}s up to {extent:g}, or lengthen the run")
+            if spec.every > extent * (1 + 1e-12) and not spec.at:
+                raise error(f"{where}.every", spec.every, f"longer than the whole run ({unit} {extent:g}): only the start "
+                      "would be recorded", f"use every <= {extent:g} (e.g. {extent / 100:g}), or at = [...]")
+            if spec.every > 0 and extent / spec.every > MAX_SAMPLES:
+                raise error(f"{where}.every", spec.every, f"would record {extent / spec.every:.3g} samples "
+                      f"(at most {MAX_SAMPLES:.0e})", f"use every >= {extent / MAX_SAMPLES:.3g}")
 
     def active(self, features):
         """{name: sampling} of the observables switched on whose needs the scene's ``features``

@@ -9,7 +9,10 @@ per-type cut-offs r_i + r_j, and ``bond_style harmonic`` with K = k_c k_g / 2 (L
 includes the 1/2).
 
 ``write_extxyz(file, pos, rad, box, ...)`` appends one frame of extended XYZ, which OVITO
-opens directly (cell vectors a = (Lx, 0, 0), b = (offset, Ly, 0)).
+and ASE open directly (cell vectors a = (Lx, 0, 0), b = (offset, Ly, 0): the Lees-Edwards
+offset tilts the cell, so the periodic images across the sliding plane are the sheared ones).
+Species are element symbols, because readers such as ASE accept nothing else: H for the small
+disks, He for the large ones, C for chain beads; the ``radius`` column carries the real size.
 """
 
 import io
@@ -115,7 +118,7 @@ def write_extxyz(target, pos, rad, box, offset=0.0, vel=None, chain=None, info=N
     buf.write(f"{n}\n")
     buf.write(f'Lattice="{Lx!r} 0.0 0.0 {offset!r} {Ly!r} 0.0 0.0 0.0 1.0" Properties={props} pbc="T T F" {extra}\n')
     for i in range(n):
-        sp = "C" if chain is not None and chain[i] >= 0 else ("A" if rad[i] <= rad.min() + 1e-12 else "B")
+        sp = "C" if chain is not None and chain[i] >= 0 else ("H" if rad[i] <= rad.min() + 1e-12 else "He")
         row = f"{sp} {float(pos[i, 0])!r} {float(pos[i, 1])!r} 0.0 {float(rad[i])!r}"
         if vel is not None:
             row += f" {float(vel[i, 0])!r} {float(vel[i, 1])!r} 0.0"

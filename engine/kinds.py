@@ -16,6 +16,8 @@ driver (:mod:`engine.simulate`) and the pipeline need to know about it:
     prepare       ``prepare(scene)``: the packing the model starts from, or None when the kind
                   has nothing to prepare; ``packing_class`` rebuilds one from its arrays
     checkpoint_every  default sample units between checkpoints of a study's tasks
+    cost          ``cost(scene)``: (particle-steps of the run, estimated core-seconds of the run,
+                  estimated core-seconds of its preparation) at this engine's measured speed
 """
 
 from dataclasses import dataclass
@@ -36,6 +38,7 @@ class SceneKind:
     prepare: Optional[Callable] = None
     packing_class: Optional[type] = None
     checkpoint_every: float = 0.5
+    cost: Optional[Callable] = None
 
 
 KINDS = {}

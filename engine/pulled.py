@@ -172,6 +172,11 @@ class PulledChainScene(_f.SceneDict):
         require(self.mass > 0, "mass", self.mass, "must be > 0", "use 1")
         require(self.duration > 0, "duration", self.duration, "must be > 0", "e.g. 12000")
         require(self.dt > 0, "dt", self.dt, "must be > 0", "use 0.05")
+        require(self.length <= 100_000, "length", self.length, "beyond this model's range (at most 1e5 particles)",
+                "use e.g. 30 (the paper: 10, 20, 30)")
+        require(self.duration / self.dt <= 1e11, "duration", self.duration,
+                f"the run would take {self.duration / self.dt:.3g} time steps (at most 1e11)", "use e.g. 12000")
+        self.observables.check(self.duration, self.features(), SceneError)
         bound = 2.0 / self.omega_max()
         if self.dt > self.dt_safety * bound and not self.allow_unstable_dt:
             raise SceneError("dt", self.dt,
@@ -181,6 +186,10 @@ class PulledChainScene(_f.SceneDict):
 
     def omega_max(self):
         return math.sqrt(4.0 * self.stiffness / self.mass)
+
+    def features(self):
+        """The pulled chain has no registered force terms; its observables need none."""
+        return set()
 
     @property
     def W(self):
@@ -323,6 +332,15 @@ def _warm_up(scene):
     return dataclasses.replace(scene, length=4, duration=1.0, observables=obs, height=None)
 
 
+#: measured on one core of the development machine: bead-steps per second (for estimates only)
+SPEED = 40e6
+
+
+def _cost(scene):
+    steps = int(round(scene.duration / scene.dt))
+    return steps * scene.length, steps * scene.length / SPEED, 0.0
+
+
 kinds.register(kinds.SceneKind(
     name=PulledChainScene.kind, scene_class=PulledChainScene, model=PulledChain, catalogue=PULLED,
     sample_dim=lambda scene: "time",
@@ -336,4 +354,4 @@ kinds.register(kinds.SceneKind(
         "seed": ("seed", "1", "sample seed"),
         "dt": ("dt", "time", "time step"),
     },
-    warm_up=_warm_up, checkpoint_every=500.0))
+    warm_up=_warm_up, checkpoint_every=500.0, cost=_cost))

@@ -23,7 +23,13 @@ from . import stability
 from .fields import require
 from .observe import SHEARED
 from .packing import check_placement, composition
+from .errors import SceneError
 from .terms import declared
+
+#: the largest system and the longest run a scene may declare (beyond them a value is a typo, or
+#: a run that would not end: 1e11 steps of N = 4096 are ~6 core-months here)
+MAX_PARTICLES = 10_000_000
+MAX_STEPS = 10**11
 
 # ----------------------------------------------------------------------------------------------
 # Pieces of a scene
@@ -269,6 +275,9 @@ class Scene(_f.SceneDict):
         _f.coerce_tables(self)
         require(self.n_particles >= 16, "n_particles", self.n_particles, "too few disks",
                 "use at least 16 (the paper uses 1024 and 4096)")
+        require(self.n_particles <= MAX_PARTICLES, "n_particles", self.n_particles,
+                f"beyond this engine's range (at most {MAX_PARTICLES:.0e}: the arrays of one run would need "
+                f"~{self.n_particles * 400 / 1e9:.3g} GB)", "use at most 4 million disks (the paper uses 1024 and 4096)")
         require(0.1 <= self.phi <= 2.0, "phi", self.phi, "outside the range this packing can reach",
                 "use 0.85 ... 1.2 (the paper: 1.1624; jamming is at 0.844)")
         require(len(self.radii) == 2 and min(self.radii) > 0, "radii", self.radii,
@@ -285,6 +294,12 @@ class Scene(_f.SceneDict):
                     self.chains.length, "chains would take more than half of the disks",
                     "use fewer or shorter chains, or more n_particles")
         stability.check_scene(self)
+        steps = self.protocol.strain_path / (self.protocol.rate * self.numerics.dt)
+        field_ = "protocol.strain" if self.protocol.kind == "steady" else "protocol.cycles"
+        require(steps <= MAX_STEPS, field_, getattr(self.protocol, field_.split(".")[1]),
+                f"the run would take {steps:.3g} time steps (at most {MAX_STEPS:.0e})",
+                "shear to a smaller strain, at a higher rate, or with fewer cycles")
+        self.observables.check(self.protocol.strain_path, self.features(), SceneError)
         check_placement(self)
 
     def replace(self, **changes):

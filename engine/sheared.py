@@ -170,6 +170,23 @@ def _warm_up(scene):
                  drive=scene.drive, contact_stiffness=scene.contact_stiffness, mass=scene.mass)
 
 
+#: whole-run speeds measured on one core of the development machine (README "Performance"),
+#: particle-steps per second, a little below the single-task figures because two tasks side by
+#: side are each slower, and FIRE's cost at N = 4096 (seconds); used only for estimates
+SPEED_NO_CHAIN, SPEED_CHAIN = 17e6, 9e6
+PREP_4096_NO_CHAIN, PREP_4096_CHAIN = 0.35, 1.4
+
+
+def _cost(scene):
+    """(particle-steps, run core-seconds, preparation core-seconds) of a scene, estimated."""
+    p = scene.protocol
+    steps = int(round(p.strain_path / (p.rate * scene.numerics.dt)))
+    ps = steps * scene.n_particles
+    chain = scene.chains.active
+    prep = (PREP_4096_CHAIN if chain else PREP_4096_NO_CHAIN) * (scene.n_particles / 4096) ** 1.6
+    return ps, ps / (SPEED_CHAIN if chain else SPEED_NO_CHAIN), prep
+
+
 kinds.register(kinds.SceneKind(
     name=Scene.kind, scene_class=Scene, model=ShearedPacking, catalogue=SHEARED, sample_dim=_sample_dim,
     axes={
@@ -188,4 +205,4 @@ kinds.register(kinds.SceneKind(
         "damping": ("damping", "mass/time", "damping eta"),
         **{name: axis for term in terms.REGISTRY.values() for name, axis in term.axes.items()},
     },
-    warm_up=_warm_up, prepare=prepare, packing_class=Packing))
+    warm_up=_warm_up, prepare=prepare, packing_class=Packing, cost=_cost))

@@ -36,7 +36,20 @@ def _load(paths):
 def cmd_run(args):
     from .runner import run_study
 
+    from .study import check_cost, describe_cost
+
     studies = _load(args.study)  # every study is validated before anything runs
+    for st in studies:
+        check_cost(st, allow_expensive=args.allow_expensive)
+    from .store import Store
+
+    workers = args.workers or (1 if args.scheduler == "sync" else os.cpu_count() or 1)
+    store = Store(args.out) if os.path.isdir(args.out) else None
+    for st in studies:  # what each study will compute, before any of them runs
+        todo = [t for t in st.tasks if store is None or not os.path.exists(store.task_path(t.hash))]
+        if todo:
+            print(f"{st.name}: {len(todo)} of {len(st.tasks)} task(s) to compute, estimated "
+                  f"{describe_cost(st, workers, todo)}")
     failed = 0
     for st in studies:
         summary = run_study(st, args.out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet,
@@ -47,6 +60,9 @@ def cmd_run(args):
                   f"-> {os.path.relpath(summary['dataset'])}")
         for fig in summary.get("figures", []):
             print(f"  figure {os.path.relpath(fig)}")
+        if summary.get("figure_error"):
+            failed += 1
+            _err(f"error: {summary['figure_error']}")
         for f in summary["failed"]:
             failed += 1
             where = ", ".join(f"{k}={v}" for k, v in f["coords"].items())
@@ -77,19 +93,31 @@ def cmd_status(args):
 
 
 def cmd_validate(args):
-    for st in _load(args.study):
+    from .study import check_cost, describe_cost
+
+    studies = _load(args.study)
+    for st in studies:
+        check_cost(st, allow_expensive=args.allow_expensive)
+    for st in studies:
         dims = " x ".join(f"{d}[{len(v)}]" for d, v in st.dims) or "a single scene"
-        print(f"{st.name}: OK, {len(st.tasks)} task(s) over {dims}")
+        print(f"{st.name}: OK, {len(st.tasks)} task(s) over {dims}; estimated {describe_cost(st, os.cpu_count() or 1)}")
     return 0
 
 
 def cmd_plot(args):
-    from .plots import plot_study
+    from .plots import FigureError, plot_study
 
+    rc = 0
     for st in _load(args.study):
-        for fig in plot_study(st, args.out):
+        try:
+            figs = plot_study(st, args.out)
+        except FigureError as err:
+            figs = err.written
+            _err(f"error: {err}")
+            rc = 1
+        for fig in figs:
             print(os.path.relpath(fig))
-    return 0
+    return rc
 
 
 def cmd_report(args):
@@ -129,6 +157,7 @@ def cmd_export(args):
     import xarray as xr
 
     from chainshear.engine.interop import write_extxyz
+    from chainshear.engine.space import wrapped_offset
 
     from .study import StudyError
 
@@ -157,8 +186,12 @@ def cmd_export(args):
         frame = p.isel({dim: k})
         pos = np.c_[frame.x.values, frame.y.values]
         vel = np.c_[frame.vx.values, frame.vy.values]
-        write_extxyz(target, pos, frame.radius.values, box, vel=vel, chain=frame.chain_id.values,
-                     info={"strain": float(frame[dim].values)})
+        # the Lees-Edwards offset of the frame (signed strain for cyclic runs) as the cell's second
+        # vector, so that OVITO and ASE see the sheared periodic images
+        signed = float(frame[f"{dim}_strain"].values) if f"{dim}_strain" in frame.coords else float(frame[dim].values)
+        offset = wrapped_offset(signed, box[0], box[1])
+        write_extxyz(target, pos, frame.radius.values, box, offset=offset, vel=vel, chain=frame.chain_id.values,
+                     info={"strain": signed, "offset": offset})
     print(f"{target}: {p.sizes[dim]} frames")
     return 0
 
@@ -187,14 +220,17 @@ def main(argv=None):
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--retry-failed", action="store_true", help="rerun tasks that failed before")
     r.add_argument("--no-plot", action="store_true", help="do not draw the study's figures")
+    r.add_argument("--allow-expensive", action="store_true",
+                   help="run a study even when its estimated cost exceeds 30 core-days (or 7 for one task)")
     r.set_defaults(func=cmd_run)
 
     s = sub.add_parser("status", parents=[common], help="what a store holds of a study")
     s.add_argument("study", nargs="+")
     s.set_defaults(func=cmd_status)
 
-    v = sub.add_parser("validate", help="check study files without running anything")
+    v = sub.add_parser("validate", help="check study files without running anything, and estimate their cost")
     v.add_argument("study", nargs="+")
+    v.add_argument("--allow-expensive", action="store_true", help="do not refuse a study for its estimated cost")
     v.set_defaults(func=cmd_validate)
 
     pl = sub.add_parser("plot", parents=[common], help="draw a study's figures from its dataset")

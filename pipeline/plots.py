@@ -285,8 +285,20 @@ def beads(ds, spec, ax=None, particles=None):
     return fig
 
 
+class FigureError(RuntimeError):
+    """Figures of a study could not be drawn (its data are kept; ``chainshear plot`` redraws)."""
+
+    def __init__(self, study, failures, written):
+        self.failures = failures
+        self.written = written
+        lines = [f"figure {k} ({kind}) of {study}: {msg}" for k, kind, msg in failures]
+        super().__init__("; ".join(lines) + ". The data are saved; fix the [[plot]] table and run "
+                         "'chainshear plot' on the study to redraw")
+
+
 def plot_study(study, store_root, log=print):
-    """Draw every ``[[plot]]`` of ``study`` from ``<store>/<study>.nc``; returns file paths."""
+    """Draw every ``[[plot]]`` of ``study`` from ``<store>/<study>.nc``; returns file paths.
+    Raises :class:`FigureError` (after drawing all the others) if any figure failed."""
     path = os.path.join(store_root, f"{study.name}.nc")
     ppath = os.path.join(store_root, f"{study.name}_particles.nc")
     out_dir = os.path.join(store_root, "figures")
@@ -298,14 +310,14 @@ def plot_study(study, store_root, log=print):
     if os.path.exists(ppath):
         with xr.open_dataset(ppath) as p:
             particles = p.load()
+    failures = []
     for k, spec in enumerate(study.plots):
         try:
             written.extend(_one_plot(study, k, spec, ds, particles, out_dir))
-        except Exception as err:  # a figure that cannot be drawn must not hide the computed data
-            import sys
-
-            print(f"warning: figure {k} ({spec.get('kind', 'lines')}) of {study.name} could not be drawn: "
-                  f"{type(err).__name__}: {err}", file=sys.stderr)
+        except Exception as err:  # one figure that cannot be drawn must not stop the others
+            failures.append((k, spec.get("kind", "lines"), f"{type(err).__name__}: {err}"))
+    if failures:
+        raise FigureError(study.name, failures, written)
     return written
 
 

@@ -168,9 +168,13 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
     summary["dataset"] = store.study_path(study.name)
     summary["elapsed"] = time.perf_counter() - t0
     if plot and study.plots and datasets:
-        from .plots import plot_study
+        from .plots import FigureError, plot_study
 
-        summary["figures"] = plot_study(study, store.root, log=log)
+        try:
+            summary["figures"] = plot_study(study, store.root, log=log)
+        except FigureError as err:  # the data are written already; the figures are reported, not lost
+            summary["figures"] = err.written
+            summary["figure_error"] = str(err)
     return summary
 
 

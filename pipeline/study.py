@@ -142,6 +142,133 @@ def _check_values(where, name, values):
         _fail(where, f"sweep.{name}", values, "repeated values", "list each value once")
 
 
+#: the type of each [[plot]] key's value (beyond the keys that name dimensions)
+_RANGE_KEYS = ("xlim", "ylim", "window", "fit_range")
+_BOOL_KEYS = ("logx", "logy", "animate")
+_NUMBER_KEYS = ("box_y", "default_dt")
+_STRING_KEYS = ("title", "name", "y", "x", "hue", "spread", "col", "frame", "kind")
+
+
+def _is_number(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _on_axis(value, values):
+    """Whether ``value`` is one of an axis' ``values`` (numbers to round-off, else equal)."""
+    for v in values:
+        if _is_number(value) and _is_number(v):
+            if math.isclose(float(value), float(v), rel_tol=1e-9, abs_tol=1e-12):
+                return True
+        elif type(value) is type(v) and value == v:
+            return True
+    return False
+
+
+def _check_plot_values(where, k, spec, dims, extra, variables):
+    """Every value of a [[plot]] table, before any task runs: types, ranges, the selection
+    against the sweep's own axes, and y against the variables the tasks record."""
+    at = f"plot[{k}]"
+    for key in _STRING_KEYS:
+        if key in spec and not isinstance(spec[key], str):
+            _fail(where, f"{at}.{key}", spec[key], "expected a string", f'write {key} = "..." (quoted)')
+    for key in _BOOL_KEYS:
+        if key in spec and not isinstance(spec[key], bool):
+            _fail(where, f"{at}.{key}", spec[key], "expected true or false", f"write {key} = true")
+    for key in _NUMBER_KEYS:
+        if key in spec and not _is_number(spec[key]):
+            _fail(where, f"{at}.{key}", spec[key], "expected a finite number", f"write {key} = 0.5")
+    if "at" in spec:
+        v = spec["at"]
+        vs = v if isinstance(v, list) else [v]
+        if not vs or not all(_is_number(x) for x in vs):
+            _fail(where, f"{at}.at", v, "expected a finite number or a list of them", "write at = 0.5 or at = [0.1, 1.0]")
+    for key in _RANGE_KEYS:
+        if key in spec:
+            v = spec[key]
+            if not (isinstance(v, list) and len(v) == 2 and all(_is_number(x) for x in v) and v[0] < v[1]):
+                _fail(where, f"{at}.{key}", v, "expected two finite numbers [low, high] with low < high",
+                      f"write {key} = [0.0, 1.0]")
+    if spec.get("logx") and "xlim" in spec and spec["xlim"][0] <= 0:
+        _fail(where, f"{at}.xlim", spec["xlim"], "a log axis cannot start at or below 0",
+              "start the range above 0, e.g. xlim = [0.01, 1.0]")
+    if spec.get("logy") and "ylim" in spec and spec["ylim"][0] <= 0:
+        _fail(where, f"{at}.ylim", spec["ylim"], "a log axis cannot start at or below 0", "start the range above 0")
+    if "y" in spec and variables and spec["y"] not in variables:
+        close = difflib.get_close_matches(spec["y"], sorted(variables), n=1, cutoff=0.5)
+        _fail(where, f"{at}.y", spec["y"], "no task of this study records that variable",
+              f"did you mean '{close[0]}'?" if close else
+              f"use one of {', '.join(sorted(variables))}, or switch its observable on in [scene.observables]")
+    sel = spec.get("sel")
+    if sel is None:
+        return
+    if not isinstance(sel, dict) or not sel:
+        _fail(where, f"{at}.sel", sel, "expected a table of dimension = value", "write sel = { seed = 0 }")
+    axes = dict(dims)
+    axes.update({name: values for name, (_, values) in extra.items()})
+    for d, v in sel.items():
+        if d not in axes:
+            close = difflib.get_close_matches(str(d), list(axes), n=1, cutoff=0.5)
+            _fail(where, f"{at}.sel.{d}", v, "not a dimension of this study",
+                  f"did you mean '{close[0]}'?" if close else
+                  f"select one of {', '.join(axes) or '(none: the study has no sweep; drop sel)'}")
+        values = axes[d]
+        if isinstance(v, list):
+            _fail(where, f"{at}.sel.{d}", v, "selects several values", f"select one, e.g. {d} = {values[0]!r}")
+        if all(_is_number(x) for x in values) and not _is_number(v):
+            _fail(where, f"{at}.sel.{d}", v, f"expected a number (the {d} axis holds numbers)",
+                  f"write {d} = {values[0]!r} (unquoted)")
+        if not _on_axis(v, values):
+            _fail(where, f"{at}.sel.{d}", v, f"not a value of the {d} axis", f"use one of {values}")
+
+
+#: beyond these a study is refused unless the user says it is meant (``--allow-expensive``)
+MAX_TASK_CORE_SECONDS = 7 * 86400
+MAX_STUDY_CORE_SECONDS = 30 * 86400
+
+
+def estimate(study, tasks=None):
+    """{"tasks", "particle_steps", "core_seconds", "longest_task"} of a study's ``tasks`` (all by
+    default) at the engine's measured speed (each distinct packing prepared once)."""
+    tasks = study.tasks if tasks is None else tasks
+    ps = run_s = longest = 0.0
+    prep = {}
+    for t in tasks:
+        scene = t.build_scene()
+        a, b, c = kinds.of(scene).cost(scene)
+        ps += a
+        run_s += b
+        longest = max(longest, b)
+        prep[t.packing_hash or t.hash] = c
+    return {"tasks": len(tasks), "particle_steps": ps, "core_seconds": run_s + sum(prep.values()),
+            "longest_task": longest}
+
+
+def _duration(seconds):
+    for unit, size in (("days", 86400), ("h", 3600), ("min", 60)):
+        if seconds >= size:
+            return f"{seconds / size:.3g} {unit}"
+    return f"{seconds:.2g} s"
+
+
+def describe_cost(study, workers, tasks=None):
+    e = estimate(study, tasks)
+    return (f"{e['particle_steps']:.3g} particle-steps, ~{_duration(e['core_seconds'])} of core "
+            f"time at this engine's measured speed (~{_duration(e['core_seconds'] / max(workers, 1))} on "
+            f"{workers} worker(s))")
+
+
+def check_cost(study, allow_expensive=False):
+    """Refuse a study whose estimated cost is beyond reason, with its estimate."""
+    if allow_expensive:
+        return
+    e = estimate(study)
+    if e["longest_task"] > MAX_TASK_CORE_SECONDS or e["core_seconds"] > MAX_STUDY_CORE_SECONDS:
+        raise StudyError(f"{study.path or study.name}: the study would take ~{_duration(e['core_seconds'])} of core "
+                         f"time (its longest task ~{_duration(e['longest_task'])}; limits {_duration(MAX_STUDY_CORE_SECONDS)}"
+                         f" and {_duration(MAX_TASK_CORE_SECONDS)}). Fix: shorten the runs or the sweep, or pass "
+                         "--allow-expensive if it is meant")
+
+
 def load_study(path):
     """Read and validate a study file; returns a :class:`Study` or raises :class:`StudyError`."""
     try:
@@ -169,6 +296,10 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
     name = data.get("name", default_name)
     if not isinstance(name, str) or not name or any(c in name for c in "/\\ "):
         _fail(where, "name", name, "not a usable name", "use letters, digits, '-' and '_'")
+    if "scene" not in data and "sweep" not in data:
+        _fail(where, "scene", None, "the study declares nothing to run (no [scene] table and no [sweep])",
+              "add a [scene] table with the fields to set (e.g. n_particles = 1024) and, for a sweep, a [sweep] "
+              "table; every field has a default, so [scene] may be as short as one line")
     base = data.get("scene", {})
     if not isinstance(base, dict):
         _fail(where, "scene", base, "must be a table", "write [scene] with scene fields below it")
@@ -228,6 +359,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
 
     tasks = []
     seen = {}
+    variables = set()  # every variable some task records (what figures may draw)
     for index in itertools.product(*[range(len(p)) for p in points]) if points else [()]:
         scene = copy.deepcopy(base)
         for d, k in enumerate(index):
@@ -240,6 +372,9 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
         except SceneError as err:
             raise StudyError(f"{where}: task ({label}): {err}") from None
         resolved = sc.to_dict()
+        catalogue = kinds.of(sc).catalogue
+        for obs in sc.observables.active(sc.features()):
+            variables.update(v.name for v in catalogue[obs].variables)
         h = digest({"scene": resolved, "result_format": RESULT_FORMAT})
         if h in seen:
             raise StudyError(f"{where}: tasks ({seen[h]}) and ({label}) are the same scene. Fix: make the "
@@ -278,6 +413,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
             if key in spec and spec[key] not in [d for d, _ in dims] + list(extra):
                 _fail(where, f"plot[{k}].{key}", spec[key], "is not a dimension of this study",
                       f"use one of {', '.join(d for d, _ in dims)}")
+        _check_plot_values(where, k, spec, dims, extra, variables)
     report = data.get("report", {})
     return Study(name=name, path=path, text=text, kind=kind, description=str(data.get("description", "")),
                  base=base, dims=dims, extra_coords=extra, tasks=tasks, plots=plots, report=report,

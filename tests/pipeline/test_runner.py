@@ -263,6 +263,51 @@ def test_snapshots_go_to_a_companion_file_and_export_to_extxyz(tmp_path):
     assert bad.returncode == 2 and "seed" in bad.stderr
 
 
+@pytest.mark.parametrize("protocol", ["steady", "cyclic"])
+def test_exported_frames_carry_the_lees_edwards_cell_read_by_ase(tmp_path, capsys, protocol):
+    """Every frame's cell is (Lx, 0, 0), (offset, Ly, 0) with offset = strain * Ly mod Lx (signed
+    strain for cyclic runs), read back by ASE's extended-XYZ reader, an implementation no one
+    here wrote; positions, radii and chain ids come through unchanged."""
+    ase_io = pytest.importorskip("ase.io")
+    from chainshear.pipeline.cli import main
+
+    proto = ("strain = 0.6" if protocol == "steady" else 'kind = "cyclic"\namplitude = 0.3\ncycles = 1')
+    path = write_study(tmp_path, f"""
+        name = "le"
+        [scene]
+        n_particles = 128
+        [scene.chains]
+        length = 10
+        [scene.protocol]
+        rate = 0.2
+        {proto}
+        [scene.observables]
+        snapshot = {{ at = [0.0, 0.25, 0.6, 1.0] }}
+        """.replace("at = [0.0, 0.25, 0.6, 1.0]", "at = [0.0, 0.25, 0.6]" if protocol == "steady" else
+                    "at = [0.0, 0.25, 0.6, 1.0]"), "le")
+    out = str(tmp_path / "s")
+    assert main(["run", path, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot"]) == 0
+    assert main(["export", path, "--out", out, "--file", str(tmp_path / "le.xyz")]) == 0
+    frames = ase_io.read(str(tmp_path / "le.xyz"), index=":", format="extxyz")
+    p = xr.open_dataset(os.path.join(out, "le_particles.nc")).load()
+    dim = [d for d in p.dims if d.startswith("snapshot_")][0]
+    signed = p[f"{dim}_strain"].values if f"{dim}_strain" in p.coords else p[dim].values
+    assert len(frames) == len(signed) and np.ptp(signed) > 0
+    Lx, Ly = float(p.box_x), float(p.box_y)
+    for k, atoms in enumerate(frames):
+        cell = atoms.cell.array
+        offset = (signed[k] * Ly) % Lx
+        np.testing.assert_allclose(cell[0], [Lx, 0, 0])
+        np.testing.assert_allclose(cell[1], [offset, Ly, 0], atol=1e-9)
+        np.testing.assert_allclose(atoms.positions[:, 0], p.x.isel({dim: k}).values)
+        np.testing.assert_allclose(atoms.get_array("radius"), p.radius.values)
+        assert (atoms.get_array("chain") >= 0).sum() == 10
+        assert atoms.info["strain"] == pytest.approx(signed[k])
+    if protocol == "cyclic":
+        assert signed.min() < 0 or np.any(np.diff(signed) < 0)  # the signed strain went back
+    assert any(f.cell.array[1, 0] > 0 for f in frames)  # a sheared frame is tilted
+
+
 def test_pulled_chain_study_over_drag_laws_matches_the_engine_and_plots(tmp_path):
     """A pulled-chain study with a string-valued axis: labelled dataset, values equal to a direct
     engine run, and its figures (the beads plot in the driven bead's frame) drawn."""

@@ -65,12 +65,61 @@ BAD = {
     "dt_too_big": ('[scene]\nn_particles = 128\n[scene.numerics]\ndt = 0.05', "numerics.dt", "stability"),
     "unplaceable": ('[scene]\nn_particles = 1024\n[sweep]\nchain_length = [10, 400]', "chains.length", "do not fit"),
     "not_toml": ('[scene\nn = 1', "", "not valid TOML"),
-    "bad_plot": ('[[plot]]\nkind = "line"', "plot[0].kind", "did you mean 'lines'"),
-    "typo_plot_key": ('[[plot]]\ny = "sigma_xy"\nxlims = [0, 1]', "plot[0].xlims", "did you mean 'xlim'"),
+    "bad_plot": ('[scene]\nn_particles = 128\n[[plot]]\nkind = "line"', "plot[0].kind", "did you mean 'lines'"),
+    "typo_plot_key": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_xy"\nxlims = [0, 1]', "plot[0].xlims", "did you mean 'xlim'"),
     "peaks_without_x": ('[sweep]\nseed = [0, 1]\n[[plot]]\nkind = "peaks"', "plot[0].x", "add x = one of seed"),
     "peaks_x_not_a_dim": ('[sweep]\nseed = [0, 1]\n[[plot]]\nkind = "peaks"\nx = "rate"', "plot[0].x", "use one of seed"),
-    "bad_frame": ('[[plot]]\nkind = "beads"\nframe = "bead"', "plot[0].frame", "'driven'"),
+    "bad_frame": ('kind = "pulled_chain"\n[scene]\nlength = 10\n[[plot]]\nkind = "beads"\nframe = "bead"', "plot[0].frame", "'driven'"),
     "bad_drag_law": ('kind = "pulled_chain"\n[scene]\ndrag_law = "projectd"', "drag_law", '"projected"'),
+    # [[plot]] tables: every key and value, the selection against the sweep's own axes
+    "sel_typo": ('[sweep]\nseed = [0, 1]\n[[plot]]\ny = "sigma_xy"\nsel = { sed = 0 }', "plot[0].sel.sed",
+                 "did you mean 'seed'"),
+    "sel_off_axis": ('[sweep]\nseed = [0, 1]\n[[plot]]\ny = "sigma_xy"\nsel = { seed = 5 }', "plot[0].sel.seed",
+                     "use one of [0, 1]"),
+    "sel_string": ('[sweep]\nchain_stiffness = [5.0, 10.0]\n[[plot]]\ny = "sigma_xy"\nsel = { chain_stiffness = "5" }',
+                   "plot[0].sel.chain_stiffness", "expected a number"),
+    "sel_no_sweep": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_xy"\nsel = { seed = 0 }', "plot[0].sel.seed",
+                     "drop sel"),
+    "sel_not_table": ('[sweep]\nseed = [0, 1]\n[[plot]]\ny = "sigma_xy"\nsel = 0', "plot[0].sel", "sel = { seed = 0 }"),
+    "empty_xlim": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_xy"\nxlim = []', "plot[0].xlim", "two finite numbers"),
+    "reversed_ylim": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_xy"\nylim = [2.0, 1.0]', "plot[0].ylim", "low < high"),
+    "log_from_zero": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_xy"\nlogx = true\nxlim = [0.0, 1.0]', "plot[0].xlim", "log axis"),
+    "logx_not_bool": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_xy"\nlogx = "yes"', "plot[0].logx", "true or false"),
+    "title_not_string": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_xy"\ntitle = 3', "plot[0].title", "expected a string"),
+    "y_not_recorded": ('[scene]\nn_particles = 128\n[[plot]]\ny = "f_perp"', "plot[0].y", "no task of this study records"),
+    "y_typo": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_yx"', "plot[0].y", "did you mean 'sigma_xy'"),
+    "profile_at_list_of_text": ('[scene.observables]\nvelocity_profile = { every = 0.5 }\n[[plot]]\nkind = "profile"\n'
+                                'at = ["end"]', "plot[0].at", "finite number"),
+    # the study as a whole
+    "empty_file": ('', "scene", "nothing to run"),
+    "only_a_name": ('name = "x"', "scene", "nothing to run"),
+    # sizes and run lengths beyond reason
+    "huge_n": ('[scene]\nn_particles = 1e300', "n_particles", "beyond this engine's range"),
+    "huge_strain": ('[scene]\nn_particles = 128\n[scene.protocol]\nstrain = 1e300', "protocol.strain", "time steps"),
+    "huge_duration": ('kind = "pulled_chain"\n[scene]\nduration = 1e300', "duration", "time steps"),
+    "cadence_past_the_run": ('[scene]\nn_particles = 128\n[scene.observables]\nsigma_xy = { every = 10.0 }',
+                             "observables.sigma_xy.every", "longer than the whole run"),
+    "at_past_the_run": ('[scene]\nn_particles = 128\n[scene.observables]\nf_perp = { at = [1.0, 9.0] }\n'
+                        '[scene.chains]\nlength = 8', "observables.f_perp.at", "past the end of the run"),
+    "too_many_samples": ('[scene]\nn_particles = 128\n[scene.observables]\nsigma_xy = { every = 1e-9 }',
+                         "observables.sigma_xy.every", "samples"),
+    # types, special numbers, signs, lists
+    "inf_in_sweep": ('[sweep]\nrate = [0.01, inf]', "sweep.rate", "finite"),
+    "nan_in_sweep": ('[sweep]\nrate = [nan]', "sweep.rate", "finite"),
+    "zero_rate": ('[scene.protocol]\nrate = 0.0', "protocol.rate", "positive"),
+    "negative_n": ('[scene]\nn_particles = -5', "n_particles", "too few"),
+    "bool_for_number": ('[scene]\nphi = true', "phi", "expected a number"),
+    "table_for_number": ('[scene]\nphi = { a = 1 }', "phi", "expected a number"),
+    "duplicate_values": ('[sweep]\nseed = [0, 1, 0]', "sweep.seed", "repeated"),
+    "axis_not_a_list": ('[sweep]\nseed = 3', "sweep.seed", "must be a list"),
+    "zip_unequal": ('[sweep]\nrate = [0.01, 0.05]\nfinal_strain = [1.0]\nzip = [["rate", "final_strain"]]',
+                    "sweep.zip", "equal length"),
+    "zip_unknown_axis": ('[sweep]\nrate = [0.01]\nzip = [["rate", "final_strain"]]', "sweep.zip", "not in the sweep"),
+    "cases_not_same_axes": ('[sweep]\ncases = [{rate = 0.01}, {chain_length = 8}]', "sweep.cases", "same axes"),
+    "cases_unknown_axis": ('[sweep]\ncases = [{rat = 0.01}]', "rat", "did you mean 'rate'"),
+    "cases_empty": ('[sweep]\ncases = []', "sweep.cases", "non-empty"),
+    "bad_kind": ('kind = "sheared"', "kind", "unknown study kind"),
+    "checkpoint_negative": ('[scene]\nn_particles = 128\ncheckpoint_every = -1', "checkpoint_every", ""),
 }
 
 
@@ -84,18 +133,71 @@ def test_bad_study_is_refused_with_a_clear_message(tmp_path, case):
     assert field in msg and hint in msg
 
 
-def test_bad_study_on_the_command_line_changes_nothing(tmp_path):
+def test_bad_study_on_the_command_line_changes_nothing(tmp_path, capsys):
+    """Every bad study of the table, given after a good one, through the command (in-process, as
+    the console script calls it): exit code 2, the field named, nothing run or written."""
+    from chainshear.pipeline.cli import main
+
     out = tmp_path / "store"
     good = write_study(tmp_path, "[scene]\nn_particles = 128\n[scene.protocol]\nstrain = 0.1", "good")
-    r = cli("run", good, "--out", str(out), "--scheduler", "sync", "--quiet", "--no-plot")
-    assert r.returncode == 0, r.stderr
+    assert main(["run", good, "--out", str(out), "--scheduler", "sync", "--quiet", "--no-plot"]) == 0
     before = sorted(os.listdir(out / "tasks"))
+    capsys.readouterr()
     for case in sorted(BAD):
         text, field, _ = BAD[case]
         path = write_study(tmp_path, text, case)
-        r = cli("run", good, path, "--out", str(out), "--scheduler", "sync", "--quiet")
-        assert r.returncode == 2, (case, r.stdout, r.stderr)
-        assert "Traceback" not in r.stderr and r.stderr.startswith("error:"), r.stderr
-        assert field in r.stderr.replace("\n", " ")
-        assert r.stdout == ""  # nothing ran: not even the good study given first
+        for cmd in (["run", good, path, "--out", str(out), "--scheduler", "sync", "--quiet"], ["validate", good, path]):
+            assert main(cmd) == 2, case
+            r = capsys.readouterr()
+            assert "Traceback" not in r.err and r.err.startswith("error:"), r.err
+            assert field in r.err.replace("\n", " "), (case, r.err)
+            assert r.out == ""  # nothing ran or was estimated: not even the good study given first
     assert sorted(os.listdir(out / "tasks")) == before
+
+
+def test_the_console_script_refuses_a_bad_study_with_exit_code_2(tmp_path):
+    path = write_study(tmp_path, BAD["sel_off_axis"][0], "bad")
+    r = cli("run", path, "--out", str(tmp_path / "store"))
+    assert r.returncode == 2 and "plot[0].sel.seed" in r.stderr and not (tmp_path / "store").exists()
+
+
+def test_validate_and_run_print_each_studys_estimated_cost(tmp_path, capsys):
+    from chainshear.pipeline.cli import main
+
+    path = write_study(tmp_path, "[scene]\nn_particles = 128\n[scene.protocol]\nstrain = 0.1\n[sweep]\nseed = [0, 1]", "c")
+    assert main(["validate", path]) == 0
+    text = capsys.readouterr().out
+    assert "OK, 2 task(s)" in text and "particle-steps" in text and "core time" in text
+    # 2 tasks x 128 particles x 400 steps
+    assert "1.02e+05 particle-steps" in text
+    assert main(["run", path, "--out", str(tmp_path / "s"), "--scheduler", "sync", "--quiet", "--no-plot"]) == 0
+    assert "2 of 2 task(s) to compute, estimated 1.02e+05 particle-steps" in capsys.readouterr().out
+
+
+def test_a_study_beyond_reason_is_refused_with_its_estimate(tmp_path, capsys):
+    from chainshear.pipeline.cli import main
+
+    text = "[scene]\nn_particles = 4096\n[scene.protocol]\nstrain = 20000.0\nrate = 0.001\n[sweep]\nseed = [0, 1]"
+    path = write_study(tmp_path, text, "big")
+    assert main(["run", path, "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err
+    assert "core time" in err and "--allow-expensive" in err and not (tmp_path / "s").exists()
+    assert main(["validate", path, "--allow-expensive"]) == 0
+
+
+def test_a_figure_that_fails_after_the_run_is_an_error_and_the_data_stay(tmp_path, capsys, monkeypatch):
+    from chainshear.pipeline import plotkinds
+    from chainshear.pipeline.cli import main
+
+    def broken(ds, spec, **kw):
+        raise ValueError("drawing failed on purpose")
+
+    monkeypatch.setitem(plotkinds.KINDS, "lines", broken)
+    path = write_study(tmp_path, "[scene]\nn_particles = 128\n[scene.protocol]\nstrain = 0.1\n[[plot]]\ny = "
+                       '"sigma_xy"', "fig")
+    out = tmp_path / "s"
+    assert main(["run", path, "--out", str(out), "--scheduler", "sync", "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "figure 0 (lines)" in err and "drawing failed on purpose" in err and "chainshear plot" in err
+    assert (out / "fig.nc").exists()
+    assert main(["plot", path, "--out", str(out)]) == 1
