@@ -112,7 +112,12 @@ def test_box_too_small_for_cutoff_is_refused():
 
 
 def test_nve_energy_is_conserved():
-    """eta = 0, no shear: leap-frog keeps E bounded with no drift over 1e5 steps."""
+    """eta = 0, no shear: leap-frog keeps E bounded with no drift over 1e5 steps.
+
+    Tolerances are set by the kinetic energy (what the dynamics exchanges), not by the total:
+    at phi = 1.16 the total is ~5000 of static overlap energy against a kinetic energy of ~75, so
+    a tolerance on the total would let a drift of 10% of the kinetic energy pass.  Measured:
+    max |E - E0| = 0.2 (0.3% of <K>), drift between the first and last 10 samples 0.008."""
     scene = Scene(n_particles=128, damping=0.0, protocol=Protocol(rate=1e-9, strain=1e-9),
                   observables=Observables(sigma_xy=None))
     pk = prepare(scene)
@@ -129,17 +134,21 @@ def test_nve_energy_is_conserved():
         v_prev = sim.vel.copy()
         f = sim.forces()
         v_now = v_prev + 0.5 * scene.numerics.dt * f / scene.mass
-        return kinetic(v_now, 1.0)[0] + terms.potential_energy(sim.params, sim.frame())
+        return kinetic(v_now, 1.0)[0], terms.potential_energy(sim.params, sim.frame())
 
-    e0 = energy()
-    es = []
+    k0, u0 = energy()
+    es, ks = [], []
     for _ in range(50):
         sim.advance(2000)
-        es.append(energy())
+        k, u = energy()
+        es.append(k + u)
+        ks.append(k)
     es = np.array(es)
+    kmean = float(np.mean(ks))
     assert sim.step == 100_000
-    assert np.abs(es - e0).max() < 1e-3 * abs(e0)
-    assert abs(es[-10:].mean() - es[:10].mean()) < 2e-4 * abs(e0)
+    assert np.ptp(ks) > 0.1 * kmean  # energy really is exchanged between kinetic and potential
+    assert np.abs(es - (k0 + u0)).max() < 1e-2 * kmean
+    assert abs(es[-10:].mean() - es[:10].mean()) < 1e-3 * kmean
 
 
 def test_several_chains_and_the_longest_chain():
