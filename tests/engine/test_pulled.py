@@ -22,13 +22,17 @@ def test_force_rises_peaks_and_drops_as_the_chain_swings_behind():
 
 
 def test_longer_chains_peak_higher_and_later():
+    """Regression pin of Fig. 4d at the default point (c = 1, eta = 0.02, v_x = 0.3, k_c = 0.3)."""
     peaks = [_peak(length=L, stiffness=0.3)[:2] for L in (10, 20, 30)]
     assert peaks[0][0] < peaks[1][0] < peaks[2][0]
     assert peaks[0][1] < peaks[1][1] < peaks[2][1]
 
 
 def test_softer_chains_peak_higher_and_later():
-    """Fig. 4c: k_c = 0.3 -> 0.2 -> 0.1 at L = 30, with the default (projected) drag law."""
+    """Regression pin of Fig. 4c (k_c = 0.3 -> 0.2 -> 0.1 at L = 30, projected drag law) at the
+    default point c = 1, eta = 0.02, v_x = 0.3, chosen where the ordering holds.  It is not a
+    test of the claim over a range: the scan in engine/pulled.py's docstring (c 0.5-4, eta
+    0.01-0.1, v_x 0.1-1) found it "almost everywhere", and not at eta = 0.01 above k_c ~ 1."""
     peaks = [_peak(length=30, stiffness=k, duration=4000.0)[:2] for k in (0.3, 0.2, 0.1)]
     assert peaks[0][1] < peaks[1][1] < peaks[2][1]
     assert peaks[0][0] < peaks[1][0] < peaks[2][0]
@@ -37,6 +41,7 @@ def test_softer_chains_peak_higher_and_later():
 
 @pytest.mark.parametrize("orientation", [60.0, 120.0])
 def test_softer_chains_peak_higher_and_later_from_a_tilted_start(orientation):
+    """Regression pin: the same ordering from tilted starts at the default point."""
     peaks = [_peak(length=30, stiffness=k, orientation=orientation, duration=6000.0)[:2] for k in (0.3, 0.1)]
     assert peaks[0][0] < peaks[1][0] and peaks[0][1] < peaks[1][1]
 
@@ -57,7 +62,8 @@ def test_initial_shape_is_straight_at_the_orientation():
 def test_the_literal_drag_law_gives_later_but_not_higher_peaks():
     """The paper's f ∝ δy v_x read literally (no drag against vertical motion): softer chains
     peak later at nearly the same height, softer slightly lower.  Pinned so that the reason for
-    the projected default stays visible; see engine/pulled.py."""
+    the projected default stays visible; see engine/pulled.py.  A regression pin at one point
+    (eta = 0.1, v_x = 0.1); the scan over c, eta, v_x behind the claim is in that docstring."""
     kw = dict(length=30, drag_law="horizontal", bottom_drag="none", damping=0.1, velocity=0.1, duration=4000.0)
     peaks = [_peak(stiffness=k, **kw)[:2] for k in (0.3, 0.2, 0.1)]
     assert peaks[0][1] < peaks[1][1] < peaks[2][1]

@@ -211,7 +211,11 @@ def test_sigkill_mid_sweep_then_resume_equals_uninterrupted(tmp_path):
 
 
 def test_task_killed_mid_run_continues_from_its_checkpoint_bitwise(tmp_path):
-    path = write_study(tmp_path, SLOW.format(strain=3.0).replace("seed = [0, 1, 2, 3]", "seed = [7]"), "slow")
+    """The kill lands right after the first checkpoint (strain 0.25) of a run to strain 30: the
+    remaining 99% of the task (~100000 steps, seconds) cannot finish in the polling interval
+    (50 ms), so the test never depends on the machine's speed -- and it asserts, not skips."""
+    text = SLOW.format(strain=30.0).replace("seed = [0, 1, 2, 3]", "seed = [7]").replace("every = 0.05", "every = 0.5")
+    path = write_study(tmp_path, text, "slow")
     ref = str(tmp_path / "ref")
     assert cli("run", path, "--out", ref, "--scheduler", "sync", "--quiet", "--no-plot").returncode == 0
     out = str(tmp_path / "killed")
@@ -219,11 +223,9 @@ def test_task_killed_mid_run_continues_from_its_checkpoint_bitwise(tmp_path):
     ck = os.path.join(out, "checkpoints")
     _wait_for(lambda: os.path.isdir(ck) and any(f.endswith(".npz") and not f.startswith(".tmp")
                                                for f in os.listdir(ck)))
-    time.sleep(0.3)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    if os.listdir(os.path.join(out, "tasks")):
-        pytest.skip("the task finished before it could be killed (machine too fast)")
+    assert not os.listdir(os.path.join(out, "tasks")), "the task finished before the kill"
     st = cli("status", path, "--out", out)
     assert "1 partial" in st.stdout
     r = cli("run", path, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot")

@@ -16,3 +16,98 @@ def test_quarantine_never_overwrites_an_earlier_corrupt_file(tmp_path):
     assert len(set(moved)) == 3 and not os.path.exists(path)
     assert [open(m).read() for m in moved] == ["first", "second", "third"]
     assert store.quarantine(path) is None  # nothing there: nothing moved
+
+
+# -- untrustworthy files are moved aside and recomputed, never taken as data ----------------------
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import xarray as xr  # noqa: E402
+
+from chainshear.pipeline import load_study, run_study  # noqa: E402
+from tests.pipeline.conftest import write_study  # noqa: E402
+
+STUDY = """
+name = "st"
+checkpoint_every = 0.05
+[scene]
+n_particles = 128
+[scene.chains]
+length = 8
+[scene.protocol]
+rate = 0.2
+strain = 0.3
+[scene.observables]
+sigma_xy = { every = 0.02 }
+[sweep]
+seed = [0, 1]
+"""
+
+
+def _run(study, out):
+    return run_study(study, out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+
+
+def _sigma(out):
+    with xr.open_dataset(os.path.join(out, "st.nc")) as ds:
+        return ds.sigma_xy.values.copy()
+
+
+@pytest.fixture
+def done(tmp_path):
+    st = load_study(write_study(tmp_path, STUDY, "st"))
+    out = str(tmp_path / "s")
+    _run(st, out)
+    return st, out, _sigma(out)
+
+
+def _rewrite_attrs(path, **attrs):
+    with xr.open_dataset(path) as ds:
+        ds = ds.load()
+    ds.attrs.update(attrs)
+    os.unlink(path)
+    ds.to_netcdf(path)
+
+
+@pytest.mark.parametrize("attrs", [{"complete": 0}, {"task_hash": "0123456789abcdef"}])
+def test_a_task_file_that_is_incomplete_or_of_another_task_is_recomputed(done, attrs):
+    st, out, good = done
+    store = Store(out)
+    victim = store.task_path(st.tasks[0].hash)
+    _rewrite_attrs(victim, **attrs)
+    summary = _run(st, out)
+    assert summary["computed"] == 1 and summary["skipped"] == 1
+    assert len(os.listdir(os.path.join(out, "corrupt"))) == 1  # moved aside, not deleted
+    assert np.array_equal(_sigma(out), good)
+
+
+def test_a_corrupt_packing_file_is_moved_aside_and_prepared_again(done):
+    st, out, good = done
+    store = Store(out)
+    h = st.tasks[0].packing_hash
+    with open(store.packing_path(h), "wb") as fh:
+        fh.write(b"not a packing")
+    for t in st.tasks:  # force the tasks to run again, so the packing is needed
+        os.unlink(store.task_path(t.hash))
+    summary = _run(st, out)
+    assert summary["computed"] == 2
+    assert any(f.endswith(os.path.basename(store.packing_path(h))) for f in os.listdir(os.path.join(out, "corrupt")))
+    assert store.load_packing(h) is not None
+    assert np.array_equal(_sigma(out), good)
+
+
+def test_a_checkpoint_of_another_task_is_ignored(done):
+    """A checkpoint file that names another task (copied, or a hash collision of file names) is
+    never continued from: the task runs from the start and gives the uninterrupted result."""
+    st, out, good = done
+    store = Store(out)
+    a, b = st.tasks
+    ck = {"pos": np.zeros((128, 2)), "vel": np.zeros((128, 2)), "step": np.array(100),
+          "task_hash": np.array(a.hash)}
+    np.savez(store.checkpoint_path(b.hash), **ck)
+    os.unlink(store.task_path(b.hash))
+    assert store.has_checkpoint(b.hash)
+    _run(st, out)
+    with xr.open_dataset(store.task_path(b.hash)) as ds:
+        assert int(ds.attrs["resumed_from_step"]) == 0
+    assert np.array_equal(_sigma(out), good)
