@@ -35,7 +35,7 @@ from .plotkinds import CHOICES, COMMON_KEYS, KEYS, KINDS, REQUIRED, SIDE_OUTPUTS
 
 def _label(da):
     """Axis label: the variable's declared symbol (or a short long_name, or its name) and units."""
-    u = da.attrs.get("units", "")
+    u = da.attrs.get("reduced_units", da.attrs.get("units", ""))
     ln = da.attrs.get("long_name", da.name)
     name = da.attrs.get("symbol") or (ln if len(str(ln)) < 30 else da.name)
     return f"{name} [{u}]" if u and u != "1" else str(name)

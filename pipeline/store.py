@@ -29,6 +29,8 @@ import time
 import numpy as np
 import xarray as xr
 
+from .cf import to_cf
+
 
 class StoreBusy(RuntimeError):
     pass
@@ -65,8 +67,9 @@ def atomic_write(path, writer):
         raise
 
 
-def write_netcdf(ds, path):
-    encoding = {v: {"zlib": True, "complevel": 1} for v in ds.data_vars if ds[v].dtype.kind in "fiu"}
+def write_netcdf(ds, path, history=None, title=None):
+    """Write ``ds`` atomically as CF-1.8 netCDF (see :mod:`pipeline.cf`)."""
+    ds, encoding = to_cf(ds, history, title)
     atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding))
 
 
@@ -199,9 +202,9 @@ class Store:
         ds.attrs["has_particles"] = int(particles is not None)
         if particles is not None:
             particles.attrs.update({"task_hash": h, "complete": 1})
-            write_netcdf(particles, self.particles_path(h))
+            write_netcdf(particles, self.particles_path(h), title=f"chainshear task {h}: per-particle data")
         ds.attrs.update({"task_hash": h, "complete": 1})
-        write_netcdf(ds, self.task_path(h))  # last: the task counts as done only when this exists
+        write_netcdf(ds, self.task_path(h), title=f"chainshear task {h}")  # last: the task counts as done only when this exists
         for p in (self.checkpoint_path(h), self.failed_path(h)):
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(p)

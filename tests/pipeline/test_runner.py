@@ -254,7 +254,7 @@ def test_snapshots_go_to_a_companion_file_and_export_to_extxyz(tmp_path):
     out = str(tmp_path / "s")
     assert cli("run", path, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot").returncode == 0
     p = xr.open_dataset(os.path.join(out, "snap_particles.nc"))
-    assert p.x.dims == ("seed", "snapshot_strain", "particle") and p.x.attrs["units"] == "length"
+    assert p.x.dims == ("seed", "snapshot_strain", "particle") and p.x.attrs["reduced_units"] == "length"
     assert (p.chain_id.isel(seed=0) >= 0).sum() == 10
     r = cli("export", path, "--out", out, "--sel", "seed=1", "--file", str(tmp_path / "a.xyz"))
     assert r.returncode == 0, r.stderr
@@ -341,7 +341,7 @@ def test_pulled_chain_study_over_drag_laws_matches_the_engine_and_plots(tmp_path
     run_study(load_study(path), str(out), scheduler="sync", quiet=True, log=lambda *a: None)
     ds = xr.open_dataset(out / "pull.nc")
     assert ds.F_tot.dims == ("drag_law", "chain_length", "time")
-    assert list(ds.drag_law.values) == ["projected", "horizontal"] and ds.F_tot.attrs["units"] == "force"
+    assert list(ds.drag_law.values) == ["projected", "horizontal"] and ds.F_tot.attrs["reduced_units"] == "force"
     direct = run(PulledChainScene(length=8, drag_law="horizontal", duration=300.0,
                                   observables={"force": {"every": 5.0}, "configuration": {"at": [0.0, 150.0, 300.0]}}))
     assert np.array_equal(ds.F_tot.sel(drag_law="horizontal", chain_length=8).values, direct.F_tot)

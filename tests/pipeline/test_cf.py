@@ -1,0 +1,118 @@
+"""Datasets other tools accept: the IOOS CF compliance checker (suite cf:1.8) finds no error in
+any dataset the pipeline writes -- assembled, per-particle and per-task -- for steady and cyclic
+shear with every observable on; the pulled chain's one known error is pinned (pipeline/cf.py)."""
+
+import glob
+import json
+import os
+
+import pytest
+
+from chainshear.pipeline.cli import main
+from tests.pipeline.conftest import write_study
+
+checker = pytest.importorskip("compliance_checker.runner")
+
+STEADY = """
+name = "cf_steady"
+description = "CF check: steady shear with every observable"
+[scene]
+n_particles = 128
+[scene.chains]
+length = 8
+break_strain = 0.5
+[scene.protocol]
+rate = 0.2
+strain = 0.2
+[scene.observables]
+sigma_xy = { every = 0.02 }
+pressure = { every = 0.05 }
+energy = { every = 0.05 }
+velocity_profile = { every = 0.1, bins = 8 }
+f_perp = { every = 0.02 }
+chain_com = { every = 0.05 }
+snapshot = { at = [0.0, 0.2] }
+broken_bonds = { every = 0.05 }
+[sweep]
+seed = [0, 1]
+chain_stiffness = [5.0, 10.0]
+"""
+CYCLIC = """
+name = "cf_cyclic"
+[scene]
+n_particles = 128
+[scene.protocol]
+kind = "cyclic"
+rate = 0.2
+amplitude = 0.1
+cycles = 1
+[scene.observables]
+sigma_xy = { every = 0.02 }
+velocity_profile = { every = 0.1, bins = 8 }
+snapshot = { at = [0.2] }
+[sweep]
+cases = [{seed = 0, rate = 0.2}, {seed = 1, rate = 0.1}]
+"""
+PULLED = """
+name = "cf_pulled"
+kind = "pulled_chain"
+[scene]
+length = 10
+duration = 100.0
+[scene.observables]
+force = { every = 2.0 }
+configuration = { every = 50.0 }
+[sweep]
+chain_stiffness = [0.1, 0.3]
+drag_law = ["projected", "horizontal"]
+"""
+
+
+def _errors(path, tmp_path):
+    checker.CheckSuite.load_all_available_checkers()
+    out = str(tmp_path / (os.path.basename(path) + ".json"))
+    checker.ComplianceChecker.run_checker(path, ["cf:1.8"], 0, "normal", output_filename=out, output_format="json")
+    with open(out) as fh:
+        report = json.load(fh)["cf:1.8"]
+    return [m for p in report["high_priorities"] for m in p["msgs"]]
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("cf")
+    paths = [write_study(tmp, text, name) for name, text in (("s", STEADY), ("c", CYCLIC), ("p", PULLED))]
+    out = str(tmp / "store")
+    assert main(["run", *paths, "--out", out, "--scheduler", "sync", "--quiet"]) == 0
+    return out
+
+
+def test_every_sheared_packing_dataset_passes_the_cf_checker(store, tmp_path):
+    files = [os.path.join(store, f) for f in ("cf_steady.nc", "cf_steady_particles.nc", "cf_cyclic.nc",
+                                               "cf_cyclic_particles.nc")]
+    files += [f for f in glob.glob(os.path.join(store, "tasks", "*.nc"))]
+    import xarray as xr
+
+    checked = 0
+    for f in files:
+        with xr.open_dataset(f) as ds:
+            if json.loads(ds.attrs.get("scene_json", "{}")).get("kind") == "pulled_chain":
+                continue  # a pulled-chain task file: the next test
+        assert _errors(f, tmp_path) == [], f
+        checked += 1
+    assert checked >= 4 + 6
+
+
+def test_the_pulled_chain_has_only_the_documented_time_axis_error(store, tmp_path):
+    errs = _errors(os.path.join(store, "cf_pulled.nc"), tmp_path)
+    assert errs and all("Coordinate variable 'time' should have standard_name='time'" in m for m in errs)
+
+
+def test_reduced_units_stay_machine_readable(store):
+    import xarray as xr
+
+    with xr.open_dataset(os.path.join(store, "cf_steady.nc")) as ds:
+        assert ds.sigma_xy.attrs["units"] == "1" and ds.sigma_xy.attrs["reduced_units"] == "force / length"
+        assert ds.wall_time.attrs["units"] == "s" and "reduced units" in ds.attrs["unit_system"]
+        assert ds.attrs["Conventions"] == "CF-1.8" and ds.attrs["history"] and ds.attrs["title"]
+        assert "_FillValue" not in ds.strain.encoding or ds.strain.encoding["_FillValue"] is None
+        assert ds.seed.dtype.itemsize <= 8
