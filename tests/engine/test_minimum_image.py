@@ -1,7 +1,7 @@
 """An independent reference for the Lees-Edwards minimum image: every pair's separation is the
 shortest of all lattice images r_i - r_j + n_a (Lx, 0) + n_b (offset, Ly), found by brute force
 (numpy, not the engine's ``displacement``).  The engine's neighbour list, contact and bond forces
-and sigma_xy must agree with it to round-off at offsets over the whole period -- tiny, near half
+and sigma_xy and potential energy must agree with it to round-off at offsets over the whole period -- tiny, near half
 the box, half, just past half, near a whole box -- in square and non-square boxes."""
 
 import numpy as np
@@ -28,11 +28,12 @@ def _shortest(d, imgs):
 
 
 def reference(pos, rad, Lx, Ly, offset, bonds):
-    """(forces, W_xy, contact pairs) from the all-images minimum image."""
+    """(forces, W_xy, contact pairs, potential energy) from the all-images minimum image."""
     imgs = _images(Lx, Ly, offset)
     n = pos.shape[0]
     f = np.zeros_like(pos)
     w = 0.0
+    e = 0.0
     bonded = {(int(i), int(j)) for i, j in bonds}
     pairs = set()
     for i in range(n):
@@ -42,13 +43,15 @@ def reference(pos, rad, Lx, Ly, offset, bonds):
             fm = 0.0
             if (i, j) in bonded:
                 fm += KB * (rad[i] + rad[j] - r) / r
+                e += 0.5 * KB * (r - rad[i] - rad[j]) ** 2
             elif r < rad[i] + rad[j]:
                 fm += KG * (rad[i] + rad[j] - r) / r
+                e += 0.5 * KG * (rad[i] + rad[j] - r) ** 2
                 pairs.add((i, j))
             f[i] += fm * v
             f[j] -= fm * v
             w += v[0] * fm * v[1]
-    return f, w, pairs
+    return f, w, pairs, e
 
 
 def _config(Lx, Ly, offset, seed):
@@ -82,7 +85,7 @@ def test_engine_matches_the_all_images_minimum_image(box, frac):
     nl = NeighborList(pos.shape[0], Lx, Ly, rad.max(), 0.6, excl_prev=topo.excl_prev, excl_next=topo.excl_next)
     npairs = build_all(nl.t, pos, rad, Lx, Ly, offset)
     listed = {(min(a, b), max(a, b)) for a, b in zip(nl.pi[:npairs].tolist(), nl.pj[:npairs].tolist())}
-    f_ref, w_ref, contacts = reference(pos, rad, Lx, Ly, offset, zip(topo.bi, topo.bj))
+    f_ref, w_ref, contacts, e_ref = reference(pos, rad, Lx, Ly, offset, zip(topo.bi, topo.bj))
     assert contacts, "no contact in the configuration: the check would be empty"
     assert contacts <= listed and len(listed) == npairs
     params = (ContactParams(KG, 0.0), BondParams(topo.bi, topo.bj, topo.rest, KB, topo.alive))
@@ -93,3 +96,4 @@ def test_engine_matches_the_all_images_minimum_image(box, frac):
     assert np.abs(f - f_ref).max() <= 1e-12 * scale
     w = terms.virial(params, fr)
     assert w[2] == pytest.approx(w_ref, rel=1e-12, abs=1e-12 * scale)
+    assert terms.potential_energy(params, fr) == pytest.approx(e_ref, rel=1e-12)

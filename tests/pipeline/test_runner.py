@@ -106,7 +106,9 @@ def test_corrupt_task_file_is_recomputed_never_loaded(small_study, tmp_path):
     _same(good, _values(os.path.join(out, "small.nc")))
 
 
-def test_failed_task_is_recorded_and_the_others_finish(tmp_path):
+@pytest.mark.parametrize("scheduler", ["sync", "local"])
+def test_failed_task_is_recorded_and_the_others_finish(tmp_path, scheduler):
+    """The task that blows up raises in the driver (sync) or on a dask worker process (local)."""
     path = write_study(tmp_path, """
         name = "f"
         [scene]
@@ -119,7 +121,7 @@ def test_failed_task_is_recorded_and_the_others_finish(tmp_path):
         dt = [0.005, 0.3]
         """, "f")
     out = str(tmp_path / "s")
-    r = cli("run", path, "--out", out, "--scheduler", "sync", "--quiet", "--no-plot")
+    r = cli("run", path, "--out", out, "--scheduler", scheduler, "--quiet", "--no-plot")
     assert r.returncode == 1
     assert "FAILED" in r.stderr and "dt=0.3" in r.stderr and "unstable" in r.stderr
     ds = xr.open_dataset(os.path.join(out, "f.nc"))
