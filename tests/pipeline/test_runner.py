@@ -376,3 +376,38 @@ def test_corrupt_particle_file_recomputes_its_task_and_nothing_is_lost(tmp_path)
     moved = os.listdir(os.path.join(out, "corrupt"))
     assert len(moved) == 2 and any("particles" in m for m in moved)  # the pair, moved aside
     _same(ref, _values(os.path.join(out, "snap2_particles.nc")))
+
+
+def test_a_worker_killed_mid_task_on_a_distributed_cluster_is_retried_to_the_same_result(tmp_path):
+    """SIGKILL one worker process of a LocalCluster while it runs a task (once its first
+    checkpoint exists): the nanny restarts it, the scheduler runs the task again (continuing from
+    the checkpoint on the shared filesystem) and the dataset equals an uninterrupted sync run."""
+    import threading
+
+    from dask.distributed import Client, LocalCluster
+
+    text = SLOW.format(strain=20.0).replace("seed = [0, 1, 2, 3]", "seed = [3, 4]").replace("every = 0.05", "every = 0.5")
+    st = load_study(write_study(tmp_path, text, "slow"))
+    run_study(st, str(tmp_path / "ref"), scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    out = str(tmp_path / "killed")
+    with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+                      silence_logs=50) as cluster, Client(cluster) as client:
+        pids = list(client.run(os.getpid).values())
+        box = {}
+        runner = threading.Thread(target=lambda: box.setdefault("summary", run_study(
+            st, out, scheduler=cluster.scheduler_address, quiet=True, plot=False, log=lambda *a: None)))
+        runner.start()
+        ck = os.path.join(out, "checkpoints")
+        _wait_for(lambda: os.path.isdir(ck) and any(f.endswith(".npz") and not f.startswith(".tmp")
+                                                   for f in os.listdir(ck)))
+        os.kill(pids[0], signal.SIGKILL)
+        runner.join(timeout=300)
+        assert not runner.is_alive()
+    summary = box["summary"]
+    assert summary["computed"] == 2 and not summary["failed"]
+    resumed = []
+    for f in os.listdir(os.path.join(out, "tasks")):
+        with xr.open_dataset(os.path.join(out, "tasks", f)) as ds:
+            resumed.append(int(ds.attrs["resumed_from_step"]))
+    assert max(resumed) > 0, "no task was continued: the kill did not land mid-task"
+    _same(_values(os.path.join(str(tmp_path / "ref"), "slow.nc")), _values(os.path.join(out, "slow.nc")))
