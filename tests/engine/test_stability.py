@@ -36,13 +36,24 @@ def test_override_runs_and_blow_up_is_detected_never_returned():
 
 @pytest.mark.parametrize("kc", [20.0, 100.0])
 def test_stiffest_chains_at_default_dt(kc):
+    """k_c = 20 and 100 at the default dt (0.9 of the bound at k_c = 100): finite, the chain stays
+    a chain (every bond's strain below 1.5 / k_c at strain 0.75: the band's tension, ~600 force
+    units here, stretches a bond by T / (k_c k_g r0), measured 5.1% at k_c = 20), f_perp a proper
+    fraction and the stress bounded."""
     scene = Scene(n_particles=1024, chains=Chains(count=1, length=32, stiffness=kc),
                   protocol=Protocol(rate=0.05, strain=1.0),
-                  observables=Observables(sigma_xy=StressSampling(every=0.05), f_perp=Sampling(every=0.05)))
+                  observables=Observables(sigma_xy=StressSampling(every=0.05), f_perp=Sampling(every=0.05),
+                                          snapshot=Sampling(at=(0.75,))))
     res = run(scene)
     assert np.all(np.isfinite(res.sigma_xy)) and np.all((res.f_perp >= 0) & (res.f_perp <= 1))
-    # a stiff chain keeps its bond lengths: f_perp stays a proper fraction and sigma bounded
     assert np.abs(res.sigma_xy).max() < 50
+    from chainshear.engine.space import displacement, wrapped_offset
+
+    Lx, Ly = res.box
+    off = wrapped_offset(0.75, Lx, Ly)
+    x, y = res.x[0], res.y[0]
+    r = np.array([np.hypot(*displacement(x[i], y[i], x[i + 1], y[i + 1], Lx, Ly, off)) for i in range(31)])
+    assert np.abs(r / 2.0 - 1.0).max() < 1.5 / kc
 
 
 def test_highest_rate_is_stable():
@@ -166,13 +177,16 @@ def test_several_chains_and_the_longest_chain():
 
 
 def test_chain_crossing_the_sliding_plane_keeps_its_bonds(chain_scene, chain_packing):
-    """Default placement crosses the Lees-Edwards boundary; bonds stay near rest length."""
+    """Default placement crosses the Lees-Edwards boundary; bonds stay near rest length at
+    strains whose offset is far from zero (at strain 1 the offset of a square box is 0 again)."""
     sim = ShearedPacking(chain_scene, chain_packing)
     ys = chain_packing.pos[:32, 1]
     assert ys.min() < 2.0 and ys.max() > chain_packing.box[1] - 2.0  # beads on both sides
-    sim.advance(4000)
-    off = sim.offset_at(sim.step)
     from chainshear.engine.space import displacement
 
-    lengths = [np.hypot(*displacement(*sim.pos[i], *sim.pos[i + 1], sim.Lx, sim.Ly, off)) for i in range(31)]
-    assert 1.5 < min(lengths) and max(lengths) < 2.5
+    for steps in (1000, 1000, 1000):  # strains 0.25, 0.5, 0.75
+        sim.advance(steps)
+        off = sim.offset_at(sim.step)
+        assert 0.2 * sim.Lx < off < 0.8 * sim.Lx
+        lengths = [np.hypot(*displacement(*sim.pos[i], *sim.pos[i + 1], sim.Lx, sim.Ly, off)) for i in range(31)]
+        assert 1.5 < min(lengths) and max(lengths) < 2.5
