@@ -392,15 +392,24 @@ def test_a_worker_killed_mid_task_on_a_distributed_cluster_is_retried_to_the_sam
     out = str(tmp_path / "killed")
     with LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
                       silence_logs=50) as cluster, Client(cluster) as client:
-        pids = list(client.run(os.getpid).values())
+        pids = client.run(os.getpid)  # worker address -> process id
         box = {}
         runner = threading.Thread(target=lambda: box.setdefault("summary", run_study(
             st, out, scheduler=cluster.scheduler_address, quiet=True, plot=False, log=lambda *a: None)))
         runner.start()
         ck = os.path.join(out, "checkpoints")
-        _wait_for(lambda: os.path.isdir(ck) and any(f.endswith(".npz") and not f.startswith(".tmp")
-                                                   for f in os.listdir(ck)))
-        os.kill(pids[0], signal.SIGKILL)
+
+        def checkpointed():
+            return [f for f in os.listdir(ck) if f.endswith(".npz") and not f.startswith(".tmp")] \
+                if os.path.isdir(ck) else []
+
+        _wait_for(checkpointed)
+        h = checkpointed()[0].split(".")[0]
+        # kill the worker that runs the task whose checkpoint exists (the other may still be
+        # preparing its packing, and a task without a checkpoint would restart from step 0)
+        where = [addr for addr, keys in client.processing().items() if f"run-{h}" in keys]
+        assert where, "the checkpointed task is not running on any worker"
+        os.kill(pids[where[0]], signal.SIGKILL)
         runner.join(timeout=300)
         assert not runner.is_alive()
     summary = box["summary"]
