@@ -194,12 +194,11 @@ def main(quick=False, sizes=None, vs_lammps=False):
     for name, sec in _term_costs(chain_scene, pk).items():
         print(f"  {name + ' kernel alone':<35s} {sec * steps_per_strain:7.3f} s  "
               f"({100 * sec * steps_per_strain / t_all:.1f}%)")
-    t_bonds = t_all
     obs = Observables(**{o.name: o.sampling(every=0.01) for o in SHEARED})
     s2 = chain_scene.replace(observables=obs)
     for name in schedule(s2, ShearedPacking(s2, pk))[0]:  # noqa: B007
         c = _observable_cost(s2, pk, name, steps)
-        print(f"  + {name:<33s} {c:+7.3f} s  ({100 * c / t_bonds:.1f}%)")
+        print(f"  + {name:<33s} {c:+7.3f} s  ({100 * c / t_all:.1f}%)")
     print()
     sizes = sizes or ([1024, 4096, 16384] if quick else [1024, 4096, 16384, 65536])
     print("Size scaling (no chain, no observables):")

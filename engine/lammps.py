@@ -198,7 +198,7 @@ def lammps_input(scene, packing, data_path, radii, rests, offset=0.0):
     cmds += [f"neighbor {scene.numerics.skin!r} bin", "neigh_modify every 1 delay 0 check yes",
              "compute p all pressure NULL virial", "variable sxy equal -c_p[4]", "variable pvir equal 0.5*(c_p[1]+c_p[2])",
              "thermo_style custom step c_p[4]", "thermo_modify norm no", f"timestep {scene.numerics.dt!r}"]
-    return [c for c in cmds if c]
+    return cmds
 
 
 class LammpsRun:

@@ -14,7 +14,8 @@ A model provides:
     ready()              make the state measurable (e.g. a valid neighbour list)
     state(), restore(d)  a checkpoint as a dict of arrays, and back
     grid(steps, marks)   {"step", "time", "strain", "strain_path"} arrays of a sample grid
-    summary()            {"n_builds", "box", "coords", "particle_fields"} for the :class:`Result`
+    summary()            {"n_builds", "box", and optionally "particle_fields"} for the
+                         :class:`Result` (coordinates of extra dimensions come from the observables)
 """
 
 import math

@@ -14,7 +14,7 @@ import numpy as np
 import xarray as xr
 
 from chainshear.engine import lammps as L
-from chainshear.engine import prepare, run
+from chainshear.engine import StressSampling, prepare, run
 
 from . import analysis as an
 from .study import StudyError
@@ -63,7 +63,7 @@ def _scene_for(task, seed=None):
     L.check_expressible(scene)
     obs = scene.observables
     every = obs.sigma_xy.every if obs.sigma_xy is not None and obs.sigma_xy.every > 0 else 0.01
-    scene = scene.replace(observables=obs.__class__(sigma_xy=obs.sigma_xy.__class__(every=every)))
+    scene = scene.replace(observables=obs.__class__(sigma_xy=StressSampling(every=every)))
     if seed is not None:
         scene = scene.replace(seed=seed)
     return scene, every

@@ -161,11 +161,9 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
     ds = assemble(study, datasets, status, prov)
     particles = _assemble_particles(study, store, status)
     hist = f"chainshear {prov.get('chainshear_version', '?')}: study {study.name} assembled from its task files"
-    title = f"chainshear study {study.name}" + (f": {study.description}" if study.description else "")
-    write_netcdf(ds, store.study_path(study.name), history=hist, title=title)
+    write_netcdf(ds, store.study_path(study.name), history=hist)  # titled by provenance / particles
     if particles is not None:
-        write_netcdf(particles, store.study_path(study.name, particles=True), history=hist,
-                     title=title + " (per-particle data)")
+        write_netcdf(particles, store.study_path(study.name, particles=True), history=hist)
     if study.text:
         write_text(study.text, os.path.join(store.root, f"{study.name}.toml"))
     summary["dataset"] = store.study_path(study.name)

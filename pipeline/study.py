@@ -69,6 +69,7 @@ class Task:
     index: tuple          # position along each sweep dimension
     hash: str
     packing_hash: str | None
+    cost: tuple = (0.0, 0.0, 0.0)  # (particle-steps, run core-seconds, preparation core-seconds), estimated
 
     def build_scene(self):
         return scene_from_dict(self.scene)
@@ -233,8 +234,7 @@ def estimate(study, tasks=None):
     ps = run_s = longest = 0.0
     prep = {}
     for t in tasks:
-        scene = t.build_scene()
-        a, b, c = kinds.of(scene).cost(scene)
+        a, b, c = t.cost
         ps += a
         run_s += b
         longest = max(longest, b)
@@ -382,7 +382,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
         seen[h] = label
         pk = sc.packing_dict()
         tasks.append(Task(scene=resolved, coords=coords, index=tuple(index), hash=h,
-                          packing_hash=digest(pk) if pk is not None else None))
+                          packing_hash=digest(pk) if pk is not None else None, cost=kinds.of(sc).cost(sc)))
     plots = data.get("plot", [])
     if isinstance(plots, dict):
         plots = [plots]

@@ -12,6 +12,7 @@ from chainshear import engine
 from chainshear.engine import kinds, scene_from_dict
 
 from .convert import result_to_dataset
+from .hashing import digest
 from .store import write_npz
 
 
@@ -73,8 +74,7 @@ def warm_up(scene_dicts):
     for d in scene_dicts:
         scene = scene_from_dict(d)
         tiny = kinds.of(scene).warm_up(scene)
-        key = tiny.to_dict()
-        key = repr(sorted(key.items()))
+        key = digest(tiny.to_dict())
         if key in seen:
             continue
         seen.add(key)

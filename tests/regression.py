@@ -17,6 +17,9 @@ import os
 
 import numpy as np
 
+from chainshear.engine import prepare, run, scene_from_dict
+from chainshear.pipeline import load_study
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 DATA = os.path.join(HERE, "data")
@@ -53,19 +56,8 @@ SCENES = {
 }
 
 
-def _api():
-    try:
-        from chainshear.engine import prepare, run, scene_from_dict
-        from chainshear.pipeline import load_study
-    except ImportError:  # before the project namespace existed
-        from chainshear.engine import prepare, run, scene_from_dict
-        from chainshear.pipeline import load_study
-    return prepare, run, scene_from_dict, load_study
-
-
 def compute():
     """{key: array} of every recorded array of every scene, and the demo study's task hashes."""
-    prepare, run, scene_from_dict, load_study = _api()
     out = {}
     for name, d in SCENES.items():
         scene = scene_from_dict(d)
