@@ -9,7 +9,7 @@ driver (:mod:`engine.simulate`) and the pipeline need to know about it:
                   :mod:`engine.simulate` for what it provides)
     catalogue     its observables (:class:`engine.catalogue.Catalogue`)
     sample_dim    ``sample_dim(scene)``: the dimension its samples are indexed by: "strain",
-                  "strain_path" (accumulated |strain|, for cyclic shear) or "time"
+                  "strain_path" (accumulated |strain|, for cyclic shear) or "pull_time"
     axes          named sweep axes of studies: {name: (dotted scene path, units, long_name)}
     warm_up       ``warm_up(scene)``: a tiny scene with the same force terms and every
                   observable on, to compile its kernels once before fanning out

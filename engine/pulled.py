@@ -343,7 +343,7 @@ def _cost(scene):
 
 kinds.register(kinds.SceneKind(
     name=PulledChainScene.kind, scene_class=PulledChainScene, model=PulledChain, catalogue=PULLED,
-    sample_dim=lambda scene: "time",
+    sample_dim=lambda scene: "pull_time",
     axes={
         "chain_length": ("length", "1", "beads per chain L"),
         "chain_stiffness": ("stiffness", "force/length", "spring constant k_c"),

@@ -14,13 +14,13 @@ import xarray as xr
 
 
 def sample_dim(da):
-    for d in ("strain", "strain_path", "time"):
+    for d in ("strain", "strain_path", "pull_time"):
         if d in da.dims:
             return d
     for d in da.dims:  # an observable on its own cadence: "<observable>_strain", "profile_time", ...
         if d.endswith(("_strain", "_strain_path", "_time")):
             return d
-    raise ValueError(f"no sample dimension (strain, strain_path or time) in {da.dims}")
+    raise ValueError(f"no sample dimension (strain, strain_path or pull_time) in {da.dims}")
 
 
 def peak(da, dim=None):

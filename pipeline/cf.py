@@ -8,11 +8,12 @@ unit system.  Units UDUNITS knows ("1", "s", "degree") stay as they are.  Beside
 ``_FillValue`` on coordinate variables, 32-bit integers (CF-1.8 has no int64), a ``history``
 line, a ``title``, and ``Conventions = "CF-1.8"``.
 
-One checker error is left, on purpose, in datasets whose *dimension* is ``time`` (the pulled
-chain): CF wants a time coordinate to carry ``standard_name = "time"`` and units of the form
-"<unit> since <epoch>", which xarray then decodes into calendar dates -- the reduced time axis
-of the model would be lost for every user who opens the file.  Sheared packings, whose
-dimensions are strain, pass with no error.
+No dimension is called ``time``: CF (and the checker, section 5.1) takes a dimension of that
+name for calendar time, wanting ``standard_name = "time"`` and units "<unit> since <epoch>",
+which xarray would then decode into dates -- the model's reduced time would be lost for every
+user who opens the file.  So the pulled chain's sample dimension is ``pull_time`` (time since
+the pull began, in reduced units), and ``time`` appears only as a non-dimension coordinate
+(beside ``strain`` in sheared datasets).  Every dataset passes with no error.
 """
 
 import time

@@ -5,7 +5,8 @@ names the sample dimensions and carries those declarations into CF attributes.
 
 Sample dimensions: observables recorded on the same steps share one dimension.  The main one
 is ``strain`` for steady shear, ``strain_path`` (accumulated |strain|, with ``strain`` as a
-coordinate along it) for cyclic shear and ``time`` for the pulled chain; the velocity profile
+coordinate along it) for cyclic shear and ``pull_time`` for the pulled chain (not ``time``: CF
+reserves that name for calendar time, see pipeline/cf.py); the velocity profile
 gets ``profile_<main>``, snapshots ``snapshot_<main>``, and any scalar observable on a
 different cadence ``<observable>_<main>``.
 """
@@ -19,11 +20,13 @@ from chainshear.engine import kinds
 from chainshear.engine.catalogue import PER_PARTICLE, PROFILE
 
 #: version of the task-file layout; part of every task's identity, so a layout change recomputes
-RESULT_FORMAT = 1
+RESULT_FORMAT = 2  # 2: the pulled chain's sample dimension is pull_time (was time; CF reserves "time")
 SAMPLE_UNITS = {"strain": ("1", "shear strain"), "strain_path": ("1", "accumulated |shear strain|"),
-                "time": ("time", "time")}
+                "pull_time": ("time", "time since the pull began")}
+#: which array of the engine's sample grid each sample dimension holds
+SAMPLE_KEYS = {"strain": "strain", "strain_path": "strain_path", "pull_time": "time"}
 #: figure labels of the sample dimensions (variables bring their own, declared with them)
-SAMPLE_SYMBOLS = {"strain": r"$\gamma$", "strain_path": r"accumulated $|\gamma|$", "time": "t"}
+SAMPLE_SYMBOLS = {"strain": r"$\gamma$", "strain_path": r"accumulated $|\gamma|$", "pull_time": "t"}
 
 
 def result_to_dataset(result, attrs=None):
@@ -53,11 +56,11 @@ def result_to_dataset(result, attrs=None):
     for obs, dim in groups.items():
         smp = result.samples[obs]
         target_v, target_c = (pvars, pcoords) if layout[obs] == PER_PARTICLE else (data_vars, coords)
-        key = "strain_path" if main == "strain_path" else main
+        key = SAMPLE_KEYS[main]
         units, long_name = SAMPLE_UNITS[main]
         target_c[dim] = xr.Variable(dim, smp[key], {"units": units, "long_name": long_name,
                                                      "symbol": SAMPLE_SYMBOLS[main]})
-        if main != "time" and dim == main:
+        if main != "pull_time" and dim == main:
             target_c["time"] = xr.Variable(dim, smp["time"], {"units": "time", "long_name": "time"})
         if main == "strain_path":
             target_c[f"{dim}_strain" if dim != main else "strain"] = xr.Variable(

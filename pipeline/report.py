@@ -217,21 +217,21 @@ def _pulled(r, ds):
     settle = []
     for x in ds.chain_length.values:
         sc = scenes[(("chain_length", int(x)), ("chain_stiffness", 0.3))]
-        settle.append((int(x), float(F.sel(chain_length=x, chain_stiffness=0.3).isel(time=-1)),
+        settle.append((int(x), float(F.sel(chain_length=x, chain_stiffness=0.3).isel(pull_time=-1)),
                        sc["damping"] * sc["velocity"] * (x - 1)))
     r.claim("Pulled chain: long-time force is the drag of the aligned chain", "(implied)",
             ", ".join(f"L={a}: {b:.3f} vs η v (L−1) = {c:.3f}" for a, b, c in settle)
-            + f" at t = {float(F.time[-1]):.0f}",
+            + f" at t = {float(F.pull_time[-1]):.0f}",
             REPRODUCED if all(abs(b - c) < 0.03 * c for a, b, c in settle) else PARTLY)
     if "bead_x" in ds:
         cfg = ds.sel(chain_length=30, chain_stiffness=0.3)
         dx = (cfg.bead_x - cfg.bead_x.isel(bead=0)).isel(bead=slice(1, None))
         dy = (cfg.bead_y - cfg.bead_y.isel(bead=0)).isel(bead=slice(1, None))
-        t = cfg.configuration_time.values
+        t = cfg.configuration_pull_time.values
         fp = ds.f_perp.sel(chain_length=30, chain_stiffness=0.3)
-        rows = [(float(t[k]), float((dx.isel(configuration_time=k) < 0).mean()),
-                 float(abs(dy.isel(configuration_time=k)).max()),
-                 float(fp.sel(time=t[k], method="nearest"))) for k in range(len(t))]
+        rows = [(float(t[k]), float((dx.isel(configuration_pull_time=k) < 0).mean()),
+                 float(abs(dy.isel(configuration_pull_time=k)).max()),
+                 float(fp.sel(pull_time=t[k], method="nearest"))) for k in range(len(t))]
         trails = rows[-1][1] == 1.0 and rows[-1][3] < 0.1 and rows[0][3] > 0.99
         r.claim("Pulled chain: the chain gradually moves to flow behind the driven bead (Fig. 3d)",
                 "chain swings behind the driven bead",

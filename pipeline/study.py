@@ -51,7 +51,7 @@ def axes_of(kind):
 
 
 #: dimension names the datasets use for samples and per-sample axes; no sweep axis may take them
-RESERVED = ("strain", "strain_path", "time", "y", "chain", "particle", "bead")
+RESERVED = ("strain", "strain_path", "time", "pull_time", "y", "chain", "particle", "bead")
 TOP_KEYS = ("name", "description", "kind", "checkpoint_every", "scene", "sweep", "plot", "report")
 
 

@@ -1,6 +1,6 @@
 """Datasets other tools accept: the IOOS CF compliance checker (suite cf:1.8) finds no error in
 any dataset the pipeline writes -- assembled, per-particle and per-task -- for steady and cyclic
-shear with every observable on; the pulled chain's one known error is pinned (pipeline/cf.py)."""
+shear and the pulled chain, with every observable on."""
 
 import glob
 import json
@@ -86,25 +86,24 @@ def store(tmp_path_factory):
     return out
 
 
-def test_every_sheared_packing_dataset_passes_the_cf_checker(store, tmp_path):
+def test_every_dataset_the_pipeline_writes_passes_the_cf_checker(store, tmp_path):
     files = [os.path.join(store, f) for f in ("cf_steady.nc", "cf_steady_particles.nc", "cf_cyclic.nc",
-                                               "cf_cyclic_particles.nc")]
-    files += [f for f in glob.glob(os.path.join(store, "tasks", "*.nc"))]
+                                               "cf_cyclic_particles.nc", "cf_pulled.nc")]
+    tasks = glob.glob(os.path.join(store, "tasks", "*.nc"))
+    assert len(tasks) == 2 * 4 + 2 * 2 + 4  # steady and cyclic, each with its particle file; pulled
+    for f in files + tasks:
+        assert _errors(f, tmp_path) == [], f
+
+
+def test_no_dimension_is_cf_calendar_time(store):
+    """The pulled chain's reduced time is ``pull_time``: a dimension named ``time`` would be taken
+    for calendar time by CF readers (see pipeline/cf.py)."""
     import xarray as xr
 
-    checked = 0
-    for f in files:
-        with xr.open_dataset(f) as ds:
-            if json.loads(ds.attrs.get("scene_json", "{}")).get("kind") == "pulled_chain":
-                continue  # a pulled-chain task file: the next test
-        assert _errors(f, tmp_path) == [], f
-        checked += 1
-    assert checked >= 4 + 6
-
-
-def test_the_pulled_chain_has_only_the_documented_time_axis_error(store, tmp_path):
-    errs = _errors(os.path.join(store, "cf_pulled.nc"), tmp_path)
-    assert errs and all("Coordinate variable 'time' should have standard_name='time'" in m for m in errs)
+    with xr.open_dataset(os.path.join(store, "cf_pulled.nc")) as ds:
+        assert "time" not in ds.dims and "pull_time" in ds.F_tot.dims
+        assert ds.pull_time.attrs["reduced_units"] == "time" and ds.pull_time.attrs["units"] == "1"
+        assert float(ds.pull_time[-1]) == pytest.approx(100.0)
 
 
 def test_reduced_units_stay_machine_readable(store):

@@ -342,7 +342,7 @@ def test_pulled_chain_study_over_drag_laws_matches_the_engine_and_plots(tmp_path
     out = tmp_path / "p"
     run_study(load_study(path), str(out), scheduler="sync", quiet=True, log=lambda *a: None)
     ds = xr.open_dataset(out / "pull.nc")
-    assert ds.F_tot.dims == ("drag_law", "chain_length", "time")
+    assert ds.F_tot.dims == ("drag_law", "chain_length", "pull_time")
     assert list(ds.drag_law.values) == ["projected", "horizontal"] and ds.F_tot.attrs["reduced_units"] == "force"
     direct = run(PulledChainScene(length=8, drag_law="horizontal", duration=300.0,
                                   observables={"force": {"every": 5.0}, "configuration": {"at": [0.0, 150.0, 300.0]}}))
