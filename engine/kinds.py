@@ -18,6 +18,8 @@ driver (:mod:`engine.simulate`) and the pipeline need to know about it:
     checkpoint_every  default sample units between checkpoints of a study's tasks
     cost          ``cost(scene)``: (particle-steps of the run, estimated core-seconds of the run,
                   estimated core-seconds of its preparation) at this engine's measured speed
+    extent        ``extent(scene)``: the sample coordinate the run ends at (final accumulated
+                  strain; the pulled chain's duration), in the units of ``sample_dim``
 """
 
 from dataclasses import dataclass
@@ -39,6 +41,7 @@ class SceneKind:
     packing_class: Optional[type] = None
     checkpoint_every: float = 0.5
     cost: Optional[Callable] = None
+    extent: Optional[Callable] = None
 
 
 KINDS = {}

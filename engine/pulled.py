@@ -354,4 +354,5 @@ kinds.register(kinds.SceneKind(
         "seed": ("seed", "1", "sample seed"),
         "dt": ("dt", "time", "time step"),
     },
-    warm_up=_warm_up, checkpoint_every=500.0, cost=_cost))
+    warm_up=_warm_up, checkpoint_every=500.0, cost=_cost,
+    extent=lambda scene: scene.duration))

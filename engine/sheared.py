@@ -205,4 +205,5 @@ kinds.register(kinds.SceneKind(
         "damping": ("damping", "mass/time", "damping eta"),
         **{name: axis for term in terms.REGISTRY.values() for name, axis in term.axes.items()},
     },
-    warm_up=_warm_up, prepare=prepare, packing_class=Packing, cost=_cost))
+    warm_up=_warm_up, prepare=prepare, packing_class=Packing, cost=_cost,
+    extent=lambda scene: scene.protocol.strain_path))

@@ -12,6 +12,8 @@ Against the finest time step as the reference (same seed, so the same sample):
   * the cost: wall time of every task, as recorded by the pipeline.
 """
 
+import math
+
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -177,3 +179,47 @@ def seed_spread(ds, spec, ax=None):
     fig.suptitle("What the sample-to-sample noise costs to beat")
     fig.tight_layout()
     return fig
+
+
+def ways_to_pay(cost_ds, size_ds, errors=(0.10, 0.05, 0.02, 0.01), max_seeds=1000):
+    """What a relative standard error of the peak stress costs in core time, paid three ways:
+
+      * dt (one run per answer, N = 4096, studies/accuracy_cost.toml): the coarsest dt whose
+        peak differs from the finest-dt run of the same seed by at most the error, mean over seeds;
+      * seeds at N = 4096: n = ceil((s / error)^2) runs (at least 2), s the relative seed spread
+        of the peak measured in studies/accuracy_size.toml;
+      * size: the same at N = 1024 ... 65536 (L = W = sqrt(N) at every size, so each is the
+        paper's L = W scene at another size; its own spread and time per run).
+    Returns (header, rows) of a Markdown table; cells are "n x t = core-time".  The spreads come
+    from 4 seeds per size, so the seed counts are estimates to about +-35 %."""
+    m = metrics(cost_ds)["peak"]
+    dts = sorted(float(d) for d in cost_ds.dt.values)
+    ref = m.sel(dt=dts[0])
+    mean_peak = float(ref.mean())
+    dt_err = {d: float(abs(m.sel(dt=d) - ref).mean()) / mean_peak for d in dts[1:]}
+    dt_time = {d: float(cost_ds.wall_time.sel(dt=d).mean()) for d in dts}
+    pk = an.peak(size_ds.sigma_xy.sel(strain=slice(0, 2.5))).value
+    sizes = [int(n) for n in size_ds.n_particles.values]
+    spread = {n: float(pk.sel(n_particles=n).std("seed", ddof=1) / abs(pk.sel(n_particles=n).mean())) for n in sizes}
+    t_run = {n: float(size_ds.wall_time.sel(n_particles=n).mean()) for n in sizes}
+    header = (["relative error of the peak", "dt (1 run, N = 4096)"]
+              + [f"seeds at N = {n} (spread {100 * spread[n]:.1f} %)" for n in sizes])
+    rows = []
+    for e in errors:
+        ok = [d for d in dts[1:] if dt_err[d] <= e]
+        cell = (f"dt = {max(ok):g}: {dt_time[max(ok)]:.0f} s" if ok else
+                f"not reachable (smallest error {100 * min(dt_err.values()):.0f} %, at any dt: the seed spread)")
+        row = [f"{100 * e:g} %", cell]
+        costs = {}
+        for n in sizes:
+            k = max(2, math.ceil((spread[n] / e) ** 2))
+            costs[n] = k * t_run[n]
+            row.append(f"{k} x {t_run[n]:.1f} s = {_dur(costs[n])}" if k <= max_seeds else "> 1000 seeds")
+        best = min(costs, key=costs.get)
+        row[2 + sizes.index(best)] = f"**{row[2 + sizes.index(best)]}**"
+        rows.append(row)
+    return header, rows
+
+
+def _dur(s):
+    return f"{s / 3600:.1f} h" if s >= 3600 else (f"{s / 60:.1f} min" if s >= 60 else f"{s:.0f} s")

@@ -47,7 +47,17 @@ def cmd_run(args):
     store = Store(args.out) if os.path.isdir(args.out) else None
     for st in studies:  # what each study will compute, before any of them runs
         todo = [t for t in st.tasks if store is None or not os.path.exists(store.task_path(t.hash))]
-        if todo:
+        if todo and st.accuracy is not None:
+            from .adaptive import replay
+
+            done = _store_results(st, store) if store is not None else {}
+            points, first = replay(st, done)
+            last = [t for p in points if p.state == "running" for t in p.pool if t.hash not in done]
+            if last:
+                print(f"{st.name}: {len(first)} to {len(last)} task(s) to compute (seeds are added in rounds where "
+                      f"a target is not met), estimated {describe_cost(st, workers, first)} at the least, "
+                      f"{describe_cost(st, workers, last)} at most")
+        elif todo:
             print(f"{st.name}: {len(todo)} of {len(st.tasks)} task(s) to compute, estimated "
                   f"{describe_cost(st, workers, todo)}")
     failed = 0
@@ -58,6 +68,8 @@ def cmd_run(args):
             print(f"{st.name}: computed {summary['computed']}, reused {summary['skipped']}, "
                   f"failed {len(summary['failed'])} of {summary['tasks']} tasks in {summary['elapsed']:.1f} s "
                   f"-> {os.path.relpath(summary['dataset'])}")
+        if summary.get("accuracy") is not None:
+            _print_accuracy(st, summary["accuracy"])
         for fig in summary.get("figures", []):
             print(f"  figure {os.path.relpath(fig)}")
         if summary.get("figure_error"):
@@ -68,6 +80,15 @@ def cmd_run(args):
             where = ", ".join(f"{k}={v}" for k, v in f["coords"].items())
             print(f"  FAILED task {f['hash']} ({where}): {f['error']}", file=sys.stderr)
     return 1 if failed else 0
+
+
+def _print_accuracy(study, points):
+    from .adaptive import describe
+
+    met = sum(1 for p in points if p.state == "met")
+    print(f"{study.name}: accuracy targets met at {met} of {len(points)} point(s)")
+    for line in describe(points, study.accuracy.targets):
+        print(line)
 
 
 def cmd_status(args):
@@ -82,6 +103,8 @@ def cmd_status(args):
         busy = " (a run is in progress on this store)" if store.is_locked() else ""
         print(f"{st.name}: {counts['done']} done, {counts['partial']} partial (checkpointed), "
               f"{counts['failed']} failed, {counts['pending']} pending of {len(st.tasks)}{busy}")
+        if st.accuracy is not None:
+            _status_accuracy(st, store, status)
         for t in st.tasks:
             if status[t.hash] == "failed":
                 rec = store.failure(t.hash) or {}
@@ -92,6 +115,31 @@ def cmd_status(args):
     return rc
 
 
+def _store_results(study, store):
+    """{task hash: dataset} of the study's tasks the store holds (read only: nothing is moved)."""
+    out = {}
+    for t in study.tasks:
+        if os.path.exists(store.task_path(t.hash)):
+            ds = store.load_task(t.hash)
+            if ds is not None:
+                out[t.hash] = ds
+    return out
+
+
+def _status_accuracy(study, store, status):
+    """Per point: seeds done, current error and target, replayed from what the store holds."""
+    from .adaptive import describe, planned_tasks, replay
+
+    failed = {h for h, v in status.items() if v == "failed"}
+    points, todo = replay(study, _store_results(study, store), failed)
+    planned = planned_tasks(points)
+    met = sum(p.state == "met" for p in points)
+    print(f"  accuracy targets: met at {met} of {len(points)} point(s); the rounds so far asked for {len(planned)} "
+          f"of the {len(study.tasks)} seed tasks up to max_seeds, {len(todo)} of them still to run")
+    for line in describe(points, study.accuracy.targets):
+        print(line)
+
+
 def cmd_validate(args):
     from .study import check_cost, describe_cost
 
@@ -100,7 +148,15 @@ def cmd_validate(args):
         check_cost(st, allow_expensive=args.allow_expensive)
     for st in studies:
         dims = " x ".join(f"{d}[{len(v)}]" for d, v in st.dims) or "a single scene"
-        print(f"{st.name}: OK, {len(st.tasks)} task(s) over {dims}; estimated {describe_cost(st, os.cpu_count() or 1)}")
+        workers = os.cpu_count() or 1
+        if st.accuracy is not None:
+            a = st.accuracy
+            first = [t for t in st.tasks if t.coords["seed"] < a.min_seeds]
+            print(f"{st.name}: OK, {len(first)} to {len(st.tasks)} task(s) over {dims} ({a.min_seeds} to {a.max_seeds} "
+                  f"seeds per point, added in rounds until {', '.join(f'{t.name}: {t.goal}' for t in a.targets)}); "
+                  f"estimated {describe_cost(st, workers, first)} at the least, {describe_cost(st, workers)} at most")
+        else:
+            print(f"{st.name}: OK, {len(st.tasks)} task(s) over {dims}; estimated {describe_cost(st, workers)}")
     return 0
 
 

@@ -102,7 +102,7 @@ def assemble(study, task_datasets, status, provenance):
     """One dataset for a study: sweep dimensions first, NaN where a task is missing.
 
     ``task_datasets``: {task hash: dataset}; ``status``: {task hash: 1 done, 0 missing,
-    -1 failed}.  Returns the dataset (never mixing in anything silently: the ``task_status``
+    -1 failed, 2 not needed (an accuracy study met its target without it)}.  Returns the dataset (never mixing in anything silently: the ``task_status``
     variable says which points hold data)."""
     dims = study.dims
     shape = study.shape
@@ -142,8 +142,8 @@ def assemble(study, task_datasets, status, provenance):
             box[t.index] = (ds.attrs.get("box_x", np.nan), ds.attrs.get("box_y", np.nan))
     sweep_dims = [d for d, _ in dims]
     merged["task_status"] = xr.Variable(sweep_dims, st, {
-        "units": "1", "long_name": "task status", "flag_values": np.array([-1, 0, 1], dtype=np.int8),
-        "flag_meanings": "failed missing done"})
+        "units": "1", "long_name": "task status", "flag_values": np.array([-1, 0, 1, 2], dtype=np.int8),
+        "flag_meanings": "failed missing done not_needed"})  # not_needed: an accuracy target was met without it
     merged["wall_time"] = xr.Variable(sweep_dims, wall, {"units": "s", "long_name": "wall-clock time of the task"})
     merged["n_steps"] = xr.Variable(sweep_dims, steps, {"units": "1", "long_name": "integration steps of the task"})
     merged["box_x"] = xr.Variable(sweep_dims, box[..., 0], {"units": "length", "long_name": "box width L_x"})
@@ -163,5 +163,5 @@ def assemble(study, task_datasets, status, provenance):
     merged.attrs["n_tasks"] = len(study.tasks)
     merged.attrs["n_done"] = int((st == 1).sum())
     merged.attrs["n_failed"] = int((st == -1).sum())
-    merged.attrs["complete"] = int((st == 1).all())
+    merged.attrs["complete"] = int(np.isin(st, (1, 2)).all())
     return merged

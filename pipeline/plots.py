@@ -148,12 +148,19 @@ def peaks(ds, spec, ax=None):
     else:
         fig, axes = ax.figure, [ax, ax.twinx()]
     xs = np.asarray(pk[x].values)
+    targeted = _targeted(ds, y, spec.get("window"))
     for a, var, label in ((axes[0], "value", f"peak {_label(ds[y])}"), (axes[1], "at", f"at {_label(ds[y][dim])}")):
         v = pk[var]
         rest = [d for d in v.dims if d not in (x, spread)]
         if rest:
             v = v.mean(rest)
-        if spread and spread in v.dims:
+        name = f"{y}_peak" if var == "value" else f"{y}_peak_strain"
+        if name in targeted and spread == "seed":  # an accuracy study: its achieved standard error
+            m, sd = targeted[name]
+            n = ds["n_seeds"].values
+            for xi, mi, ni in zip(xs, m, n):
+                a.annotate(f"{int(ni)}", (xi, mi), textcoords="offset points", xytext=(4, 4), fontsize=7)
+        elif spread and spread in v.dims:
             m, sd = v.mean(spread).values, v.std(spread).values
         else:
             m, sd = v.values, np.zeros_like(v.values)
@@ -161,10 +168,27 @@ def peaks(ds, spec, ax=None):
         a.set_xlabel(_label(ds[x]) if x in ds.coords else x)
         a.set_ylabel(label)
         a.grid(alpha=0.3)
-    if spread:
+    if targeted and spread == "seed":
+        axes[0].set_title("mean ± standard error over seeds (accuracy target; seeds per point marked)", fontsize=8)
+    elif spread:
         axes[0].set_title(f"mean ± sd over {spread}", fontsize=8)
     _finish(fig, axes, spec)
     return fig
+
+
+def _targeted(ds, y, window):
+    """{quantity name: (mean, error)} of an accuracy study's targets on ``y`` measured as this
+    figure measures them (the same peak window), one value per sweep point of a 1-d sweep."""
+    import json
+
+    if "accuracy_targets" not in ds.attrs or "n_seeds" not in ds or ds["n_seeds"].ndim != 1:
+        return {}
+    out = {}
+    for tg in json.loads(ds.attrs["accuracy_targets"])["targets"]:
+        name = f"{tg['variable']}_{tg['quantity']}"
+        if tg["variable"] == y and tg["quantity"] in ("peak", "peak_strain") and tg.get("window") == window:
+            out[name] = (ds[name].values, ds[f"{name}_error"].values)
+    return out
 
 
 @kind("profile", ("at", "box_y", "hue", "spread", "fit_range"))

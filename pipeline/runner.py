@@ -114,11 +114,8 @@ def run_study(study, store_dir, scheduler="local", workers=None, quiet=False, re
 
 
 def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot):
-    from . import tasks as T
-
     t0 = time.perf_counter()
     datasets, status = {}, {}
-    todo = []
     for t in study.tasks:
         ds = store.load_done(t.hash)  # corrupt or truncated files are moved aside here
         if ds is not None:
@@ -126,40 +123,50 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
             status[t.hash] = 1
         elif store.failure(t.hash) is not None and not retry_failed:
             status[t.hash] = -1
+    summary = {"computed": 0, "failed": [], "skipped": 0, "tasks": len(study.tasks)}
+    compute = _Compute(study, store, scheduler, workers, quiet, datasets, status, summary)
+    try:
+        if study.accuracy is None:
+            tasks = study.tasks
+            todo = [t for t in tasks if t.hash not in status]
+            _announce(study, log, todo, tasks, status)
+            compute(todo)
         else:
-            todo.append(t)
-    n_failed_before = sum(1 for v in status.values() if v == -1)
-    summary = {"computed": 0, "failed": [], "skipped": len(datasets), "tasks": len(study.tasks)}
-    if not todo:
-        log(f"{study.name}: nothing to compute, {len(datasets)} of {len(study.tasks)} tasks already in the store"
-            + (f" ({n_failed_before} failed; --retry-failed reruns them)" if n_failed_before else ""))
-    else:
-        log(f"{study.name}: {len(todo)} task(s) to run, {len(datasets)} already in the store"
-            + (f", {n_failed_before} failed earlier (skipped; --retry-failed reruns them)" if n_failed_before else ""))
-        T.warm_up([t.scene for t in todo])
-        # packings: one per distinct sample, prepared once, reused by every task on it
-        needed = {}
-        for t in todo:
-            if t.packing_hash is not None and t.packing_hash not in needed:
-                needed[t.packing_hash] = t
-        packings = {}
-        for h in needed:
-            arrays = store.load_packing(h)
-            if arrays is not None:
-                packings[h] = arrays
-        if scheduler == "sync":
-            _run_sync(study, store, todo, needed, packings, datasets, status, summary, quiet)
-        else:
-            _run_dask(study, store, todo, needed, packings, datasets, status, summary, quiet, scheduler, workers)
-    for t in study.tasks:
+            tasks, todo = _rounds(study, compute, datasets, status, log)
+    finally:
+        compute.close()
+    view, points = study, None
+    if study.accuracy is not None:
+        from . import adaptive
+
+        points, _ = adaptive.replay(study, datasets, {h for h, v in status.items() if v == -1})
+        view = _accuracy_view(study, points)
+        planned = {t.hash for t in tasks}
+        status = {h: (v if h in planned else 2) for h, v in status.items()}
+        status.update({t.hash: 2 for t in view.tasks if t.hash not in planned})
+        summary["accuracy"] = points
+    summary["tasks"] = len(tasks)
+    summary["skipped"] = sum(1 for t in tasks if status.get(t.hash) == 1) - summary["computed"]
+    for t in tasks:
         if status.get(t.hash) == -1 and t.hash not in [f["hash"] for f in summary["failed"]]:
             rec = store.failure(t.hash) or {}
             summary["failed"].append({"hash": t.hash, "coords": t.coords, "error": rec.get("error", "?"),
                                       "earlier": True})
     prov = provenance(study, scheduler)
-    prov["run_elapsed_s"] = time.perf_counter() - t0 if todo else _previous_elapsed(store, study)
-    ds = assemble(study, datasets, status, prov)
-    particles = _assemble_particles(study, store, status)
+    prov["run_elapsed_s"] = time.perf_counter() - t0 if summary["computed"] or summary["failed"] else \
+        _previous_elapsed(store, study)
+    used = {t.hash: datasets[t.hash] for t in view.tasks if status.get(t.hash) == 1}
+    ds = assemble(view, used, status, prov)
+    if points is not None:
+        from . import adaptive
+
+        for name, var in adaptive.dataset_variables(view, points).items():
+            ds[name] = var
+        ds.attrs["accuracy_targets"] = study.accuracy.to_json()
+        ds.attrs["accuracy_rule"] = ("seeds 0, 1, ... in rounds: min_seeds first, then per point missing a target "
+                                     "n -> min(max_seeds, max(n + 1, min(ceil(n (error/target)^2), 2 n))); "
+                                     "error = standard error of the seed mean (see pipeline/adaptive.py)")
+    particles = _assemble_particles(view, store, status)
     hist = f"chainshear {prov.get('chainshear_version', '?')}: study {study.name} assembled from its task files"
     write_netcdf(ds, store.study_path(study.name), history=hist)  # titled by provenance / particles
     if particles is not None:
@@ -168,7 +175,7 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
         write_text(study.text, os.path.join(store.root, f"{study.name}.toml"))
     summary["dataset"] = store.study_path(study.name)
     summary["elapsed"] = time.perf_counter() - t0
-    if plot and study.plots and datasets:
+    if plot and study.plots and used:
         from .plots import FigureError, plot_study
 
         try:
@@ -177,6 +184,90 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
             summary["figures"] = err.written
             summary["figure_error"] = str(err)
     return summary
+
+
+def _announce(study, log, todo, tasks, status, prefix=""):
+    n_done = sum(1 for t in tasks if status.get(t.hash) == 1)
+    n_failed = sum(1 for t in tasks if status.get(t.hash) == -1)
+    if not todo:
+        log(f"{study.name}: {prefix}nothing to compute, {n_done} of {len(tasks)} tasks already in the store"
+            + (f" ({n_failed} failed; --retry-failed reruns them)" if n_failed else ""))
+    else:
+        log(f"{study.name}: {prefix}{len(todo)} task(s) to run, {n_done} already in the store"
+            + (f", {n_failed} failed earlier (skipped; --retry-failed reruns them)" if n_failed else ""))
+
+
+def _rounds(study, compute, datasets, status, log):
+    """Run an accuracy study's rounds (pipeline/adaptive.py) until every point is met, at its
+    maximum or failed; returns (every task the rounds asked for, the last round's todo)."""
+    from . import adaptive
+
+    k = 0
+    while True:
+        failed = {h for h, v in status.items() if v == -1}
+        points, todo = adaptive.replay(study, datasets, failed)
+        tasks = adaptive.planned_tasks(points)
+        todo = [t for t in todo if t.hash not in failed]
+        if todo or k == 0:
+            at = len({t.index[:-1] for t in todo})
+            _announce(study, log, todo, tasks, status, prefix=f"pass {k + 1}, seeds for {at} of {len(points)} point(s): ")
+        if not todo:
+            return tasks, todo
+        compute(todo, desc=f"{study.name} round {k}")
+        k += 1
+
+
+def _accuracy_view(study, points):
+    """The study as its dataset shows it: the seed dimension cut to the seeds some point used."""
+    import dataclasses
+
+    n = max([p.planned for p in points] or [0])
+    dims = [(d, (v[:n] if d == "seed" else v)) for d, v in study.dims]
+    return dataclasses.replace(study, dims=dims, tasks=[t for t in study.tasks if t.coords["seed"] < n])
+
+
+class _Compute:
+    """Computes lists of tasks into the store: warm-up, packings, then sync or dask.  One dask
+    client serves every call (the rounds of an accuracy study), started at the first."""
+
+    def __init__(self, study, store, scheduler, workers, quiet, datasets, status, summary):
+        self.study, self.store, self.scheduler, self.workers, self.quiet = study, store, scheduler, workers, quiet
+        self.datasets, self.status, self.summary = datasets, status, summary
+        self.client, self.owned = None, False
+
+    def __call__(self, todo, desc=None):
+        from . import tasks as T
+
+        if not todo:
+            return
+        T.warm_up([t.scene for t in todo])
+        # packings: one per distinct sample, prepared once, reused by every task on it
+        needed = {}
+        for t in todo:
+            if t.packing_hash is not None and t.packing_hash not in needed:
+                needed[t.packing_hash] = t
+        packings = {}
+        for h in needed:
+            arrays = self.store.load_packing(h)
+            if arrays is not None:
+                packings[h] = arrays
+        args = (self.study, self.store, todo, needed, packings, self.datasets, self.status, self.summary, self.quiet)
+        if self.scheduler == "sync":
+            _run_sync(*args, desc=desc)
+        else:
+            if self.client is None:
+                self.client, self.owned = make_client(self.scheduler, self.workers)
+            _run_dask(*args, self.client, desc=desc)
+
+    def close(self):
+        if self.client is None:
+            return
+        if self.owned:
+            cluster = self.client.cluster
+            self.client.close()
+            cluster.close()
+        else:
+            self.client.close()
 
 
 def _previous_elapsed(store, study):
@@ -217,10 +308,10 @@ def _fail(store, t, err, status, summary):
     summary["failed"].append({"hash": t.hash, "coords": t.coords, "error": text})
 
 
-def _run_sync(study, store, todo, needed, packings, datasets, status, summary, quiet):
+def _run_sync(study, store, todo, needed, packings, datasets, status, summary, quiet, desc=None):
     from . import tasks as T
 
-    prog = _Progress(len(todo), quiet, study.name)
+    prog = _Progress(len(todo), quiet, desc or study.name)
     try:
         for t in todo:
             prog.update(running=1)
@@ -241,13 +332,12 @@ def _run_sync(study, store, todo, needed, packings, datasets, status, summary, q
         prog.close()
 
 
-def _run_dask(study, store, todo, needed, packings, datasets, status, summary, quiet, scheduler, workers):
+def _run_dask(study, store, todo, needed, packings, datasets, status, summary, quiet, client, desc=None):
     from dask.distributed import as_completed
 
     from . import tasks as T
 
-    client, owned = make_client(scheduler, workers)
-    prog = _Progress(len(todo), quiet, study.name)
+    prog = _Progress(len(todo), quiet, desc or study.name)
     try:
         pk_futures = {}
         for h, t in needed.items():
@@ -286,9 +376,3 @@ def _run_dask(study, store, todo, needed, packings, datasets, status, summary, q
             fut.release()
     finally:
         prog.close()
-        if owned:
-            cluster = client.cluster
-            client.close()
-            cluster.close()
-        else:
-            client.close()

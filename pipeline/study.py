@@ -42,6 +42,7 @@ from chainshear.engine import SceneError, kinds, scene_from_dict
 from chainshear.engine.fields import field_paths
 
 from .convert import RESULT_FORMAT
+from .errors import StudyError
 from .hashing import digest
 
 
@@ -52,11 +53,7 @@ def axes_of(kind):
 
 #: dimension names the datasets use for samples and per-sample axes; no sweep axis may take them
 RESERVED = ("strain", "strain_path", "time", "pull_time", "y", "chain", "particle", "bead")
-TOP_KEYS = ("name", "description", "kind", "checkpoint_every", "scene", "sweep", "plot", "report")
-
-
-class StudyError(ValueError):
-    """A study file is wrong; the message names the file, the field, the value and the fix."""
+TOP_KEYS = ("name", "description", "kind", "checkpoint_every", "scene", "sweep", "plot", "report", "accuracy")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,6 +86,7 @@ class Study:
     plots: list
     report: dict
     checkpoint_every: float
+    accuracy: object = None   # an adaptive.Accuracy: seeds added in rounds (the last dimension is seed)
 
     @property
     def hash(self):
@@ -311,6 +309,11 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
     sweep = dict(data.get("sweep", {}))
     if not isinstance(sweep, dict):
         _fail(where, "sweep", sweep, "must be a table", "write [sweep] with one list per axis")
+    max_seeds = None
+    if "accuracy" in data:  # the seeds are the study's to choose: refused in [sweep] before anything else
+        from .adaptive import check_seed_axis
+
+        max_seeds = check_seed_axis(data["accuracy"], where, kind, sweep)
     zips = sweep.pop("zip", [])
     cases = sweep.pop("cases", None)
     dims, extra, points = [], {}, []  # points: list per dimension of [{path: value}]
@@ -356,10 +359,14 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
             if n != axis:
                 extra[n.replace(".", "_")] = (dim, list(sweep[n]))
         done.update(group)
+    if max_seeds is not None:  # the pool of seeds an accuracy target may draw on, in order
+        dims.append(("seed", list(range(max_seeds))))
+        points.append([{_axis_path(kind, "seed", where): s} for s in range(max_seeds)])
 
     tasks = []
     seen = {}
-    variables = set()  # every variable some task records (what figures may draw)
+    variables = {}  # every variable some task records (what figures may draw): name -> (layout, units)
+    built = []
     for index in itertools.product(*[range(len(p)) for p in points]) if points else [()]:
         scene = copy.deepcopy(base)
         for d, k in enumerate(index):
@@ -373,8 +380,9 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
             raise StudyError(f"{where}: task ({label}): {err}") from None
         resolved = sc.to_dict()
         catalogue = kinds.of(sc).catalogue
+        built.append(sc)
         for obs in sc.observables.active(sc.features()):
-            variables.update(v.name for v in catalogue[obs].variables)
+            variables.update({v.name: (catalogue[obs].layout, v.units) for v in catalogue[obs].variables})
         h = digest({"scene": resolved, "result_format": RESULT_FORMAT})
         if h in seen:
             raise StudyError(f"{where}: tasks ({seen[h]}) and ({label}) are the same scene. Fix: make the "
@@ -415,6 +423,11 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
                       f"use one of {', '.join(d for d, _ in dims)}")
         _check_plot_values(where, k, spec, dims, extra, variables)
     report = data.get("report", {})
+    accuracy = None
+    if max_seeds is not None:
+        from .adaptive import parse as parse_accuracy
+
+        accuracy = parse_accuracy(data["accuracy"], where, kind, variables, built, data.get("sweep", {}))
     return Study(name=name, path=path, text=text, kind=kind, description=str(data.get("description", "")),
                  base=base, dims=dims, extra_coords=extra, tasks=tasks, plots=plots, report=report,
-                 checkpoint_every=float(ck))
+                 checkpoint_every=float(ck), accuracy=accuracy)

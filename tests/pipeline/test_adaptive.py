@@ -1,0 +1,246 @@
+"""Accuracy on demand (pipeline/adaptive.py): seeds added in rounds only where a target is missed,
+malformed targets refused before anything runs, resumable bit for bit after a SIGKILL."""
+
+import math
+import os
+import signal
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from chainshear.pipeline import StudyError, load_study, run_study
+from chainshear.pipeline import analysis as an
+from chainshear.pipeline.adaptive import next_count, replay
+from chainshear.pipeline.cli import main
+from tests.pipeline.conftest import cli, write_study
+from tests.pipeline.test_runner import _same, _start, _values, _wait_for
+
+BASE = """
+name = "acc"
+[scene]
+n_particles = 64
+[scene.chains]
+length = 6
+[scene.protocol]
+rate = 0.2
+strain = {strain}
+[scene.observables]
+sigma_xy = {{ every = 0.05 }}
+f_perp = {{ every = 0.05 }}
+velocity_profile = {{ every = 0.25, bins = 4 }}
+[sweep]
+chain_stiffness = [5.0, 10.0]
+[accuracy]
+min_seeds = {lo}
+max_seeds = {hi}
+[[accuracy.target]]
+quantity = "peak"
+variable = "sigma_xy"
+relative_error = {rel}
+"""
+
+
+def _study(tmp_path, strain=0.5, lo=3, hi=8, rel=0.05, extra="", name="acc"):
+    return write_study(tmp_path, BASE.format(strain=strain, lo=lo, hi=hi, rel=rel) + extra, name)
+
+
+# --- the round rule -----------------------------------------------------------------------
+
+def test_next_count_asks_for_what_the_error_says_but_at_most_double():
+    assert next_count(3, 2.0, 30) == 6            # wants 12, capped at 2n
+    assert next_count(4, 1.1, 30) == 5            # wants ceil(4 x 1.21) = 5
+    assert next_count(4, 1.01, 30) == 5           # at least one more
+    assert next_count(10, 3.0, 12) == 12          # never beyond max_seeds
+    assert next_count(3, math.inf, 30) == 6       # an unknown error: double
+
+
+def test_replay_adds_seeds_only_where_the_target_is_missed(tmp_path):
+    st = load_study(_study(tmp_path, lo=3, hi=8, rel=0.02))
+    pts = {}
+    for t in st.tasks:
+        pts.setdefault(t.coords["chain_stiffness"], []).append(t)
+    tight = [10.0, 10.01, 9.99, 10.0, 10.0, 10.0, 10.0, 10.0]  # relative error ~0.06 %
+    loose = [10.0, 11.0, 9.0, 10.5, 9.5, 10.2, 9.8, 10.1]      # ~5.8 % at 3 seeds
+    results = {}
+    for k, values in ((5.0, tight), (10.0, loose)):
+        for t, v in zip(pts[k][:3], values):
+            ds = xr.Dataset({"sigma_xy": ("strain", [0.5 * v, v, 0.5 * v])}, coords={"strain": [0.0, 0.2, 0.4]})
+            results[t.hash] = ds
+    points, todo = replay(st, results)
+    by = {p.coords["chain_stiffness"]: p for p in points}
+    assert by[5.0].state == "met" and by[5.0].planned == 3
+    assert by[10.0].state == "running" and by[10.0].planned == 6  # (5.8 / 2)^2 x 3 = 25 -> capped at 6
+    assert [t.coords["seed"] for t in todo] == [3, 4, 5] and all(t.coords["chain_stiffness"] == 10.0 for t in todo)
+    assert by[10.0].error["sigma_xy_peak"] == pytest.approx(np.std(loose[:3], ddof=1) / math.sqrt(3))
+    # the same results, offered with seeds the rounds never asked for, change nothing
+    extra = {t.hash: results[pts[5.0][0].hash] for t in pts[5.0][3:]}
+    points2, todo2 = replay(st, {**results, **extra})
+    assert [t.hash for t in todo2] == [t.hash for t in todo]
+    assert [p.planned for p in points2] == [p.planned for p in points]
+    # a failed seed stops its point (and says so)
+    points3, todo3 = replay(st, results, failed={pts[10.0][1].hash})
+    assert {p.coords["chain_stiffness"]: p.state for p in points3}[10.0] == "failed" and not todo3
+
+
+# --- malformed targets: refused before anything runs -----------------------------------------
+
+TARGET = '[[accuracy.target]]\nquantity = "peak"\nvariable = "sigma_xy"\nrelative_error = 0.05\n'
+BAD = [
+    ("unknown accuracy key", lambda s: s.replace("min_seeds = 3", "min_seed = 3"), "accuracy.min_seed", "min_seeds"),
+    ("min_seeds 1", lambda s: s.replace("min_seeds = 3", "min_seeds = 1"), "accuracy.min_seeds", "2"),
+    ("min_seeds float", lambda s: s.replace("min_seeds = 3", "min_seeds = 3.5"), "accuracy.min_seeds", "whole"),
+    ("max below min", lambda s: s.replace("max_seeds = 8", "max_seeds = 2"), "accuracy.max_seeds", "min_seeds"),
+    ("max huge", lambda s: s.replace("max_seeds = 8", "max_seeds = 100000"), "accuracy.max_seeds", "1000"),
+    ("seed axis too", lambda s: s.replace("chain_stiffness = [5.0, 10.0]", "chain_stiffness = [5.0]\nseed = [0, 1]"),
+     "sweep.seed", "remove seed"),
+    ("seed in cases", lambda s: s.replace("chain_stiffness = [5.0, 10.0]",
+                                          "cases = [{seed = 0, rate = 0.1}, {seed = 1, rate = 0.2}]"),
+     "sweep.cases", "remove seed"),
+    ("unknown target key", lambda s: s.replace("relative_error = 0.05", "relative_eror = 0.05"),
+     "accuracy.target[0].relative_eror", "relative_error"),
+    ("unknown quantity", lambda s: s.replace('quantity = "peak"', 'quantity = "peek"'),
+     "accuracy.target[0].quantity", "peak"),
+    ("quantity not a string", lambda s: s.replace('quantity = "peak"', "quantity = 3"),
+     "accuracy.target[0].quantity", "use one of"),
+    ("variable not recorded", lambda s: s.replace('variable = "sigma_xy"', 'variable = "pressure"'),
+     "accuracy.target[0].variable", "scene.observables"),
+    ("misspelt variable", lambda s: s.replace('variable = "sigma_xy"', 'variable = "sigma_yx"'),
+     "accuracy.target[0].variable", "sigma_xy"),
+    ("profile variable", lambda s: s.replace('variable = "sigma_xy"', 'variable = "v_x"'),
+     "accuracy.target[0].variable", "not a time series"),
+    ("both errors", lambda s: s.replace("relative_error = 0.05", "relative_error = 0.05\nabsolute_error = 0.1"),
+     "accuracy.target[0]", "exactly one"),
+    ("no error", lambda s: s.replace("relative_error = 0.05", ""), "accuracy.target[0]", "exactly one"),
+    ("relative zero", lambda s: s.replace("relative_error = 0.05", "relative_error = 0.0"),
+     "accuracy.target[0].relative_error", "between 0 and 1"),
+    ("relative above one", lambda s: s.replace("relative_error = 0.05", "relative_error = 3.0"),
+     "accuracy.target[0].relative_error", "between 0 and 1"),
+    ("relative nan", lambda s: s.replace("relative_error = 0.05", "relative_error = nan"),
+     "accuracy.target[0].relative_error", "between 0 and 1"),
+    ("absolute negative", lambda s: s.replace("relative_error = 0.05", "absolute_error = -0.1"),
+     "accuracy.target[0].absolute_error", "positive"),
+    ("absolute inf", lambda s: s.replace("relative_error = 0.05", "absolute_error = inf"),
+     "accuracy.target[0].absolute_error", "positive"),
+    ("relative as string", lambda s: s.replace("relative_error = 0.05", 'relative_error = "3%"'),
+     "accuracy.target[0].relative_error", "between 0 and 1"),
+    ("plateau without window", lambda s: s.replace('quantity = "peak"', 'quantity = "plateau"'),
+     "accuracy.target[0].window", "needs it"),
+    ("crossing without level", lambda s: s.replace('quantity = "peak"\nvariable = "sigma_xy"',
+                                                   'quantity = "crossing"\nvariable = "f_perp"'),
+     "accuracy.target[0].level", "needs it"),
+    ("level on a peak", lambda s: s.replace("relative_error = 0.05", "relative_error = 0.05\nlevel = 0.5"),
+     "accuracy.target[0].level", "takes no level"),
+    ("window after the run", lambda s: s.replace("relative_error = 0.05", "relative_error = 0.05\nwindow = [2.0, 3.0]"),
+     "accuracy.target[0].window", "after the end"),
+    ("window reversed", lambda s: s.replace("relative_error = 0.05", "relative_error = 0.05\nwindow = [0.4, 0.1]"),
+     "accuracy.target[0].window", "low < high"),
+    ("no target", lambda s: s[:s.index("[[accuracy.target]]")], "accuracy.target", "at least one"),
+    ("duplicated target", lambda s: s + TARGET, "accuracy.target", "twice"),
+    ("accuracy not a table", lambda s: 'accuracy = "3%"\n' + s[:s.index("[accuracy]")],
+     "accuracy", "must be a table"),
+]
+
+
+@pytest.mark.parametrize("label, mutate, field, fix", BAD, ids=[b[0] for b in BAD])
+def test_malformed_targets_are_refused_with_field_and_fix(tmp_path, label, mutate, field, fix):
+    text = mutate(BASE.format(strain=0.5, lo=3, hi=8, rel=0.05))
+    path = write_study(tmp_path, text, "bad")
+    with pytest.raises(StudyError) as err:
+        load_study(path)
+    msg = str(err.value)
+    assert f"{field} = " in msg or f"{field}: " in msg, msg
+    assert "Fix:" in msg and fix in msg.split("Fix:")[0] + msg.split("Fix:")[1], msg
+
+
+def test_a_malformed_target_exits_2_and_leaves_the_store_untouched(tmp_path, capsys):
+    out = tmp_path / "store"
+    good = _study(tmp_path, name="good")
+    assert main(["run", good, "--out", str(out), "--scheduler", "sync", "--quiet", "--no-plot"]) == 0
+    before = {f: os.path.getmtime(os.path.join(r, f)) for r, _, fs in os.walk(out) for f in fs}
+    bad = write_study(tmp_path, BASE.format(strain=0.5, lo=3, hi=8, rel=0.05).replace("relative_error = 0.05",
+                                                                                      "relative_error = -1"), "good")
+    assert main(["run", bad, "--out", str(out), "--scheduler", "sync", "--quiet"]) == 2
+    assert "accuracy.target[0].relative_error" in capsys.readouterr().err
+    after = {f: os.path.getmtime(os.path.join(r, f)) for r, _, fs in os.walk(out) for f in fs}
+    assert after == before
+
+
+# --- running ----------------------------------------------------------------------------------
+
+def test_an_accuracy_study_records_its_seeds_errors_and_targets(tmp_path, capsys):
+    path = _study(tmp_path, strain=0.5, lo=3, hi=6, rel=0.03,
+                  extra='[[accuracy.target]]\nquantity = "peak_strain"\nvariable = "sigma_xy"\nabsolute_error = 0.05\n'
+                        '[[plot]]\nkind = "peaks"\nx = "chain_stiffness"\nspread = "seed"\n')
+    out = str(tmp_path / "store")
+    assert main(["run", path, "--out", out, "--scheduler", "sync", "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "accuracy targets met at" in text and "seed(s) done" in text
+    with xr.open_dataset(os.path.join(out, "acc.nc")) as ds:
+        ds = ds.load()
+    n = ds.n_seeds.values
+    assert ((n >= 3) & (n <= 6)).all() and ds.sizes["seed"] == n.max()
+    done = (ds.task_status == 1).sum("seed").values
+    assert np.array_equal(done, n)  # exactly the seeds the rounds asked for, no more
+    assert ((ds.task_status == 2) == (ds.seed >= ds.n_seeds)).all()  # the rest: not needed
+    peak = an.peak(ds.sigma_xy)
+    spread = an.seed_spread(peak["value"])
+    assert np.allclose(ds.sigma_xy_peak, spread["mean"]) and np.allclose(ds.sigma_xy_peak_error, spread["sem"])
+    assert np.allclose(ds.sigma_xy_peak_strain_error, an.seed_spread(peak["at"])["sem"])
+    met = (ds.sigma_xy_peak_error <= 0.03 * abs(ds.sigma_xy_peak)) & (ds.sigma_xy_peak_strain_error <= 0.05)
+    assert np.array_equal(ds.target_met.values == 1, met.values)
+    assert np.array_equal(ds.target_met.values == 0, (~met & (ds.n_seeds == 6)).values)  # stopped at the maximum
+    assert ds.sigma_xy_peak_error.attrs["target_relative_error"] == 0.03
+    assert ds.sigma_xy_peak_strain_error.attrs["units"] == "1" and ds.sigma_xy_peak_error.attrs["long_name"]
+    assert "sigma_xy" in ds.attrs["accuracy_targets"] and ds.attrs["complete"] == 1
+    assert os.path.exists(os.path.join(out, "figures", "acc-peaks0.png"))
+    st = cli("status", path, "--out", out)
+    assert st.returncode == 0 and "chain_stiffness=5.0:" in st.stdout and "[relative error <= 0.03]" in st.stdout
+    # its tasks are the fixed-seed study's: listing the same seeds reuses every one of them
+    fixed = write_study(tmp_path, BASE.format(strain=0.5, lo=3, hi=6, rel=0.03).split("[accuracy]")[0]
+                        .replace("chain_stiffness = [5.0, 10.0]", "chain_stiffness = [5.0]\nseed = [0, 1, 2]"), "fixed")
+    r = run_study(load_study(fixed), out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    assert r["computed"] == 0 and r["skipped"] == 3
+
+
+def test_a_rerun_computes_nothing_and_a_looser_target_reuses_the_seeds(tmp_path):
+    path = _study(tmp_path, lo=2, hi=6, rel=0.001)  # unreachable: every point goes to max_seeds
+    out = str(tmp_path / "store")
+    r1 = run_study(load_study(path), out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    assert r1["computed"] == 12 and all(p.state == "max_seeds" for p in r1["accuracy"])
+    r2 = run_study(load_study(path), out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    assert r2["computed"] == 0
+    loose = _study(tmp_path, lo=2, hi=6, rel=0.5, name="acc")
+    r3 = run_study(load_study(loose), out, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    assert r3["computed"] == 0 and all(p.state == "met" and p.planned == 2 for p in r3["accuracy"])
+    with xr.open_dataset(os.path.join(out, "acc.nc")) as ds:
+        assert ds.sizes["seed"] == 2  # the seeds it did not need are not in its dataset
+
+
+def test_sigkill_during_the_rounds_then_resume_equals_uninterrupted(tmp_path):
+    """Killed once the second round has started (more task files than round 0 has tasks); the
+    rest (at least 11 tasks of ~0.2 s each) cannot finish within the 50 ms polling interval, so
+    the kill always lands mid-study, whatever the machine's speed within reason."""
+    path = _study(tmp_path, strain=8.0, lo=2, hi=8, rel=0.001)  # rounds of 4, 4, 8 tasks of ~0.2 s
+    with open(path) as fh:
+        text = fh.read().replace("n_particles = 64", "n_particles = 256")
+    with open(path, "w") as fh:
+        fh.write(text)
+    ref = str(tmp_path / "ref")
+    assert cli("run", path, "--out", ref, "--scheduler", "sync", "--quiet", "--no-plot").returncode == 0
+    out = str(tmp_path / "killed")
+    proc = _start(path, out, "--scheduler", "local", "--workers", "1")
+    tasks_dir = os.path.join(out, "tasks")
+
+    def n_files():
+        return len([f for f in os.listdir(tasks_dir) if f.endswith(".nc") and not f.startswith(".tmp")]) \
+            if os.path.isdir(tasks_dir) else 0
+
+    _wait_for(lambda: n_files() >= 5)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert 5 <= n_files() < 16
+    r = cli("run", path, "--out", out, "--scheduler", "threads", "--workers", "2", "--quiet", "--no-plot")
+    assert r.returncode == 0, r.stderr
+    assert n_files() == 16
+    _same(_values(os.path.join(ref, "acc.nc")), _values(os.path.join(out, "acc.nc")))
