@@ -173,6 +173,12 @@ def peaks(ds, spec, ax=None):
     elif spread:
         axes[0].set_title(f"mean ± sd over {spread}", fontsize=8)
     _finish(fig, axes, spec)
+    if spec.get("logx") and np.issubdtype(xs.dtype, np.number):  # a few sweep values: label them plainly
+        from matplotlib.ticker import NullLocator
+
+        for a in axes:
+            a.set_xticks(xs, [f"{v:g}" for v in xs])
+            a.xaxis.set_minor_locator(NullLocator())
     return fig
 
 

@@ -409,6 +409,110 @@ def _breaking(r, ds):
                                                       "ext_breaking-peaks.png"]))
 
 
+def _accuracy_on_demand(r, fixed, target):
+    """Fig. 4a-b with fixed seeds beside the same scenes run to a stated accuracy: per point the
+    seeds, each target quantity's mean and standard error; the core time of each."""
+    import json
+
+    targets = json.loads(target.attrs["accuracy_targets"])["targets"]
+    ks = [float(k) for k in target.chain_stiffness.values]
+    fpk = an.peak(fixed.sigma_xy)  # measured as the target measures it (whole run, no window)
+    fq = {"sigma_xy_peak": fpk.value, "sigma_xy_peak_strain": fpk.at}
+    head = ["k_c", "fixed: seeds"] + [f"fixed: {t['variable']} {t['quantity']}" for t in targets] + \
+        ["target: seeds"] + [f"target: {t['variable']} {t['quantity']}" for t in targets] + ["target met"]
+    lines = ["Targets: " + "; ".join(f"{t['variable']} {t['quantity']} to a "
+                                    + (f"relative standard error of {100 * t['relative_error']:g} %"
+                                       if "relative_error" in t else f"standard error of {t['absolute_error']:g}")
+                                    for t in targets)
+             + f" ({json.loads(target.attrs['accuracy_targets'])['min_seeds']} to "
+               f"{json.loads(target.attrs['accuracy_targets'])['max_seeds']} seeds per point). Values are "
+               "mean ± standard error over seeds; a relative error in parentheses.", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+
+    def cell(m, e):
+        return f"{m:.3f} ± {e:.3f} ({100 * e / abs(m):.1f} %)" if np.isfinite(e) else f"{m:.3f}"
+
+    worst_fixed = {}
+    errs = {}  # name -> (fixed errors, target errors, allowed) per point, for the figure
+    for k in ks:
+        row = [f"{k:g}", str(int(fixed.sizes["seed"]))]
+        for t in targets:
+            name = f"{t['variable']}_{t['quantity']}"
+            sp = an.seed_spread(fq[name].sel(chain_stiffness=k))
+            m, e = float(sp["mean"]), float(sp["sem"])
+            allowed = t["relative_error"] * abs(m) if "relative_error" in t else t["absolute_error"]
+            worst_fixed[name] = max(worst_fixed.get(name, 0.0), e / allowed)
+            errs.setdefault(name, ([], [], []))[0].append(e)
+            errs[name][2].append(allowed)
+            row.append(cell(m, e))
+        row.append(str(int(target.n_seeds.sel(chain_stiffness=k))))
+        for t in targets:
+            name = f"{t['variable']}_{t['quantity']}"
+            e = float(target[f"{name}_error"].sel(chain_stiffness=k))
+            errs[name][1].append(e)
+            row.append(cell(float(target[name].sel(chain_stiffness=k)), e))
+        row.append({1: "yes", 0: "no (max_seeds)"}.get(int(target.target_met.sel(chain_stiffness=k)), "incomplete"))
+        lines.append("| " + " | ".join(row) + " |")
+    t_fixed = float(np.nansum(fixed.wall_time.values))
+    used = target.task_status == 1
+    t_target = float(np.nansum(target.wall_time.where(used).values))
+    n_target = int(used.sum())
+    per_task = t_target / max(n_target, 1)
+    n_uniform = int(target.n_seeds.max())
+    lines += ["", f"Core time (sum of task wall times, packing preparation excluded): fixed seeds "
+              f"{fixed.sizes['seed']} per point, {int((fixed.task_status == 1).sum())} runs, {t_fixed:.0f} s; "
+              f"to the target {n_target} runs, {t_target:.0f} s. Fixed seeds that meet the target at every point "
+              f"would need the most any point needed, {n_uniform} per point: {n_uniform * len(ks)} runs, "
+              f"~{n_uniform * len(ks) * per_task:.0f} s."]
+    met = int((target.target_met == 1).sum())
+    r.claim("Accuracy on demand: Fig. 4a-b to a stated error", "(tool)",
+            f"{met} of {len(ks)} points meet every target with {', '.join(str(int(n)) for n in target.n_seeds.values)} "
+            f"seeds ({n_target} runs, {t_target:.0f} core-s) where 3 fixed seeds miss it by up to "
+            f"{max(worst_fixed.values()):.1f}x and uniform seeds would take {n_uniform * len(ks)} runs",
+            "information")
+    _error_figure(r.store, ks, errs, target.n_seeds.values, fixed.sizes["seed"])
+    r.sections.append(("Accuracy on demand (Fig. 4a-b)", ["accuracy_on_demand.png", "fig4ab_stiffness_target-peaks.png",
+                                                          "fig4ab_stiffness_target-a.png"], lines))
+
+
+def _error_figure(store, ks, errs, n_target, n_fixed):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(errs), figsize=(5 * len(errs), 3.8), squeeze=False)
+    x = np.arange(len(ks))
+    for a, (name, (fe, te, allowed)) in zip(axes[0], errs.items()):
+        a.bar(x - 0.2, fe, 0.4, label=f"{n_fixed} fixed seeds")
+        a.bar(x + 0.2, te, 0.4, label="accuracy target")
+        a.plot(x, allowed, "k_", ms=30, mew=2, label="target")
+        for xi, ti, ni in zip(x, te, n_target):
+            a.annotate(f"{int(ni)}", (xi + 0.2, ti), ha="center", va="bottom", fontsize=8)
+        a.set_xticks(x, [f"k_c = {k:g}" for k in ks])
+        a.set_ylabel(f"standard error of {name}")
+        a.grid(alpha=0.3, axis="y")
+        a.legend(fontsize=8)
+    fig.suptitle("Fig. 4a-b: achieved error per point, fixed seeds vs an accuracy target (seeds marked)", fontsize=10)
+    fig.tight_layout()
+    os.makedirs(os.path.join(store, "figures"), exist_ok=True)
+    fig.savefig(os.path.join(store, "figures", "accuracy_on_demand.png"), dpi=120)
+    plt.close(fig)
+
+
+def _ways_to_pay(r, cost, size):
+    from .accuracy import ways_to_pay
+
+    header, rows = ways_to_pay(cost, size)
+    lines = ["What a relative standard error of the L = W peak stress costs in core time, paid by a finer dt "
+             "(one run), by seeds at N = 4096, or by seeds at another size (L = W at every size). Cheapest in "
+             "bold. Seed counts come from spreads of 4 seeds per size, estimates to about ±35 %.", "",
+             "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    r.sections.append(("What an error costs: dt, N or seeds", ["accuracy_cost-error_vs_time.png",
+                                                               "accuracy_size-seed_spread.png"], lines))
+
+
 def write_report(studies, store):
     """Write ``<store>/report.md``; ``studies`` is ignored beyond naming (the paper's set is fixed)."""
     r = Report(store)
@@ -435,6 +539,13 @@ def write_report(studies, store):
             timing.append(("fig4ab_stiffness_caption_rate", cap))
     else:
         r.missing("Fig. 4a-b", "fig4ab_stiffness")
+    ds4t = _open(store, "fig4ab_stiffness_target")
+    if ds4 is not None and ds4t is not None:
+        _accuracy_on_demand(r, ds4, ds4t)
+        timing.append(("fig4ab_stiffness_target", ds4t))
+    cost, size = _open(store, "accuracy_cost"), _open(store, "accuracy_size")
+    if cost is not None and size is not None:
+        _ways_to_pay(r, cost, size)
     ds2 = _open(store, "fig2_snapshots")
     if ds2 is not None:
         ppath = os.path.join(store, "fig2_snapshots_particles.nc")
@@ -451,11 +562,14 @@ def write_report(studies, store):
     lines += ["", "## Cost of each study", "", "| study | tasks | core-seconds (sum of task wall times) | "
               "wall time of the last run that computed |", "|---|---|---|---|"]
     for name, ds in timing:
-        wall = float(np.nansum(ds.wall_time.values))
-        lines.append(f"| {name} | {int(ds.attrs.get('n_tasks', 0))} | {wall:.0f} | "
+        used = ds.task_status == 1  # an accuracy study's unneeded seeds are not its cost
+        wall = float(np.nansum(ds.wall_time.where(used).values))
+        lines.append(f"| {name} | {int(used.sum())} | {wall:.0f} | "
                      f"{float(ds.attrs.get('run_elapsed_s', float('nan'))):.0f} s |")
-    for title, figs in r.sections:
+    for title, figs, *text in r.sections:
         lines += ["", f"## {title}", ""]
+        if text:
+            lines += text[0] + [""]
         for f in figs:
             if os.path.exists(os.path.join(store, "figures", f)):
                 lines.append(f"![{f}](figures/{f})")
