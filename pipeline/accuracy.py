@@ -42,11 +42,84 @@ def decorrelation_strain(ds, frac=0.01):
     return float(ref.strain.values[bad[0]]) if bad.size else float(ref.strain.values[-1])
 
 
+def _window_errors(ds, g_w):
+    """(dts coarsest first, errors (seed, dt)) of max |sigma_dt - sigma_ref| over strain <= g_w."""
+    dts = np.sort(ds.dt.values)
+    s = ds.sigma_xy.sel(strain=slice(0, g_w + 1e-12))
+    ref = s.sel(dt=dts[0])
+    err = np.abs(s - ref).max("strain")  # (dt, seed) or (seed, dt)
+    coarse = dts[1:][::-1]
+    return coarse, np.array([[float(err.sel(dt=d, seed=k)) for d in coarse] for k in ds.seed.values])
+
+
+#: steps measured against the reference: at least this many times the finest, so that the
+#: reference's own error is at most 1/8 of theirs at first order, 1/64 at second
+FIT_FACTOR = 8
+#: the most any local order (of any seed and rung) may differ from their median in a
+#: deterministic window
+ORDER_SPREAD = 0.75
+#: windows shorter than this many steps of the coarsest fitted dt are not judged (their error is
+#: that of a step or two, before any asymptotic rate has set in)
+MIN_STEPS = 4
+
+
+def _local_orders(dts, e):
+    """Local convergence orders log(e_k / e_k+1) / log(dt_k / dt_k+1) along a coarse-to-fine ladder."""
+    return np.log(e[..., :-1] / e[..., 1:]) / np.log(dts[:-1] / dts[1:])
+
+
+def deterministic_window(ds):
+    """The largest sample strain g_w such that, for every seed and every window [0, g] with
+    g <= g_w, the errors against the finest dt along the ladder of steps >= FIT_FACTOR x the
+    finest fall with dt at one consistent rate: every local order, of every seed and rung,
+    within ORDER_SPREAD of their median (no order is presumed).  Windows of fewer than MIN_STEPS steps of
+    the coarsest fitted dt are skipped.
+
+    Past it some run meets a discrete event whose outcome depends on dt (a contact that just
+    forms or opens within a step in one run and not in another, a small rearrangement): that
+    seed's error then jumps to the size of the event, whatever dt, its local orders collapse,
+    and an order fitted across it is meaningless (this is what made the earlier fit over
+    gamma <= gamma_d / 4 report order 1).  0.0 if no window qualifies."""
+    strains = [float(g) for g in np.sort(ds.strain.values) if g > 0]
+    ref_dt = float(np.min(ds.dt.values))
+    best = 0.0
+    for g in strains:
+        dts, e = _window_errors(ds, g)
+        keep = dts >= FIT_FACTOR * ref_dt
+        dts, e = dts[keep], e[:, keep]
+        if "time" in ds.coords and dts.size:  # too few coarse steps in the window to judge it yet
+            t = float(ds["time"].sel(dt=dts[0]).sel(strain=g, method="nearest").max())
+            if t < MIN_STEPS * dts[0] * (1 - 1e-9):
+                continue
+        if dts.size < 3 or not np.all(e > 0):
+            break
+        p = _local_orders(dts, e)
+        if not (np.all(np.isfinite(p)) and np.all(np.abs(p - np.median(p)) <= ORDER_SPREAD)):
+            break
+        best = g
+    return best
+
+
+def convergence(ds):
+    """(window, dts, mean error per dt over seeds, fitted order) in :func:`deterministic_window`;
+    the fit uses the steps >= FIT_FACTOR x the reference's."""
+    g_w = deterministic_window(ds)
+    if g_w <= 0:
+        return g_w, np.array([]), np.array([]), np.nan
+    dts, e = _window_errors(ds, g_w)
+    mean = e.mean(axis=0)
+    use = dts >= FIT_FACTOR * float(np.min(ds.dt.values))
+    order = float(np.polyfit(np.log(dts[use]), np.log(mean[use]), 1)[0])
+    return g_w, dts, mean, order
+
+
 def table(ds):
     dts = np.sort(ds.dt.values)
     ref_dt = dts[0]
     g_d = decorrelation_strain(ds)
-    early = ds.sigma_xy.sel(strain=slice(0, g_d / 4))
+    g_w, _, _, order = convergence(ds)
+    # the early-error column: the deterministic window, or (none) gamma_d / 4, labelled as such
+    early = ds.sigma_xy.sel(strain=slice(0, (g_w if g_w > 0 else g_d / 4) + 1e-12))
     ref = early.sel(dt=ref_dt)
     m = metrics(ds)
     rows = []
@@ -58,13 +131,7 @@ def table(ds):
             row[f"{k}_spread"] = float(v.sel(dt=ref_dt).std("seed", ddof=1))
             row[k] = float(v.sel(dt=dt).mean("seed"))
         rows.append(row)
-    coarse = [r for r in rows if r["dt"] >= 4 * ref_dt and r["early_error"] > 0]
-    order = np.nan
-    if len(coarse) >= 3:
-        x = np.log([r["dt"] for r in coarse])
-        y = np.log([r["early_error"] for r in coarse])
-        order = float(np.polyfit(x, y, 1)[0])
-    return rows, g_d, order
+    return rows, g_d, order, g_w
 
 
 def _pareto(points):
@@ -86,10 +153,12 @@ def _table_beside(ds, spec, stem):
 
 @kind("accuracy", ("default_dt",), side_output=_table_beside)
 def accuracy(ds, spec, ax=None):
-    rows, g_d, order = table(ds)
+    rows, g_d, order, g_w = table(ds)
     default = spec.get("default_dt", 0.005)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.3))
-    for a, key, label in ((axes[0], "early_error", rf"max |Δσ| for γ ≤ {g_d / 4:.3f} (deterministic window)"),
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.3))
+    early = (rf"max |Δσ| for γ ≤ {g_w:g} (deterministic window)" if g_w > 0 else
+             rf"max |Δσ| for γ ≤ {g_d / 4:.3f} (no deterministic window)")
+    for a, key, label in ((axes[0], "early_error", early),
                           (axes[1], "peak_error", "|Δ peak σ| (mean over seeds)")):
         pts = [(r["wall"], r[key]) for r in rows if r[key] > 0]
         a.loglog(*zip(*pts), "o", color="tab:blue")
@@ -107,17 +176,51 @@ def accuracy(ds, spec, ax=None):
         a.set_ylabel(label)
         a.grid(alpha=0.3, which="both")
         a.legend(fontsize=8)
-    fig.suptitle(f"What accuracy costs (N = 4096, L = W, rate 5e-2); measured order {order:.2f}")
+    _convergence_panel(axes[2], ds)
+    fig.suptitle("What accuracy costs (N = 4096, L = W, rate 5e-2); " +
+                 (f"measured order {order:.2f} for γ ≤ {g_w:g}" if g_w > 0 else
+                  "no window where every dt is deterministic (the order: studies/accuracy_order.toml)"))
     fig.tight_layout()
     return fig
 
 
+def _convergence_panel(a, ds):
+    """Error against dt, log-log, in the deterministic window, per seed and mean, with the fit."""
+    g_w, dts, mean, order = convergence(ds)
+    if g_w <= 0:
+        a.text(0.5, 0.5, "no deterministic window", ha="center", transform=a.transAxes)
+        return
+    _, per_seed = _window_errors(ds, g_w)
+    for k, e in zip(ds.seed.values, per_seed):
+        a.loglog(dts, e, ".-", color="0.7", lw=0.8, label="each seed" if k == ds.seed.values[0] else None)
+    a.loglog(dts, mean, "o", color="tab:blue", label="mean over seeds")
+    use = dts >= FIT_FACTOR * float(np.min(ds.dt.values))
+    c = np.polyfit(np.log(dts[use]), np.log(mean[use]), 1)
+    a.loglog(dts, np.exp(np.polyval(c, np.log(dts))), "-", color="tab:blue", label=f"fit: slope {order:.2f}")
+    a.loglog(dts, mean[0] * (dts / dts[0]) ** 2, ":", color="tab:red", label="slope 2")
+    a.loglog(dts, mean[0] * (dts / dts[0]), ":", color="0.4", label="slope 1")
+    a.set_xlabel("dt [time]")
+    a.set_ylabel(rf"max |σ_dt − σ_ref| for γ ≤ {g_w:g}")
+    a.set_title(f"convergence against dt = {float(np.min(ds.dt.values)):g}, deterministic window", fontsize=9)
+    a.grid(alpha=0.3, which="both")
+    a.legend(fontsize=7)
+
+
 def write_table(ds, path, default=0.005):
-    rows, g_d, order = table(ds)
+    rows, g_d, order, g_w = table(ds)
+    if g_w > 0:
+        window = (f"Deterministic window (every local order of every seed's error against the finest dt within "
+                  f"{ORDER_SPREAD} of their median, for every window up to it): γ ≤ {g_w:g}; measured convergence "
+                  f"order there: {order:.2f}.")
+        col = f"σ error, γ ≤ {g_w:g}"
+    else:
+        window = ("No window of at least 4 coarse steps where every dt is deterministic: some seed meets a "
+                  "dt-dependent event (a contact forming or opening within a step in one run only) first, so no "
+                  "order can be measured here; studies/accuracy_order.toml measures it where one exists.")
+        col = f"σ error, γ ≤ {g_d / 4:.3f} (not deterministic)"
     lines = [f"Reference: the finest dt ({rows[-1]['dt']:g}). Trajectories decorrelate at γ_d ≈ {g_d:.3f} "
-             f"(the two finest steps differ by 1% of the stress); measured convergence order for γ ≤ γ_d/4: "
-             f"{order:.2f}.", "",
-             "| dt | time per run [s] | σ error, γ ≤ γ_d/4 | peak σ error | plateau σ error | f⊥(γ=1) error | "
+             f"(the two finest steps differ by 1% of the stress). " + window, "",
+             f"| dt | time per run [s] | {col} | peak σ error | plateau σ error | f⊥(γ=1) error | "
              "seed spread: peak / plateau / f⊥ |", "|---|---|---|---|---|---|---|"]
     for r in rows:
         mark = " (default)" if np.isclose(r["dt"], default) else ""
@@ -129,6 +232,30 @@ def write_table(ds, path, default=0.005):
 
     write_text(text, path)
     return text
+
+
+def _convergence_table(ds, spec, stem):
+    path = f"{stem}-convergence.md"
+    g_w, dts, mean, order = convergence(ds)
+    lines = [f"Deterministic window γ ≤ {g_w:g} (every local order within {ORDER_SPREAD} of their median); fitted order "
+             f"{order:.2f} against dt = {float(np.min(ds.dt.values)):g}.", "", "| dt | max |Δσ| (mean over seeds) |",
+             "|---|---|"] + [f"| {d:g} | {e:.3g} |" for d, e in zip(dts, mean)]
+    from .store import write_text
+
+    write_text("\n".join(lines) + "\n", path)
+    return [path]
+
+
+@kind("convergence", side_output=_convergence_table)
+def convergence_plot(ds, spec, ax=None):
+    """The integrator's convergence order: error against dt, log-log, in the deterministic window
+    (:func:`deterministic_window`), each seed and the mean, with the fitted slope."""
+    fig, a = (plt.subplots(figsize=(5.8, 4.4)) if ax is None else (ax.figure, ax))
+    _convergence_panel(a, ds)
+    if "title" in spec:
+        fig.suptitle(spec["title"])
+    fig.tight_layout()
+    return fig
 
 
 @kind("skin")
@@ -184,8 +311,9 @@ def seed_spread(ds, spec, ax=None):
 def ways_to_pay(cost_ds, size_ds, errors=(0.10, 0.05, 0.02, 0.01), max_seeds=1000):
     """What a relative standard error of the peak stress costs in core time, paid three ways:
 
-      * dt (one run per answer, N = 4096, studies/accuracy_cost.toml): the coarsest dt whose
-        peak differs from the finest-dt run of the same seed by at most the error, mean over seeds;
+      * dt (one run per answer, N = 4096, studies/accuracy_cost.toml): one run's error is at least
+        the seed spread s at N = 4096, whatever dt; where s is small enough, the coarsest dt whose
+        peak differs from the finest-dt run of the same seed by at most the error (mean over seeds);
       * seeds at N = 4096: n = ceil((s / error)^2) runs (at least 2), s the relative seed spread
         of the peak measured in studies/accuracy_size.toml;
       * size: the same at N = 1024 ... 65536 (L = W = sqrt(N) at every size, so each is the
@@ -203,12 +331,18 @@ def ways_to_pay(cost_ds, size_ds, errors=(0.10, 0.05, 0.02, 0.01), max_seeds=100
     spread = {n: float(pk.sel(n_particles=n).std("seed", ddof=1) / abs(pk.sel(n_particles=n).mean())) for n in sizes}
     t_run = {n: float(size_ds.wall_time.sel(n_particles=n).mean()) for n in sizes}
     header = (["relative error of the peak", "dt (1 run, N = 4096)"]
-              + [f"seeds at N = {n} (spread {100 * spread[n]:.1f} %)" for n in sizes])
+              + [f"seeds at N = {n} (spread {100 * spread[n]:.1f} %, peak {float(pk.sel(n_particles=n).mean()):.2f})"
+                 for n in sizes])
+    s4096 = spread.get(4096, min(spread.values()))
     rows = []
     for e in errors:
         ok = [d for d in dts[1:] if dt_err[d] <= e]
-        cell = (f"dt = {max(ok):g}: {dt_time[max(ok)]:.0f} s" if ok else
-                f"not reachable (smallest error {100 * min(dt_err.values()):.0f} %, at any dt: the seed spread)")
+        if s4096 > e:
+            cell = f"not reachable: one run's error is the seed spread, {100 * s4096:.1f} %, at every dt"
+        elif ok:
+            cell = f"dt = {max(ok):g}: {dt_time[max(ok)]:.0f} s"
+        else:
+            cell = f"not reachable (smallest dt error {100 * min(dt_err.values()):.1f} %)"
         row = [f"{100 * e:g} %", cell]
         costs = {}
         for n in sizes:

@@ -1,7 +1,8 @@
 """The ``chainshear`` command.
 
     chainshear run STUDY.toml [...]     compute what is missing, write <out>/<study>.nc and figures
-    chainshear status STUDY.toml        done / partial / failed / pending, with the errors
+    chainshear status STUDY.toml        done / partial / failed / pending, with the errors; for a
+                                        study with an accuracy target, each point's seeds and error
     chainshear validate STUDY.toml      check a study file (every task's scene) and stop
     chainshear plot STUDY.toml          (re)draw the study's figures from its dataset
     chainshear report [STUDY.toml ...]  the reproduction report (Markdown with figures)

@@ -7,7 +7,9 @@ select first), ``xlim``, ``ylim``, ``logx``, ``logy``.
                           over ``spread`` (e.g. seed) with a +-1 standard deviation band;
                           ``col`` makes one panel per value of another dimension.
     kind = "peaks"        the peak of ``y`` (inside ``window`` of the sample coordinate) and where
-                          it occurs, against the sweep dimension ``x``; mean +- sd over ``spread``.
+                          it occurs, against the sweep dimension ``x``; mean +- sd over ``spread``
+                          (for a study with an accuracy target on them: mean +- the achieved
+                          standard error, with each point's number of seeds).
     kind = "profile"      velocity profile |v_x| vs distance from the sliding plane at strain
                           ``at``, per ``hue``, with exponential fits (Fig. 3c).
     kind = "snapshots"    particle configurations (monomers open, chains filled, velocity
