@@ -151,17 +151,26 @@ def fill_cells(nl, pos, Lx, Ly):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _try_pair(pos, rad, i, j, xi, yi, ri, geo, excl_prev, excl_next, pi, pj, count):
-    """List pair (i, j) if it is closer than r_i + r_j + skin; ``geo`` = (Lx, Ly, offset, skin).
-    Inlined into :func:`build` and :func:`build_cross`, whose *arguments* ``excl_prev`` and
-    ``excl_next`` are, so that numba prunes the test when they are None."""
+def _exclusions(excl_prev, excl_next, i):
+    """Particle i's bonded partners left out of the list, or (-1, -1).  ``excl_prev`` is an
+    *argument* of the callers, so numba prunes the loads when it is None."""
     if excl_prev is not None:
-        if j == excl_prev[i] or j == excl_next[i]:
-            return count
+        return excl_prev[i], excl_next[i]
+    return -1, -1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _try_pair(pos, rad, i, j, xi, yi, ri, geo, e0, e1, pi, pj, count):
+    """List pair (i, j) if it is closer than r_i + r_j + skin and j is not one of i's bonded
+    partners ``e0``, ``e1``; ``geo`` = (Lx, Ly, offset, skin).  The partner test comes after the
+    distance test: only the ~1 in 5 candidates that pass it pay for it (tested first, it doubled
+    the cost of a chain scene's list build)."""
     Lx, Ly, offset, skin = geo
     dx, dy = displacement(xi, yi, pos[j, 0], pos[j, 1], Lx, Ly, offset)
     rc = ri + rad[j] + skin
     if dx * dx + dy * dy < rc * rc:
+        if j == e0 or j == e1:
+            return count
         if count < pi.shape[0]:
             pi[count] = i
             pj[count] = j
@@ -194,6 +203,7 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
         xi = pos[i, 0]
         yi = pos[i, 1]
         ri = rad[i]
+        e0, e1 = _exclusions(excl_prev, excl_next, i)
         cx = min(int(xi / cw), ncx - 1)
         cy = min(int(yi / ch), ncy - 1)
         for k in range(5):
@@ -216,7 +226,7 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
                 if skip is not None:
                     ok = not skip[j]
                 if ok:
-                    count = _try_pair(pos, rad, i, j, xi, yi, ri, geo, excl_prev, excl_next, pi, pj, count)
+                    count = _try_pair(pos, rad, i, j, xi, yi, ri, geo, e0, e1, pi, pj, count)
                 j = nxt[j]
     return count - start
 
@@ -237,6 +247,7 @@ def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
         xi = pos[i, 0]
         yi = pos[i, 1]
         ri = rad[i]
+        e0, e1 = _exclusions(excl_prev, excl_next, i)
         cy = min(int(yi / ch), ncy - 1)
         for dyc in range(-1, 2):
             row = cy + dyc
@@ -252,7 +263,7 @@ def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
                 j = head[row * ncx + (c0 + dxc) % ncx]
                 while j >= 0:
                     if j != i and (not zone[j] or j > i):
-                        count = _try_pair(pos, rad, i, j, xi, yi, ri, geo, excl_prev, excl_next, pi, pj, count)
+                        count = _try_pair(pos, rad, i, j, xi, yi, ri, geo, e0, e1, pi, pj, count)
                     j = nxt[j]
     return count - start
 
