@@ -40,13 +40,29 @@ Reference = namedtuple("Reference", ["pos", "row", "strain"])
 #: largest deviation (rows,), and each particle's displacement (N, 2)
 Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
 #: the neighbour list.  skin, r_max [length]; ncx, ncy cells; plane_rows cell rows per side of
-#: the sliding plane in the often-rebuilt part; head (cells,), nxt (N,) linked cells; zone (N,)
+#: the sliding plane in the often-rebuilt part; Cells: the particles sorted by cell (below); zone (N,)
 #: particles of that part; pi, pj (capacity,) pairs; counts [bulk pairs, cross pairs] (-1: must
 #: be rebuilt); bulk/cross: :class:`Reference` of each part; margin (2,) each part's remaining
 #: slack [length]; excl_prev, excl_next (N,) bonded partners left out of the list (-1: none), or
 #: None when nothing is excluded.
-NList = namedtuple("NList", ["skin", "r_max", "ncx", "ncy", "plane_rows", "head", "nxt", "zone", "pi", "pj",
+NList = namedtuple("NList", ["skin", "r_max", "ncx", "ncy", "plane_rows", "cells", "zone", "pi", "pj",
                              "counts", "bulk", "cross", "margin", "scratch", "excl_prev", "excl_next"])
+
+
+#: the particles sorted by cell (a stable counting sort: increasing index within each cell), with
+#: contiguous copies of what the pair search reads, so that its inner loop streams through
+#: memory instead of chasing a linked list.  start (cells + 1,): cell c holds sorted slots
+#: start[c] .. start[c + 1] - 1; cursor (cells,) scratch; cell (N,) each particle's cell;
+#: order (N,) the particle in each slot; rank (N,) each particle's slot; x, y, r (N,) position
+#: and radius per slot [length]; skip (N,) per slot: left out of the bulk search (the zone).
+Cells = namedtuple("Cells", ["start", "cursor", "cell", "order", "rank", "x", "y", "r", "skip"])
+
+
+def _cells(n, ncells):
+    i32 = np.int32
+    return Cells(np.zeros(ncells + 1, dtype=i32), np.zeros(ncells, dtype=i32), np.zeros(n, dtype=i32),
+                 np.zeros(n, dtype=i32), np.zeros(n, dtype=i32), np.zeros(n), np.zeros(n), np.zeros(n),
+                 np.zeros(n, dtype=np.bool_))
 
 
 def grid_shape(Lx, Ly, r_max, skin):
@@ -71,7 +87,7 @@ class NeighborList:
         cap = capacity or max(64, int(12 * n))
         self.t = NList(
             skin=float(skin), r_max=float(r_max), ncx=ncx, ncy=ncy, plane_rows=int(min(plane_rows, ncy // 3)),
-            head=np.empty(ncx * ncy, dtype=np.int32), nxt=np.empty(n, dtype=np.int32),
+            cells=_cells(n, ncx * ncy),
             zone=np.zeros(n, dtype=np.bool_), pi=np.empty(cap, dtype=np.int32), pj=np.empty(cap, dtype=np.int32),
             counts=np.array([-1, 0], dtype=np.int64), bulk=_reference(n), cross=_reference(n),
             margin=np.full(2, -1.0),
@@ -136,18 +152,44 @@ class NeighborList:
 
 
 @njit(cache=True, nogil=True)
-def fill_cells(nl, pos, Lx, Ly):
-    """Linked cell lists; each cell lists its particles in increasing index order."""
-    ncx, ncy, head, nxt = nl.ncx, nl.ncy, nl.head, nl.nxt
+def fill_cells(nl, pos, rad, Lx, Ly):
+    """Sort the particles by cell (:class:`Cells`): stable, so each cell lists its particles in
+    increasing index order -- the order the pair search, and so the pair list, depends on."""
+    ncx, ncy = nl.ncx, nl.ncy
+    start, cursor, cell, order, rank, sx, sy, sr, _ = nl.cells
     cw = Lx / ncx
     ch = Ly / ncy
-    head[:] = -1
-    for i in range(pos.shape[0] - 1, -1, -1):
+    ncells = ncx * ncy
+    start[:] = 0
+    n = pos.shape[0]
+    for i in range(n):
         cx = min(int(pos[i, 0] / cw), ncx - 1)
         cy = min(int(pos[i, 1] / ch), ncy - 1)
         c = cy * ncx + cx
-        nxt[i] = head[c]
-        head[c] = i
+        cell[i] = c
+        start[c + 1] += 1
+    for c in range(ncells):
+        start[c + 1] += start[c]
+        cursor[c] = start[c]
+    for i in range(n):
+        c = cell[i]
+        m = cursor[c]
+        cursor[c] = m + 1
+        order[m] = i
+        rank[i] = m
+        sx[m] = pos[i, 0]
+        sy[m] = pos[i, 1]
+        sr[m] = rad[i]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _wrap_col(col, ncx):
+    """A column index folded into 0 .. ncx - 1 (Python's modulo, without an integer division)."""
+    while col < 0:
+        col += ncx
+    while col >= ncx:
+        col -= ncx
+    return col
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -159,40 +201,28 @@ def _exclusions(excl_prev, excl_next, i):
     return -1, -1
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _try_pair(pos, rad, i, j, xi, yi, ri, geo, e0, e1, pi, pj, count):
-    """List pair (i, j) if it is closer than r_i + r_j + skin and j is not one of i's bonded
-    partners ``e0``, ``e1``; ``geo`` = (Lx, Ly, offset, skin).  The partner test comes after the
-    distance test: only the ~1 in 5 candidates that pass it pay for it (tested first, it doubled
-    the cost of a chain scene's list build)."""
-    Lx, Ly, offset, skin = geo
-    dx, dy = displacement(xi, yi, pos[j, 0], pos[j, 1], Lx, Ly, offset)
-    rc = ri + rad[j] + skin
-    if dx * dx + dy * dy < rc * rc:
-        if j == e0 or j == e1:
-            return count
-        if count < pi.shape[0]:
-            pi[count] = i
-            pj[count] = j
-        count += 1
-    return count
-
-
 @njit(cache=True, nogil=True)
 def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
     """Write, from index ``start`` of ``pi``/``pj``, every pair closer than r_i + r_j + skin
-    between particles not marked in ``skip`` (None: all), each pair once; cells must be filled
+    between particles not marked in ``skip`` (None: all), each pair once; cells must be sorted
     (:func:`fill_cells`).  Returns the number of pairs written or, past the arrays' capacity,
     counted.  Bonded partners (``excl_prev``/``excl_next``, the list's exclusions, or None) are
     left out.
 
     Half stencil: from particle i, the later particles of its own cell, the next cell in its
     row, and the three cells of the row above -- for the top row, the bottom row seen through
-    the sliding plane, i.e. the columns around x_i - offset.  Needs ncx, ncy >= 3."""
+    the sliding plane, i.e. the columns around x_i - offset.  Needs ncx, ncy >= 3.  Pairs come
+    in order of i, then of the stencil cell, then of j within the cell."""
     # the list's arrays as locals: the hot loop then touches no tuple fields
-    ncx, ncy, head, nxt, pi, pj = nl.ncx, nl.ncy, nl.head, nl.nxt, nl.pi, nl.pj
-    geo = (Lx, Ly, offset, nl.skin)
+    ncx, ncy, cells, pi, pj = nl.ncx, nl.ncy, nl.cells, nl.pi, nl.pj
+    cstart, rank, sskip, order = cells.start, cells.rank, cells.skip, cells.order
+    sx, sy, sr = cells.x, cells.y, cells.r
+    skin = nl.skin
+    cap = pi.shape[0]
     n = pos.shape[0]
+    if skip is not None:
+        for m in range(n):
+            sskip[m] = skip[order[m]]
     cw = Lx / ncx
     ch = Ly / ncy
     count = start
@@ -208,26 +238,36 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
         cy = min(int(yi / ch), ncy - 1)
         for k in range(5):
             if k == 0:
-                j = nxt[i]
-            elif k == 1:
-                j = head[cy * ncx + (cx + 1) % ncx]
+                m0 = rank[i] + 1
+                m1 = cstart[cy * ncx + cx + 1]
             else:
-                row = cy + 1
-                xs = xi
-                if row >= ncy:
-                    row = 0
-                    xs = xi - offset
-                    if xs < 0.0:
-                        xs += Lx
-                col = (min(int(xs / cw), ncx - 1) + k - 3 + ncx) % ncx
-                j = head[row * ncx + col]
-            while j >= 0:
-                ok = True
+                if k == 1:
+                    c = cy * ncx + _wrap_col(cx + 1, ncx)
+                else:
+                    row = cy + 1
+                    xs = xi
+                    if row >= ncy:
+                        row = 0
+                        xs = xi - offset
+                        if xs < 0.0:
+                            xs += Lx
+                    c = row * ncx + _wrap_col(min(int(xs / cw), ncx - 1) + k - 3, ncx)
+                m0 = cstart[c]
+                m1 = cstart[c + 1]
+            for m in range(m0, m1):
                 if skip is not None:
-                    ok = not skip[j]
-                if ok:
-                    count = _try_pair(pos, rad, i, j, xi, yi, ri, geo, e0, e1, pi, pj, count)
-                j = nxt[j]
+                    if sskip[m]:
+                        continue
+                dx, dy = displacement(xi, yi, sx[m], sy[m], Lx, Ly, offset)
+                rc = ri + sr[m] + skin
+                if dx * dx + dy * dy < rc * rc:
+                    j = order[m]
+                    if j == e0 or j == e1:
+                        continue
+                    if count < cap:
+                        pi[count] = i
+                        pj[count] = j
+                    count += 1
     return count - start
 
 
@@ -235,8 +275,10 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
 def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
     """Every pair with at least one particle in ``nl.zone`` (full 3 x 3 stencil around each zone
     particle, the sliding plane included), each pair once, written from ``start``."""
-    ncx, ncy, head, nxt, zone, pi, pj = nl.ncx, nl.ncy, nl.head, nl.nxt, nl.zone, nl.pi, nl.pj
-    geo = (Lx, Ly, offset, nl.skin)
+    ncx, ncy, cells, zone, pi, pj = nl.ncx, nl.ncy, nl.cells, nl.zone, nl.pi, nl.pj
+    cstart, order, sx, sy, sr = cells.start, cells.order, cells.x, cells.y, cells.r
+    skin = nl.skin
+    cap = pi.shape[0]
     n = pos.shape[0]
     cw = Lx / ncx
     ch = Ly / ncy
@@ -260,18 +302,25 @@ def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
                 xs = xi + offset
             c0 = int(math.floor(xs / cw))
             for dxc in range(-1, 2):
-                j = head[row * ncx + (c0 + dxc) % ncx]
-                while j >= 0:
-                    if j != i and (not zone[j] or j > i):
-                        count = _try_pair(pos, rad, i, j, xi, yi, ri, geo, e0, e1, pi, pj, count)
-                    j = nxt[j]
+                c = row * ncx + _wrap_col(c0 + dxc, ncx)
+                for m in range(cstart[c], cstart[c + 1]):
+                    j = order[m]
+                    if j == i or (zone[j] and j < i) or j == e0 or j == e1:
+                        continue
+                    dx, dy = displacement(xi, yi, sx[m], sy[m], Lx, Ly, offset)
+                    rc = ri + sr[m] + skin
+                    if dx * dx + dy * dy < rc * rc:
+                        if count < cap:
+                            pi[count] = i
+                            pj[count] = j
+                        count += 1
     return count - start
 
 
 @njit(cache=True, nogil=True)
 def build_all(nl, pos, rad, Lx, Ly, offset):
     """One list of all pairs, in one part (cells filled here); returns the count."""
-    fill_cells(nl, pos, Lx, Ly)
+    fill_cells(nl, pos, rad, Lx, Ly)
     return build(nl, pos, rad, Lx, Ly, offset, None, nl.excl_prev, nl.excl_next, 0)
 
 
@@ -431,7 +480,7 @@ def refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
                 mode = CROSS
         if mode == CHECK:
             return CHECK, counts[0] + counts[1]
-    fill_cells(nl, pos, Lx, Ly)
+    fill_cells(nl, pos, rad, Lx, Ly)
     ch = Ly / ncy
     if mode == FULL:
         for i in range(pos.shape[0]):
