@@ -55,10 +55,11 @@ def wrap_particles(pos, vel, Lx, Ly, offset, image_velocity):
             pos[i, 0] += offset
             vel[i, 0] += image_velocity
         x = pos[i, 0]
-        x -= Lx * math.floor(x / Lx)
-        if x >= Lx:  # round-off of a tiny negative x
-            x -= Lx
-        pos[i, 0] = x
+        if not (0.0 <= x < Lx):  # most particles stay in the box: no division for them
+            x -= Lx * math.floor(x / Lx)
+            if x >= Lx:  # round-off of a tiny negative x
+                x -= Lx
+            pos[i, 0] = x
         if pos[i, 1] >= Ly:
             pos[i, 1] -= Ly
 
