@@ -35,8 +35,7 @@ def _load(paths):
 
 
 def cmd_run(args):
-    from .runner import run_study
-
+    from .runner import Cluster
     from .study import check_cost, describe_cost
 
     studies = _load(args.study)  # every study is validated before anything runs
@@ -62,25 +61,35 @@ def cmd_run(args):
             print(f"{st.name}: {len(todo)} of {len(st.tasks)} task(s) to compute, estimated "
                   f"{describe_cost(st, workers, todo)}")
     failed = 0
-    for st in studies:
-        summary = run_study(st, args.out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet,
-                            retry_failed=args.retry_failed, plot=not args.no_plot)
-        if summary["computed"] or summary["failed"]:
-            print(f"{st.name}: computed {summary['computed']}, reused {summary['skipped']}, "
-                  f"failed {len(summary['failed'])} of {summary['tasks']} tasks in {summary['elapsed']:.1f} s "
-                  f"-> {os.path.relpath(summary['dataset'])}")
-        if summary.get("accuracy") is not None:
-            _print_accuracy(st, summary["accuracy"])
-        for fig in summary.get("figures", []):
-            print(f"  figure {os.path.relpath(fig)}")
-        if summary.get("figure_error"):
-            failed += 1
-            _err(f"error: {summary['figure_error']}")
-        for f in summary["failed"]:
-            failed += 1
-            where = ", ".join(f"{k}={v}" for k, v in f["coords"].items())
-            print(f"  FAILED task {f['hash']} ({where}): {f['error']}", file=sys.stderr)
+    with Cluster(args.scheduler, args.workers) as cluster:  # one dask cluster for all the studies
+        for st in studies:
+            failed += _run_one(st, args, cluster)
     return 1 if failed else 0
+
+
+def _run_one(st, args, cluster):
+    """Run one study of ``chainshear run`` and print its outcome; returns how many things failed."""
+    from .runner import run_study
+
+    summary = run_study(st, args.out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet,
+                        retry_failed=args.retry_failed, plot=not args.no_plot, cluster=cluster)
+    if summary["computed"] or summary["failed"]:
+        print(f"{st.name}: computed {summary['computed']}, reused {summary['skipped']}, "
+              f"failed {len(summary['failed'])} of {summary['tasks']} tasks in {summary['elapsed']:.1f} s "
+              f"-> {os.path.relpath(summary['dataset'])}")
+    if summary.get("accuracy") is not None:
+        _print_accuracy(st, summary["accuracy"])
+    for fig in summary.get("figures", []):
+        print(f"  figure {os.path.relpath(fig)}")
+    failed = 0
+    if summary.get("figure_error"):
+        failed += 1
+        _err(f"error: {summary['figure_error']}")
+    for f in summary["failed"]:
+        failed += 1
+        where = ", ".join(f"{k}={v}" for k, v in f["coords"].items())
+        print(f"  FAILED task {f['hash']} ({where}): {f['error']}", file=sys.stderr)
+    return failed
 
 
 def _print_accuracy(study, points):

@@ -105,15 +105,49 @@ def study_status(study, store):
     return out
 
 
+class Cluster:
+    """One dask client for every study of one invocation (``chainshear run a.toml b.toml``),
+    started when a study first needs it and closed at the end: a LocalCluster takes seconds to
+    start, which added up over the paper's fourteen studies.  Use as a context manager and pass
+    it to :func:`run_study`; ``scheduler`` as there ("sync" never starts one)."""
+
+    def __init__(self, scheduler="local", workers=None):
+        self.scheduler, self.workers = scheduler, workers
+        self._client, self._owned = None, False
+
+    def client(self):
+        if self._client is None:
+            self._client, self._owned = make_client(self.scheduler, self.workers)
+        return self._client
+
+    def close(self):
+        if self._client is None:
+            return
+        client, self._client = self._client, None
+        if self._owned:
+            cluster = client.cluster
+            client.close()
+            cluster.close()
+        else:
+            client.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
 def run_study(study, store_dir, scheduler="local", workers=None, quiet=False, retry_failed=False,
-              log=print, plot=True):
-    """Compute what is missing, assemble ``<store>/<study>.nc``; returns a summary dict."""
+              log=print, plot=True, cluster=None):
+    """Compute what is missing, assemble ``<store>/<study>.nc``; returns a summary dict.
+    ``cluster``: a :class:`Cluster` to run on (its scheduler is used); else one for this study."""
     store = Store(store_dir)
     with store.lock():
-        return _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot)
+        return _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot, cluster)
 
 
-def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot):
+def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot, cluster=None):
     t0 = time.perf_counter()
     datasets, status = {}, {}
     for t in study.tasks:
@@ -124,7 +158,10 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
         elif store.failure(t.hash) is not None and not retry_failed:
             status[t.hash] = -1
     summary = {"computed": 0, "failed": [], "skipped": 0, "tasks": len(study.tasks)}
-    compute = _Compute(study, store, scheduler, workers, quiet, datasets, status, summary)
+    own = cluster is None
+    cluster = cluster or Cluster(scheduler, workers)
+    scheduler = cluster.scheduler
+    compute = _Compute(study, store, cluster, quiet, datasets, status, summary)
     try:
         if study.accuracy is None:
             tasks = study.tasks
@@ -134,7 +171,8 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
         else:
             tasks, todo = _rounds(study, compute, datasets, status, log)
     finally:
-        compute.close()
+        if own:
+            cluster.close()
     view, points = study, None
     if study.accuracy is not None:
         from . import adaptive
@@ -227,13 +265,13 @@ def _accuracy_view(study, points):
 
 
 class _Compute:
-    """Computes lists of tasks into the store: warm-up, packings, then sync or dask.  One dask
-    client serves every call (the rounds of an accuracy study), started at the first."""
+    """Computes lists of tasks into the store: warm-up, packings, then sync or dask on the
+    :class:`Cluster` (one client for every call: the rounds of an accuracy study, the studies of
+    one invocation)."""
 
-    def __init__(self, study, store, scheduler, workers, quiet, datasets, status, summary):
-        self.study, self.store, self.scheduler, self.workers, self.quiet = study, store, scheduler, workers, quiet
+    def __init__(self, study, store, cluster, quiet, datasets, status, summary):
+        self.study, self.store, self.cluster, self.quiet = study, store, cluster, quiet
         self.datasets, self.status, self.summary = datasets, status, summary
-        self.client, self.owned = None, False
 
     def __call__(self, todo, desc=None):
         from . import tasks as T
@@ -252,22 +290,10 @@ class _Compute:
             if arrays is not None:
                 packings[h] = arrays
         args = (self.study, self.store, todo, needed, packings, self.datasets, self.status, self.summary, self.quiet)
-        if self.scheduler == "sync":
+        if self.cluster.scheduler == "sync":
             _run_sync(*args, desc=desc)
         else:
-            if self.client is None:
-                self.client, self.owned = make_client(self.scheduler, self.workers)
-            _run_dask(*args, self.client, desc=desc)
-
-    def close(self):
-        if self.client is None:
-            return
-        if self.owned:
-            cluster = self.client.cluster
-            self.client.close()
-            cluster.close()
-        else:
-            self.client.close()
+            _run_dask(*args, self.cluster.client(), desc=desc)
 
 
 def _previous_elapsed(store, study):
