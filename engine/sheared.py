@@ -170,10 +170,11 @@ def _warm_up(scene):
                  drive=scene.drive, contact_stiffness=scene.contact_stiffness, mass=scene.mass)
 
 
-#: whole-run speeds measured on one core of the development machine (README "Performance"),
-#: particle-steps per second, a little below the single-task figures because two tasks side by
-#: side are each slower, and FIRE's cost at N = 4096 (seconds); used only for estimates
-SPEED_NO_CHAIN, SPEED_CHAIN = 17e6, 9e6
+#: whole-run speeds measured on the development machine (README "Performance"), particle-steps
+#: per second: the median over the paper's tasks run two side by side on its two cores
+#: (observables and checkpoints included), and FIRE's cost at N = 4096 (seconds); used only for
+#: estimates
+SPEED_NO_CHAIN, SPEED_CHAIN = 24e6, 22e6
 PREP_4096_NO_CHAIN, PREP_4096_CHAIN = 0.35, 1.4
 
 
