@@ -69,11 +69,14 @@ def _term_costs(scene, packing):
     frame = sim.frame()
     out = {}
     for term, p in zip(sim.terms, sim.params):
+        kernel = type(term).forces  # from the class: a jitted function read from an instance binds it as a method
+        if kernel is None:  # a rule with no force of its own (bond breaking)
+            continue
         reps = 20000 if term.name != "contacts" else 200
-        term.forces(p, frame, sim.force)
+        kernel(p, frame, sim.force)
         t = time.perf_counter()
         for _ in range(reps):
-            term.forces(p, frame, sim.force)
+            kernel(p, frame, sim.force)
         out[term.name] = (time.perf_counter() - t) / reps
     return out
 
