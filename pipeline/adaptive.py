@@ -415,8 +415,12 @@ def describe(points, targets):
         parts = []
         for tg in targets:
             m, e = p.mean.get(tg.name, np.nan), p.error.get(tg.name, np.nan)
+            if not p.values.get(tg.name):
+                parts.append(f"{tg.name}: no seed done yet [{tg.goal}]")
+                continue
             rel = f" ({e / abs(m):.1%})" if np.isfinite(e) and np.isfinite(m) and m != 0 else ""
-            parts.append(f"{tg.name} = {m:.4g} +- {e:.2g}{rel} [{tg.goal}]")
+            err = f"{e:.2g}" if np.isfinite(e) else "unknown (fewer than 2 finite values)"
+            parts.append(f"{tg.name} = {m:.4g} +- {err}{rel} [{tg.goal}]")
         done = len(next(iter(p.values.values()), []))
         lines.append(f"  {p.label}: {STATES[p.state]}; {done} of {p.planned} seed(s) done after {p.rounds + 1} "
                      f"round(s); " + "; ".join(parts))
