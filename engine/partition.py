@@ -215,7 +215,7 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
     in order of i, then of the stencil cell, then of j within the cell."""
     # the list's arrays as locals: the hot loop then touches no tuple fields
     ncx, ncy, cells, pi, pj = nl.ncx, nl.ncy, nl.cells, nl.pi, nl.pj
-    cstart, rank, sskip, order = cells.start, cells.rank, cells.skip, cells.order
+    cstart, cell, rank, sskip, order = cells.start, cells.cell, cells.rank, cells.skip, cells.order
     sx, sy, sr = cells.x, cells.y, cells.r
     skin = nl.skin
     cap = pi.shape[0]
@@ -224,7 +224,6 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
         for m in range(n):
             sskip[m] = skip[order[m]]
     cw = Lx / ncx
-    ch = Ly / ncy
     count = start
     for i in range(n):
         if skip is not None:
@@ -234,12 +233,13 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
         yi = pos[i, 1]
         ri = rad[i]
         e0, e1 = _exclusions(excl_prev, excl_next, i)
-        cx = min(int(xi / cw), ncx - 1)
-        cy = min(int(yi / ch), ncy - 1)
+        ci = cell[i]  # the cell fill_cells put it in
+        cy = ci // ncx
+        cx = ci - cy * ncx
         for k in range(5):
             if k == 0:
                 m0 = rank[i] + 1
-                m1 = cstart[cy * ncx + cx + 1]
+                m1 = cstart[ci + 1]
             else:
                 if k == 1:
                     c = cy * ncx + _wrap_col(cx + 1, ncx)

@@ -66,10 +66,6 @@ ACCURACY_KEYS = ("min_seeds", "max_seeds", "target")
 MAX_SEEDS = 1000
 
 
-class AccuracyError(ValueError):
-    pass
-
-
 @dataclasses.dataclass(frozen=True)
 class Target:
     quantity: str
@@ -285,6 +281,12 @@ def _stats(vals):
     return float(v.mean()), float(v.std(ddof=1) / math.sqrt(v.size))
 
 
+#: the round rule in words, for the datasets' attributes
+RULE = ("seeds 0, 1, ... in rounds: min_seeds first, then per point missing a target "
+        "n -> min(max_seeds, max(n + 1, min(ceil(n (error/target)^2), 2 n))); "
+        "error = standard error of the seed mean (see pipeline/adaptive.py)")
+
+
 def next_count(n, ratio, max_seeds):
     """Seeds a point gets after a round that missed its target with ``n`` seeds, where
     ``ratio`` = (achieved error / target), the worst over its targets."""
@@ -305,15 +307,15 @@ def points_of(study):
     return list(pts.values())
 
 
-def replay(study, results, failed=()):
+def replay(study, results, failed=(), cache=None):
     """Rebuild every point's rounds from the results at hand.
 
     ``results``: {task hash: task dataset} (any tasks, more than needed is harmless);
     ``failed``: hashes of failed tasks.  Returns (points, tasks to run next): the tasks of each
-    point's current round that are not in ``results``.  Values are cached on the datasets'
-    hashes, so calling it after every round is cheap."""
+    point's current round that are not in ``results``.  ``cache``: a dict kept across calls
+    (the runner's rounds) in which each task's measured quantities are kept by task hash."""
     acc = study.accuracy
-    cache = study.__dict__.setdefault("_measured", {})
+    cache = {} if cache is None else cache
     todo = []
     points = points_of(study)
     for p in points:

@@ -414,7 +414,8 @@ def _accuracy_on_demand(r, fixed, target):
     seeds, each target quantity's mean and standard error; the core time of each."""
     import json
 
-    targets = json.loads(target.attrs["accuracy_targets"])["targets"]
+    acc = json.loads(target.attrs["accuracy_targets"])
+    targets = acc["targets"]
     ks = [float(k) for k in target.chain_stiffness.values]
     fpk = an.peak(fixed.sigma_xy)  # measured as the target measures it (whole run, no window)
     fq = {"sigma_xy_peak": fpk.value, "sigma_xy_peak_strain": fpk.at}
@@ -424,8 +425,7 @@ def _accuracy_on_demand(r, fixed, target):
                                     + (f"relative standard error of {100 * t['relative_error']:g} %"
                                        if "relative_error" in t else f"standard error of {t['absolute_error']:g}")
                                     for t in targets)
-             + f" ({json.loads(target.attrs['accuracy_targets'])['min_seeds']} to "
-               f"{json.loads(target.attrs['accuracy_targets'])['max_seeds']} seeds per point). Values are "
+             + f" ({acc['min_seeds']} to {acc['max_seeds']} seeds per point). Values are "
                "mean ± standard error over seeds; a relative error in parentheses.", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
 

@@ -169,15 +169,12 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
             _announce(study, log, todo, tasks, status)
             compute(todo)
         else:
-            tasks, todo = _rounds(study, compute, datasets, status, log)
+            tasks, points = _rounds(study, compute, datasets, status, log)
     finally:
         if own:
             cluster.close()
-    view, points = study, None
+    view = study
     if study.accuracy is not None:
-        from . import adaptive
-
-        points, _ = adaptive.replay(study, datasets, {h for h, v in status.items() if v == -1})
         view = _accuracy_view(study, points)
         planned = {t.hash for t in tasks}
         status = {h: (v if h in planned else 2) for h, v in status.items()}
@@ -195,15 +192,13 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
         _previous_elapsed(store, study)
     used = {t.hash: datasets[t.hash] for t in view.tasks if status.get(t.hash) == 1}
     ds = assemble(view, used, status, prov)
-    if points is not None:
+    if study.accuracy is not None:
         from . import adaptive
 
         for name, var in adaptive.dataset_variables(view, points).items():
             ds[name] = var
         ds.attrs["accuracy_targets"] = study.accuracy.to_json()
-        ds.attrs["accuracy_rule"] = ("seeds 0, 1, ... in rounds: min_seeds first, then per point missing a target "
-                                     "n -> min(max_seeds, max(n + 1, min(ceil(n (error/target)^2), 2 n))); "
-                                     "error = standard error of the seed mean (see pipeline/adaptive.py)")
+        ds.attrs["accuracy_rule"] = adaptive.RULE
     particles = _assemble_particles(view, store, status)
     hist = f"chainshear {prov.get('chainshear_version', '?')}: study {study.name} assembled from its task files"
     write_netcdf(ds, store.study_path(study.name), history=hist)  # titled by provenance / particles
@@ -237,21 +232,21 @@ def _announce(study, log, todo, tasks, status, prefix=""):
 
 def _rounds(study, compute, datasets, status, log):
     """Run an accuracy study's rounds (pipeline/adaptive.py) until every point is met, at its
-    maximum or failed; returns (every task the rounds asked for, the last round's todo)."""
+    maximum or failed; returns (every task the rounds asked for, the points as they ended)."""
     from . import adaptive
 
+    cache = {}  # each task's measured quantities, kept across the passes
     k = 0
     while True:
         failed = {h for h, v in status.items() if v == -1}
-        points, todo = adaptive.replay(study, datasets, failed)
+        points, todo = adaptive.replay(study, datasets, failed, cache)  # a failed seed stops its point
         tasks = adaptive.planned_tasks(points)
-        todo = [t for t in todo if t.hash not in failed]
         if todo or k == 0:
             at = len({t.index[:-1] for t in todo})
             _announce(study, log, todo, tasks, status, prefix=f"pass {k + 1}, seeds for {at} of {len(points)} point(s): ")
         if not todo:
-            return tasks, todo
-        compute(todo, desc=f"{study.name} round {k}")
+            return tasks, points
+        compute(todo, desc=f"{study.name} pass {k + 1}")
         k += 1
 
 

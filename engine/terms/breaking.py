@@ -21,8 +21,8 @@ from collections import namedtuple
 
 from numba import njit
 
-from ..space import displacement
 from .base import Term, register
+from .bonds import _bond
 
 #: bi, bj (bonds,) bead indices; rest (bonds,) rest lengths [length]; limit [1]: 1 + break
 #: strain; alive (bonds,) uint8 flags, shared with the bond and bending terms; excl_prev,
@@ -45,9 +45,7 @@ def topology(bp, fr):
     for b in range(bp.bi.shape[0]):
         if not bp.alive[b]:
             continue
-        i = bp.bi[b]
-        j = bp.bj[b]
-        dx, dy = displacement(fr.pos[i, 0], fr.pos[i, 1], fr.pos[j, 0], fr.pos[j, 1], fr.Lx, fr.Ly, fr.offset)
+        i, j, dx, dy = _bond(bp, fr, b)  # the bond vector as the bond force sees it
         lim = bp.limit * bp.rest[b]
         if dx * dx + dy * dy > lim * lim:
             bp.alive[b] = 0
