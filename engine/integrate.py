@@ -56,7 +56,7 @@ def advance(particles, drive, nl, terms, step0, nsteps):
         t = (step0 + k) * dt
         strain, rnow = strain_and_rate(t, drive.protocol, drive.rate, drive.amplitude)
         offset = wrapped_offset(strain, Lx, Ly)
-        if update_topology(terms, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, 0)) > 0:
+        if update_topology(terms, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, nl.pc, 0)) > 0:
             counts[0] = -1  # the bonded structure changed: rebuild the list with the new exclusions
         if counts[0] < 0:
             what, need = refresh(nl, pos, rad, Lx, Ly, offset, strain, FULL)
@@ -64,7 +64,7 @@ def advance(particles, drive, nl, terms, step0, nsteps):
                 return LIST_FULL, k, need, full, cross, FULL
             full += 1
         npairs = counts[0] + counts[1]
-        worst = compute_forces(terms, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, npairs), force)
+        worst = compute_forces(terms, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, nl.pc, npairs), force)
         if worst > 0:
             return OVERLAP, k, npairs, full, cross, CHECK
         bad = False

@@ -234,7 +234,7 @@ def fire(pos, rad, mobile, Lx, Ly, nl, terms, settings):
     npairs = need
     fmax = np.inf
     for step in range(settings.max_steps):
-        compute_forces(terms, Frame(pos, rad, Lx, Ly, 0.0, nl.pi, nl.pj, npairs), force)
+        compute_forces(terms, Frame(pos, rad, Lx, Ly, 0.0, nl.pi, nl.pj, nl.pc, npairs), force)
         fmax2 = 0.0
         p = 0.0
         vn = 0.0

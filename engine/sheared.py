@@ -71,7 +71,7 @@ class ShearedPacking:
     def frame(self):
         """The configuration as the force terms see it (the list must be valid: :meth:`ready`)."""
         nl = self.nl
-        return terms.Frame(self.pos, self.rad, self.Lx, self.Ly, self.offset(), nl.pi, nl.pj, nl.npairs)
+        return terms.Frame(self.pos, self.rad, self.Lx, self.Ly, self.offset(), nl.pi, nl.pj, nl.pc, nl.npairs)
 
     # -- the neighbour list -------------------------------------------------------------------
     def ensure_list(self):

@@ -23,8 +23,9 @@ its own term's kernel.  So a scene without a term never compiles or runs any of 
 code: numba specialises ``advance`` on the tuple's types.
 
 ``Frame`` is what every kernel sees of the configuration: positions (N, 2) [length], radii (N,)
-[length], the box Lx, Ly [length] and Lees-Edwards offset [length], and the neighbour pairs
-``pi[:npairs]``, ``pj[:npairs]``.
+[length], the box Lx, Ly [length] and Lees-Edwards offset [length], the neighbour pairs
+``pi[:npairs]``, ``pj[:npairs]`` and their contact distances ``pc[:npairs]`` = r_i + r_j
+[length].
 """
 
 from collections import namedtuple
@@ -32,7 +33,18 @@ from collections import namedtuple
 from numba import literal_unroll, njit
 from numba.extending import overload
 
-Frame = namedtuple("Frame", ["pos", "rad", "Lx", "Ly", "offset", "pi", "pj", "npairs"])
+Frame = namedtuple("Frame", ["pos", "rad", "Lx", "Ly", "offset", "pi", "pj", "pc", "npairs"])
+
+
+def pair_frame(pos, rad, Lx, Ly, offset, pi, pj, npairs=None):
+    """A :class:`Frame` for given pairs, their contact distances r_i + r_j computed here (the
+    neighbour list writes them itself; this is for pairs from elsewhere, e.g. tests)."""
+    import numpy as np
+    pi = np.ascontiguousarray(pi, dtype=np.int32)
+    pj = np.ascontiguousarray(pj, dtype=np.int32)
+    n = len(pi) if npairs is None else int(npairs)
+    pc = rad[pi] + rad[pj]
+    return Frame(pos, rad, Lx, Ly, offset, pi, pj, pc, n)
 
 #: particle classes the stability bound distinguishes
 MONOMER, BEAD = "monomer", "bead"

@@ -28,7 +28,7 @@ def _terms(bi, bj, brest):
 
 
 def _frame(pos, rad, pairs, offset):
-    return terms.Frame(pos, rad, L, L, offset, pairs[:, 0].copy(), pairs[:, 1].copy(), len(pairs))
+    return terms.pair_frame(pos, rad, L, L, offset, pairs[:, 0], pairs[:, 1])
 
 
 def _energy(pos, rad, pairs, bi, bj, brest, offset):

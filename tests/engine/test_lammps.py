@@ -54,7 +54,7 @@ def _chainshear(scene, pk, offset):
     m = ShearedPacking(scene, pk)
     m.nl.invalidate()
     m.nl.refresh(m.pos, m.rad, m.Lx, m.Ly, offset, offset / m.Ly, 2)
-    fr = terms.Frame(m.pos, m.rad, m.Lx, m.Ly, offset, m.nl.pi, m.nl.pj, m.nl.npairs)
+    fr = terms.Frame(m.pos, m.rad, m.Lx, m.Ly, offset, m.nl.pi, m.nl.pj, m.nl.pc, m.nl.npairs)
     f = np.zeros_like(m.pos)
     terms.compute_forces(m.params_without_alarms(), fr, f)
     w = terms.virial(m.params, fr)

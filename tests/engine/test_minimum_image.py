@@ -89,7 +89,7 @@ def test_engine_matches_the_all_images_minimum_image(box, frac):
     assert contacts, "no contact in the configuration: the check would be empty"
     assert contacts <= listed and len(listed) == npairs
     params = (ContactParams(KG, 0.0), BondParams(topo.bi, topo.bj, topo.rest, KB, topo.alive))
-    fr = terms.Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, npairs)
+    fr = terms.Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, nl.pc, npairs)
     f = np.zeros_like(pos)
     terms.compute_forces(params, fr, f)
     scale = np.abs(f_ref).max()

@@ -56,7 +56,7 @@ def _system(seed, offset):
 
 
 def _frame(pos, rad, pairs, offset):
-    return terms.Frame(pos, rad, L, L, offset, pairs[:, 0].copy(), pairs[:, 1].copy(), len(pairs))
+    return terms.pair_frame(pos, rad, L, L, offset, pairs[:, 0], pairs[:, 1])
 
 
 def _params(name, topo):
@@ -169,7 +169,7 @@ def test_bending_share_of_the_bound_is_the_zigzag_mode_of_a_long_chain():
         f = np.zeros_like(pos)
         empty = np.zeros(0, dtype=np.int32)
         for _ in range(3000):
-            terms.compute_forces(p, terms.Frame(pos, rad, Lbox, Lbox, 0.0, empty, empty, 0), f)
+            terms.compute_forces(p, terms.pair_frame(pos, rad, Lbox, Lbox, 0.0, empty, empty), f)
             vel += dt * f / scene.mass
             pos += dt * vel
         return np.abs(pos[:, 1] - 0.5 * Lbox).max() / 1e-7
