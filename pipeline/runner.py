@@ -274,6 +274,9 @@ class _Compute:
         if not todo:
             return
         T.warm_up([t.scene for t in todo])
+        # the costliest first (by the cost estimate), so that no long task starts last while the
+        # other workers wait; the order changes no result
+        todo = sorted(todo, key=lambda t: -(t.cost[1] + t.cost[2]))
         # packings: one per distinct sample, prepared once, reused by every task on it
         needed = {}
         for t in todo:
@@ -367,12 +370,14 @@ def _run_dask(study, store, todo, needed, packings, datasets, status, summary, q
                 # names, and every packing would overwrite the others
                 pk_futures[h] = client.scatter([packings[h]], hash=False)[0]
             else:
-                pk_futures[h] = client.submit(T.prepare_packing, t.scene, key=f"prepare-{h}", pure=False)
+                # ahead of every run (the runs wait for them), in the order of the runs needing them
+                pk_futures[h] = client.submit(T.prepare_packing, t.scene, key=f"prepare-{h}", pure=False,
+                                              priority=len(todo) + len(needed) - len(pk_futures))
         run_futures = {}
-        for t in todo:
+        for rank, t in enumerate(todo):  # todo comes costliest first; dask runs higher priorities first
             pk = pk_futures.get(t.packing_hash) if t.packing_hash else None
             f = client.submit(T.run_task, t.scene, t.hash, pk, store.checkpoint_path(t.hash), study.checkpoint_every,
-                              key=f"run-{t.hash}", pure=False)
+                              key=f"run-{t.hash}", pure=False, priority=len(todo) - rank)
             run_futures[f.key] = (f, t)
         saved_pk = set(packings)
         watch = as_completed([f for f, _ in run_futures.values()] +
