@@ -25,6 +25,8 @@ import sys
 import tempfile
 import time
 
+import numpy as np
+
 from .observe import SHEARED
 from .packing import prepare
 from .scene import Chains, Observables, Protocol, Scene
@@ -118,17 +120,19 @@ def whole_run_scenes(quick=False):
     return out
 
 
-def whole_runs(quick=False, vs_lammps=False, scenes=None):
-    """Print (and return) the whole-run table."""
+def whole_runs(quick=False, vs_lammps=False, scenes=None, repeat=1):
+    """Print (and return) the whole-run table.  ``repeat`` > 1: each scene's whole run that many
+    times (alternating with LAMMPS' when ``vs_lammps``), the table showing the median run and the
+    range of the ratios of the runs made side by side."""
     core, before = _pin_one_core()
     try:
-        return _whole_runs(quick, vs_lammps, scenes, core)
+        return _whole_runs(quick, vs_lammps, scenes, core, max(1, int(repeat)))
     finally:
         if before is not None:
             os.sched_setaffinity(0, before)
 
 
-def _whole_runs(quick, vs_lammps, scenes, core):
+def _whole_runs(quick, vs_lammps, scenes, core, repeat=1):
     from . import kinds
     from . import lammps as lmp
     from .simulate import run
@@ -141,10 +145,14 @@ def _whole_runs(quick, vs_lammps, scenes, core):
         scenes = [(k, s) for k, s in scenes if k.startswith("Fig. 1")]
     print(f"Whole runs from rest to strain 2 (cyclic: 4 strain units), rate 5e-2, dt = 0.005, observables off, "
           f"one core (pinned: {core}); preparation excluded and listed apart"
-          + (f"; LAMMPS {lmp.version()} (stock styles, skin 1.0) on the same packing" if vs_lammps else ""))
+          + (f"; LAMMPS {lmp.version()} (stock styles, skin 1.0) on the same packing" if vs_lammps else "")
+          + (f"; each run {repeat} times{' alternating with LAMMPS' if vs_lammps else ''}: the median run, "
+             f"and the range of the side-by-side ratios" if repeat > 1 else ""))
     head = f"  {'scene':32s} {'prep [s]':>9s} {'run [s]':>8s} {'M p-steps/s':>12s} {'rebuilds':>9s}"
     if vs_lammps:
         head += f" {'LAMMPS [s]':>11s} {'LAMMPS M/s':>11s} {'ratio':>6s}"
+        if repeat > 1:
+            head += f" {'ratio range':>14s}"
     print(head)
     rows = []
     for label, scene in scenes:
@@ -152,28 +160,38 @@ def _whole_runs(quick, vs_lammps, scenes, core):
         t0 = time.perf_counter()
         pk = prepare(scene)
         prep = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        res = run(scene, packing=pk)
-        wall = time.perf_counter() - t0
-        mps = scene.n_particles * res.n_steps / wall / 1e6
-        row = {"scene": label, "prep": prep, "run": wall, "mps": mps, "rebuilds": res.n_builds, "steps": res.n_steps}
+        walls, lwalls = [], []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            res = run(scene, packing=pk)
+            walls.append(time.perf_counter() - t0)
+            if vs_lammps:
+                t0 = time.perf_counter()
+                with lmp.LammpsRun(scene, pk) as lr:
+                    lr.shear(every=0)
+                lwalls.append(time.perf_counter() - t0)
+        wall = float(np.median(walls))
+        work = scene.n_particles * res.n_steps / 1e6
+        mps = work / wall
+        row = {"scene": label, "prep": prep, "run": wall, "mps": mps, "rebuilds": res.n_builds, "steps": res.n_steps,
+               "runs": walls}
         line = f"  {label:32s} {prep:9.1f} {wall:8.2f} {mps:12.1f} {res.n_builds:9d}"
         if vs_lammps:
-            t0 = time.perf_counter()
-            with lmp.LammpsRun(scene, pk) as lr:
-                lr.shear(every=0)
-            lw = time.perf_counter() - t0
-            lm = scene.n_particles * res.n_steps / lw / 1e6
-            row.update(lammps=lw, lammps_mps=lm, ratio=mps / lm)
+            lw = float(np.median(lwalls))
+            lm = work / lw
+            pair = [b / a for a, b in zip(walls, lwalls)]
+            row.update(lammps=lw, lammps_mps=lm, ratio=mps / lm, lammps_runs=lwalls, ratios=pair)
             line += f" {lw:11.2f} {lm:11.1f} {mps / lm:5.2f}x"
+            if repeat > 1:
+                line += f" {min(pair):6.2f}-{max(pair):.2f}x"
         print(line)
         rows.append(row)
     print()
     return rows
 
 
-def main(quick=False, sizes=None, vs_lammps=False):
-    whole_runs(quick=quick, vs_lammps=vs_lammps)
+def main(quick=False, sizes=None, vs_lammps=False, repeat=1):
+    whole_runs(quick=quick, vs_lammps=vs_lammps, repeat=repeat)
     if vs_lammps:
         return 0
     print("chainshear engine benchmark, best windows (one core; best of repeats, after a warm-up)\n")

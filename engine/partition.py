@@ -231,6 +231,9 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
         for m in range(n):
             sskip[m] = skip[order[m]]
     cw = Lx / ncx
+    # with 4+ cells a way, a partner in a neighbouring cell (not across a boundary) is at most
+    # two cells, <= half the box, away: the minimum image is the direct vector, bit for bit
+    interior = ncx >= 4 and ncy >= 4
     lo = np.empty(5, dtype=np.int64)  # the stencil's slot ranges, adjacent ones merged
     hi = np.empty(5, dtype=np.int64)
     count = start
@@ -246,22 +249,28 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
         cy = ci // ncx
         cx = ci - cy * ncx
         nr = 0
+        wraps = not interior  # whether any stencil cell lies across a periodic boundary
         for k in range(5):
             if k == 0:
                 m0 = rank[i] + 1
                 m1 = cstart[ci + 1]
             else:
                 if k == 1:
-                    c = cy * ncx + _wrap_col(cx + 1, ncx)
+                    col = cx + 1
+                    wraps |= col >= ncx
+                    c = cy * ncx + _wrap_col(col, ncx)
                 else:
                     row = cy + 1
                     xs = xi
                     if row >= ncy:
+                        wraps = True
                         row = 0
                         xs = xi - offset
                         if xs < 0.0:
                             xs += Lx
-                    c = row * ncx + _wrap_col(min(int(xs / cw), ncx - 1) + k - 3, ncx)
+                    col = min(int(xs / cw), ncx - 1) + k - 3
+                    wraps |= col < 0 or col >= ncx
+                    c = row * ncx + _wrap_col(col, ncx)
                 m0 = cstart[c]
                 m1 = cstart[c + 1]
             # cells next to each other in a row are next to each other in the slots: one
@@ -277,7 +286,11 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
                 if skip is not None:
                     if sskip[m]:
                         continue
-                dx, dy = displacement(xi, yi, sx[m], sy[m], Lx, Ly, offset)
+                if wraps:
+                    dx, dy = displacement(xi, yi, sx[m], sy[m], Lx, Ly, offset)
+                else:  # all partners in neighbouring cells, none across a boundary: the direct vector
+                    dx = xi - sx[m]
+                    dy = yi - sy[m]
                 s = ri + sr[m]
                 rc = s + skin
                 # branch-free: about a quarter of the candidates pass, which no predictor
@@ -303,6 +316,7 @@ def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
     n = pos.shape[0]
     cw = Lx / ncx
     ch = Ly / ncy
+    interior = ncx >= 4 and ncy >= 4  # as in build
     count = start
     for i in range(n):
         if not zone[i]:
@@ -315,27 +329,45 @@ def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
         for dyc in range(-1, 2):
             row = cy + dyc
             xs = xi
+            wraps = not interior
             if row >= ncy:
                 row -= ncy
                 xs = xi - offset
+                wraps = True
             elif row < 0:
                 row += ncy
                 xs = xi + offset
+                wraps = True
             c0 = int(math.floor(xs / cw))
-            for dxc in range(-1, 2):
-                c = row * ncx + _wrap_col(c0 + dxc, ncx)
-                for m in range(cstart[c], cstart[c + 1]):
+            if c0 >= 1 and c0 + 1 < ncx:  # the row's three cells are consecutive slots: one range
+                nseg = 1
+            else:
+                nseg = 3
+                wraps = True
+            for seg in range(nseg):
+                if nseg == 1:
+                    m0 = cstart[row * ncx + c0 - 1]
+                    m1 = cstart[row * ncx + c0 + 2]
+                else:
+                    c = row * ncx + _wrap_col(c0 + seg - 1, ncx)
+                    m0 = cstart[c]
+                    m1 = cstart[c + 1]
+                for m in range(m0, m1):
                     j = order[m]
-                    if j == i or (zone[j] and j < i) or j == e0 or j == e1:
-                        continue
-                    dx, dy = displacement(xi, yi, sx[m], sy[m], Lx, Ly, offset)
+                    if wraps:
+                        dx, dy = displacement(xi, yi, sx[m], sy[m], Lx, Ly, offset)
+                    else:  # neighbouring cells, none across a boundary: the direct vector (as in build)
+                        dx = xi - sx[m]
+                        dy = yi - sy[m]
                     s = ri + sr[m]
                     rc = s + skin
                     w = min(count, last)  # branch-free, as in build
                     pi[w] = i
                     pj[w] = j
                     pc[w] = s
-                    count += dx * dx + dy * dy < rc * rc
+                    # not itself, a zone pair once (from its larger index), no bonded partner
+                    keep = (j != i) & ((not zone[j]) | (j > i)) & (j != e0) & (j != e1)
+                    count += keep & (dx * dx + dy * dy < rc * rc)
     return count - start
 
 

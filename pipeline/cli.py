@@ -11,6 +11,7 @@
     chainshear export STUDY.toml        snapshots of one task as extended XYZ (OVITO)
     chainshear crosscheck STUDY.toml --sel DIM=VALUE ...   one task in chainshear and LAMMPS
     chainshear bench --vs-lammps        whole Fig. 1 runs in both engines, one core, side by side
+                                        (--repeat 5: each five times, median and ratio range)
 
 Exit codes: 0 success, 1 some task failed, 2 bad input (nothing was run or changed),
 3 the store is busy.
@@ -269,7 +270,7 @@ def cmd_bench(args):
         return pipeline_bench()
     from chainshear.engine.bench import main as bench_main
 
-    return bench_main(quick=args.quick, sizes=args.sizes, vs_lammps=args.vs_lammps)
+    return bench_main(quick=args.quick, sizes=args.sizes, vs_lammps=args.vs_lammps, repeat=args.repeat)
 
 
 def main(argv=None):
@@ -320,6 +321,8 @@ def main(argv=None):
                    help="instead: parallel efficiency and overhead of the pipeline (8 tasks of ~10 s)")
     b.add_argument("--vs-lammps", action="store_true",
                    help="whole runs of the Fig. 1 scenes in chainshear and LAMMPS, one core, side by side")
+    b.add_argument("--repeat", type=int, default=1,
+                   help="each whole run this many times (alternating with LAMMPS'): median run and ratio range")
     b.set_defaults(func=cmd_bench)
 
     c = sub.add_parser("crosscheck", parents=[common],
