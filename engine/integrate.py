@@ -36,6 +36,14 @@ Drive = namedtuple("Drive", ["dt", "mass", "eta", "Lx", "Ly", "protocol", "rate"
 
 
 @njit(cache=True, nogil=True)
+def _any_nonfinite(vel):
+    for i in range(vel.shape[0]):
+        if not (math.isfinite(vel[i, 0]) and math.isfinite(vel[i, 1])):
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
 def advance(particles, drive, nl, terms, step0, nsteps):
     """Advance from step ``step0`` by ``nsteps``.  Returns (status, steps done, pairs needed,
     full rebuilds, cross rebuilds, rebuild mode to retry after growing the list)."""
@@ -67,32 +75,30 @@ def advance(particles, drive, nl, terms, step0, nsteps):
         worst = compute_forces(terms, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, nl.pc, npairs), force)
         if worst > 0:
             return OVERLAP, k, npairs, full, cross, CHECK
-        bad = False
-        fast = False
         vz2 = 0.0  # largest squared speed of sliding-plane (zone) particles, and of the others
         vb2 = 0.0
+        tot = 0.0  # sum of the squared speeds: not finite if any is not
+        c2 = 2.0 * c
+        affine = drive.affine
         for i in range(n):
             ux = 0.0
-            if drive.affine:
+            if affine:
                 ux = rnow * (pos[i, 1] - 0.5 * Ly)
-            vx = (vel[i, 0] * a + dtm * force[i, 0] + 2.0 * c * ux) * inv
+            vx = (vel[i, 0] * a + dtm * force[i, 0] + c2 * ux) * inv
             vy = (vel[i, 1] * a + dtm * force[i, 1]) * inv
             vel[i, 0] = vx
             vel[i, 1] = vy
             pos[i, 0] += dt * vx
             pos[i, 1] += dt * vy
             v2 = vx * vx + vy * vy
-            if zone[i]:
-                vz2 = max(vz2, v2)
-            else:
-                vb2 = max(vb2, v2)
-            if v2 > vmax2:
-                fast = True
-            if not math.isfinite(v2):
-                bad = True
-        if bad:
+            tot += v2
+            # selects, not branches: the maxima are exact whatever the order
+            z = zone[i]
+            vz2 = max(vz2, v2 if z else 0.0)
+            vb2 = max(vb2, 0.0 if z else v2)
+        if not math.isfinite(tot) and _any_nonfinite(vel):  # (a finite sum's overflow is a SPEED)
             return NONFINITE, k, npairs, full, cross, CHECK
-        if fast:
+        if max(vz2, vb2) > vmax2 or not math.isfinite(tot):
             return SPEED, k, npairs, full, cross, CHECK
         t2 = (step0 + k + 1) * dt
         strain2, rate2 = strain_and_rate(t2, drive.protocol, drive.rate, drive.amplitude)
