@@ -40,14 +40,15 @@ Reference = namedtuple("Reference", ["pos", "row", "strain"])
 #: largest deviation (rows,), and each particle's displacement (N, 2)
 Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
 #: the neighbour list.  skin, r_max [length]; ncx, ncy cells; plane_rows cell rows per side of
-#: the sliding plane in the often-rebuilt part; Cells: the particles sorted by cell (below); zone (N,)
+#: the sliding plane in the often-rebuilt part; fast: a bulk particle deviating from its row by
+#: more than fast x skin joins that part when the bulk goes stale (0: never; :func:`zone_fast`); Cells: the particles sorted by cell (below); zone (N,)
 #: particles of that part; pi, pj (capacity,) pairs; pc (capacity,) each pair's contact distance
 #: r_i + r_j [length], written by the search (the contact loop then reads one array in order
 #: instead of gathering two radii: ~13% of its time); counts [bulk pairs, cross pairs] (-1: must
 #: be rebuilt); bulk/cross: :class:`Reference` of each part; margin (2,) each part's remaining
 #: slack [length]; excl_prev, excl_next (N,) bonded partners left out of the list (-1: none), or
 #: None when nothing is excluded.
-NList = namedtuple("NList", ["skin", "r_max", "ncx", "ncy", "plane_rows", "cells", "zone", "pi", "pj", "pc",
+NList = namedtuple("NList", ["skin", "r_max", "ncx", "ncy", "plane_rows", "fast", "cells", "zone", "pi", "pj", "pc",
                              "counts", "bulk", "cross", "margin", "scratch", "excl_prev", "excl_next"])
 
 
@@ -82,13 +83,15 @@ class NeighborList:
     inside; the kernels take ``self.t``.  Attribute reads fall through to the tuple
     (``nl.pi``, ``nl.counts``, ...).  ``npairs`` is -1 when the list must be rebuilt."""
 
-    def __init__(self, n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=None, excl_next=None):
+    def __init__(self, n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=None, excl_next=None,
+                 fast_deviation=0.0):
         ncx, ncy = grid_shape(Lx, Ly, r_max, skin)
         if ncx < 3 or ncy < 3:
             raise ValueError("box too small for the neighbour-list cut-off")
         cap = capacity or max(64, int(12 * n))
         self.t = NList(
             skin=float(skin), r_max=float(r_max), ncx=ncx, ncy=ncy, plane_rows=int(min(plane_rows, ncy // 3)),
+            fast=float(fast_deviation),
             cells=_cells(n, ncx * ncy),
             zone=np.zeros(n, dtype=np.bool_), pi=np.empty(cap, dtype=np.int32), pj=np.empty(cap, dtype=np.int32),
             pc=np.empty(cap), counts=np.array([-1, 0], dtype=np.int64), bulk=_reference(n), cross=_reference(n),
@@ -502,6 +505,67 @@ def slack(nl, ref, pos, Lx, Ly, offset, strain, skip):
     return least
 
 
+#: the often-rebuilt part may take in (:func:`zone_fast`) up to this fraction of all particles
+#: besides its sliding-plane rows; beyond, a full rebuild starts it afresh from those rows
+ZONE_EXTRA = 0.125
+
+
+@njit(cache=True, nogil=True)
+def zone_fast(nl, pos, Lx, Ly, offset, strain):
+    """The bulk part went stale (:func:`slack` < 0, whose scratch holds the displacements and the
+    row means): instead of rebuilding everything, move the bulk particles that deviate from
+    their row's mean displacement by more than ``nl.fast`` x skin -- in a chain scene, the
+    beads and the disks they drag -- into the often-rebuilt part.  Their pairs leave the bulk
+    part (a stable compaction: the others keep their order) and the caller rebuilds the cross
+    part, which holds every pair of a zone particle, so each pair is listed once.  Returns
+    False with nothing changed (the caller then rebuilds all) when ``nl.fast`` is 0, no
+    particle qualifies, the part would take in more than ``ZONE_EXTRA`` of all particles, or the bulk would
+    keep less than ``nl.fast`` x skin of slack without them."""
+    if nl.fast <= 0.0:
+        return False
+    counts, zone, pi, pj, pc = nl.counts, nl.zone, nl.pi, nl.pj, nl.pc
+    row_sum, row_cnt, row_dev, disp = nl.scratch
+    ref_row = nl.bulk.row
+    n = pos.shape[0]
+    lim = nl.fast * nl.skin
+    lim2 = lim * lim
+    lo, hi = nl.plane_rows, nl.ncy - nl.plane_rows
+    extra = 0  # zone particles taken in since the last full build (outside its plane rows)
+    for i in range(n):
+        extra += zone[i] and lo <= ref_row[i] < hi
+    moved = np.empty(n, dtype=np.int32)
+    nm = 0
+    for i in range(n):
+        if zone[i]:
+            continue
+        r = ref_row[i]
+        ex = disp[i, 0] - row_sum[r, 0]
+        ey = disp[i, 1] - row_sum[r, 1]
+        if ex * ex + ey * ey > lim2:
+            moved[nm] = i
+            nm += 1
+    if nm == 0 or extra + nm > ZONE_EXTRA * n:
+        return False
+    for k in range(nm):
+        zone[moved[k]] = True
+    left = slack(nl, nl.bulk, pos, Lx, Ly, offset, strain, zone)
+    if left < lim:
+        for k in range(nm):
+            zone[moved[k]] = False
+        return False
+    out = 0
+    for p in range(counts[0]):
+        if zone[pi[p]] or zone[pj[p]]:
+            continue
+        pi[out] = pi[p]
+        pj[out] = pj[p]
+        pc[out] = pc[p]
+        out += 1
+    counts[0] = out
+    nl.margin[0] = left
+    return True
+
+
 @njit(cache=True, nogil=True)
 def refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
     """Keep the two-part list valid.  Returns (what was rebuilt: CHECK nothing, CROSS the
@@ -513,7 +577,9 @@ def refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
     pair with a zone particle), stored one after the other in ``pi``/``pj``.  Particles at the
     sliding plane slip past the images at up to rate * Ly, so the cross part goes stale
     quickly; it is small and rebuilt alone, while the bulk part is rebuilt only when the
-    bulk's own motion needs it (its staleness test ignores the zone particles).
+    bulk's own motion needs it (its staleness test ignores the zone particles).  When the bulk
+    goes stale because a few particles run ahead of their rows (a chain dragging disks), those
+    join the zone instead (:func:`zone_fast`) and only the cross part is rebuilt.
 
     ``margin`` holds each part's remaining slack (length): the caller lowers it every step by
     the most any pair can have moved (from the largest speeds and the offset change), and
@@ -527,7 +593,7 @@ def refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
         if margin[0] < 0.0:
             margin[0] = slack(nl, nl.bulk, pos, Lx, Ly, offset, strain, zone)
             if margin[0] < 0.0:
-                mode = FULL
+                mode = CROSS if zone_fast(nl, pos, Lx, Ly, offset, strain) else FULL
         if mode == CHECK and margin[1] < 0.0:
             margin[1] = slack(nl, nl.cross, pos, Lx, Ly, offset, strain, None)
             if margin[1] < 0.0:

@@ -205,6 +205,13 @@ class Numerics:
                  often rebuilt part of the neighbour list (the plane slips at up to rate * Ly;
                  the bulk part is then rebuilt ~10x less often).  A speed knob: results do not
                  depend on it beyond round-off.  2 was fastest at N = 4096 and 65536.
+    fast_deviation  when the bulk part of the list goes stale, the bulk particles that have moved
+                 more than fast_deviation x skin away from their row's mean displacement join the
+                 often-rebuilt part instead of the whole list being rebuilt (0 switches it off).
+                 A chain drags its beads and their neighbours ahead of the flow: at N = 4096 this
+                 cuts the full rebuilds of the Fig. 1 scenes at L = W / 2W from 249 / 410 to
+                 ~30 / ~100 per 8000 steps.  A speed knob: results do not depend on it beyond
+                 round-off.  0.25 leaves the bulk at least a quarter of the skin of slack.
     z_contact    coordination used in the static stability bound (contacts per disk).
     max_overlap  blow-up when an overlap exceeds this fraction of the pair's contact distance
                  r_i + r_j (1 = coincident centres; 1.0 switches the alarm off).  At
@@ -219,6 +226,7 @@ class Numerics:
     allow_unstable_dt: bool = False
     skin: float = 1.0
     plane_rows: int = 2
+    fast_deviation: float = 0.25
     z_contact: int = 6
     max_overlap: float = 0.9
     max_speed: float = 20.0
@@ -228,6 +236,8 @@ class Numerics:
         require(0 < self.dt_safety <= 1, "dt_safety", self.dt_safety, "must be in (0, 1]", "use 0.9")
         require(self.skin > 0, "skin", self.skin, "must be > 0", "use 1.0")
         require(self.plane_rows >= 1, "plane_rows", self.plane_rows, "must be >= 1", "use 2")
+        require(0 <= self.fast_deviation < 0.5, "fast_deviation", self.fast_deviation,
+                "must be in [0, 0.5) (a fraction of the skin; 0 switches it off)", "use 0.25")
         require(self.z_contact >= 1, "z_contact", self.z_contact, "must be >= 1", "use 6")
         require(0 < self.max_overlap <= 1, "max_overlap", self.max_overlap, "must be in (0, 1]", "use 0.9")
         require(self.max_speed > 0, "max_speed", self.max_speed, "must be > 0", "use 20")

@@ -43,7 +43,8 @@ class ShearedPacking:
         self.topology = Topology.of(packing, scene)
         self.terms, self.params = terms.assemble(scene, self.topology)
         self.nl = NeighborList(packing.n, self.Lx, self.Ly, float(self.rad.max()), scene.numerics.skin,
-                               plane_rows=scene.numerics.plane_rows, excl_prev=self.topology.excl_prev,
+                               plane_rows=scene.numerics.plane_rows, fast_deviation=scene.numerics.fast_deviation,
+                               excl_prev=self.topology.excl_prev,
                                excl_next=self.topology.excl_next)
         p = scene.protocol
         self.particles = Particles(self.pos, self.vel, self.force, self.rad)

@@ -20,7 +20,8 @@ from chainshear.engine import kinds
 from chainshear.engine.catalogue import PER_PARTICLE, PROFILE
 
 #: version of the task-file layout; part of every task's identity, so a layout change recomputes
-RESULT_FORMAT = 2  # 2: the pulled chain's sample dimension is pull_time (was time; CF reserves "time")
+RESULT_FORMAT = 3  # 3: the neighbour list moves fast bulk particles to its plane part (numerics.fast_deviation):
+#   the same physics, a different summation order; 2: the pulled chain's sample dimension is pull_time
 SAMPLE_UNITS = {"strain": ("1", "shear strain"), "strain_path": ("1", "accumulated |shear strain|"),
                 "pull_time": ("time", "time since the pull began")}
 #: which array of the engine's sample grid each sample dimension holds

@@ -81,3 +81,41 @@ def test_two_part_list_equals_brute_force_right_after_a_rebuild():
     assert len(got) == nl.npairs
     assert got == set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, scene.numerics.skin, None, None))
     assert nl.counts[1] > 0 and nl.zone.any() and not nl.zone.all()
+
+
+def test_fast_particles_join_the_plane_part_and_every_contact_stays_listed_once():
+    """numerics.fast_deviation: when the bulk goes stale because a chain drags a few disks ahead
+    of their rows, those disks move to the often-rebuilt part instead of a full rebuild.  At every
+    step every contact is listed, no pair twice, and no bulk pair touches a zone particle; the
+    zone does grow, and there are fewer full rebuilds than with the knob off."""
+    base = Scene(n_particles=1024, chains=Chains(count=1, length=64), protocol=Protocol(rate=0.05, strain=3.0))
+    pk = prepare(base)
+    builds = {}
+    for fast in (0.0, 0.25):
+        scene = base.replace(numerics=Numerics(fast_deviation=fast))
+        sim = ShearedPacking(scene, pk)
+        sim.ensure_list()
+        sim.advance(1500)
+        grew = 0  # steps at which the zone grew without a full rebuild
+        before = (sim.n_builds, int(sim.nl.zone.sum()))
+        for step in range(600):
+            sim.advance(1)
+            nl = sim.nl
+            nb, n = int(nl.counts[0]), nl.npairs
+            zone = nl.zone
+            now = (sim.n_builds, int(zone.sum()))
+            grew += now[0] == before[0] and now[1] > before[1]
+            before = now
+            pi, pj = nl.pi[:n], nl.pj[:n]
+            assert not (zone[pi[:nb]] | zone[pj[:nb]]).any(), "a bulk pair with a zone particle"
+            assert (zone[pi[nb:]] | zone[pj[nb:]]).all(), "a plane-part pair without a zone particle"
+            listed = _as_set(pi, pj, n)
+            assert len(listed) == n, "a pair listed twice"
+            off = sim.offset_at(sim.step)
+            contacts = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, 0.0, sim.topology.excl_prev,
+                                             sim.topology.excl_next))
+            assert contacts <= listed, f"step {sim.step}: contacts missing from the list"
+        builds[fast] = sim.n_builds
+        if fast:
+            assert grew > 0, "no bulk particle ever joined the plane part"
+    assert builds[0.25] < builds[0.0]

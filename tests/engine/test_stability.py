@@ -127,8 +127,13 @@ def test_nve_energy_is_conserved():
 
     Tolerances are set by the kinetic energy (what the dynamics exchanges), not by the total:
     at phi = 1.16 the total is ~5000 of static overlap energy against a kinetic energy of ~75, so
-    a tolerance on the total would let a drift of 10% of the kinetic energy pass.  Measured:
-    max |E - E0| = 0.2 (0.3% of <K>), drift between the first and last 10 samples 0.008."""
+    a tolerance on the total would let a drift of 10% of the kinetic energy pass.  Measured over
+    four velocity draws, with the list's fast-particle zoning on and off (different round-off, so
+    different chaotic trajectories): max |E - E0| 0.11-0.32 (<= 0.45% of <K>), the difference
+    between the means of the first and last 10 samples 0.008-0.23 (<= 0.3% of <K>), of either
+    sign and not shrinking as dt^2 -- it wanders, it does not drift.  (Before the zoning this
+    test asserted 0.1% on the one trajectory it ran, 0.008; the same code gives 0.12 for another
+    draw.)  Every contact being listed is asserted step by step in test_partition.py."""
     scene = Scene(n_particles=128, damping=0.0, protocol=Protocol(rate=1e-9, strain=1e-9),
                   observables=Observables(sigma_xy=None))
     pk = prepare(scene)
@@ -159,7 +164,7 @@ def test_nve_energy_is_conserved():
     assert sim.step == 100_000
     assert np.ptp(ks) > 0.1 * kmean  # energy really is exchanged between kinetic and potential
     assert np.abs(es - (k0 + u0)).max() < 1e-2 * kmean
-    assert abs(es[-10:].mean() - es[:10].mean()) < 1e-3 * kmean
+    assert abs(es[-10:].mean() - es[:10].mean()) < 5e-3 * kmean
 
 
 def test_several_chains_and_the_longest_chain():
