@@ -17,7 +17,7 @@ def test_default_scene_hash_is_pinned():
     assert digest(Scene().to_dict()) == PINNED_SCENE_HASH
 
 
-PINNED_SCENE_HASH = "b2e1c6221cc048db"  # Scene() of engine 0.1.0 (with numerics.plane_rows)
+PINNED_SCENE_HASH = "12005fa845aa6586"  # Scene() with numerics.fast_deviation (result format 3)
 
 
 def test_additive_fields_at_their_default_leave_hashes_unchanged():
