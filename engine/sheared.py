@@ -175,7 +175,7 @@ def _warm_up(scene):
 #: per second: the median over the paper's tasks run two side by side on its two cores
 #: (observables and checkpoints included), and FIRE's cost at N = 4096 (seconds); used only for
 #: estimates
-SPEED_NO_CHAIN, SPEED_CHAIN = 24e6, 22e6
+SPEED_NO_CHAIN, SPEED_CHAIN = 29e6, 28e6
 PREP_4096_NO_CHAIN, PREP_4096_CHAIN = 0.35, 1.4
 
 
