@@ -71,3 +71,17 @@ def test_bench_vs_lammps_prints_both_engines_side_by_side(capsys):
     text = capsys.readouterr().out
     assert "LAMMPS" in text and "ratio" in text
     assert rows[0]["steps"] == 800 and rows[0]["lammps"] > 0 and rows[0]["ratio"] > 0
+
+
+def test_bench_repeat_alternates_the_engines_and_reports_medians_and_the_ratio_range(capsys):
+    import numpy as np
+
+    from chainshear.engine.bench import whole_runs
+
+    small = Scene(n_particles=256, protocol=Protocol(rate=0.05, strain=0.2), observables=Observables(sigma_xy=None))
+    row = whole_runs(vs_lammps=True, scenes=[("Fig. 1-like, small", small)], repeat=3)[0]
+    text = capsys.readouterr().out
+    assert "3 times alternating with LAMMPS" in text and "ratio range" in text
+    assert len(row["runs"]) == len(row["lammps_runs"]) == len(row["ratios"]) == 3
+    assert row["run"] == np.median(row["runs"]) and row["lammps"] == np.median(row["lammps_runs"])
+    assert f"{min(row['ratios']):6.2f}-{max(row['ratios']):.2f}x" in text
