@@ -177,8 +177,12 @@ def test_validate_and_run_print_each_studys_estimated_cost(tmp_path, capsys):
 def test_a_study_beyond_reason_is_refused_with_its_estimate(tmp_path, capsys):
     from chainshear.pipeline.cli import main
 
-    text = "[scene]\nn_particles = 4096\n[scene.protocol]\nstrain = 20000.0\nrate = 0.001\n[sweep]\nseed = [0, 1]"
+    # ~10x beyond the limits at any plausible engine speed (the estimate uses the measured speeds
+    # in engine/sheared.py); validate first, so that a refusal that fails cannot start the run
+    text = "[scene]\nn_particles = 4096\n[scene.protocol]\nstrain = 20000.0\nrate = 0.0001\n[sweep]\nseed = [0, 1]"
     path = write_study(tmp_path, text, "big")
+    assert main(["validate", path]) == 2
+    capsys.readouterr()
     assert main(["run", path, "--out", str(tmp_path / "s")]) == 2
     err = capsys.readouterr().err
     assert "core time" in err and "--allow-expensive" in err and not (tmp_path / "s").exists()
