@@ -119,3 +119,29 @@ def test_fast_particles_join_the_plane_part_and_every_contact_stays_listed_once(
         if fast:
             assert grew > 0, "no bulk particle ever joined the plane part"
     assert builds[0.25] < builds[0.0]
+
+
+def test_a_run_restored_while_the_plane_part_holds_zoned_particles_continues_bit_for_bit():
+    """The zoned particles, the compacted bulk part and both references travel in the state: a
+    run restored at a step where the plane part holds extra particles continues exactly as the
+    uninterrupted one."""
+    scene = Scene(n_particles=1024, chains=Chains(count=1, length=64), protocol=Protocol(rate=0.05, strain=3.0))
+    pk = prepare(scene)
+    a = ShearedPacking(scene, pk)
+    a.ensure_list()
+    a.advance(1500)
+    plane_rows = a.nl.plane_rows
+    for _ in range(2000):  # to a step where zoned particles sit in the plane part
+        rows = a.nl.bulk.row
+        if (a.nl.zone & (rows >= plane_rows) & (rows < a.nl.ncy - plane_rows)).any():
+            break
+        a.advance(1)
+    else:
+        pytest.fail("no particle was zoned")
+    st = {k: np.array(v, copy=True) for k, v in a.state().items()}
+    b = ShearedPacking(scene, pk)
+    b.restore(st)
+    a.advance(700)
+    b.advance(700)
+    assert a.pos.tobytes() == b.pos.tobytes() and a.vel.tobytes() == b.vel.tobytes()
+    assert (a.n_builds, a.n_cross_builds) == (b.n_builds, b.n_cross_builds)
