@@ -96,9 +96,9 @@ def advance(particles, drive, nl, terms, step0, nsteps):
             z = zone[i]
             vz2 = max(vz2, v2 if z else 0.0)
             vb2 = max(vb2, 0.0 if z else v2)
-        if not math.isfinite(tot) and _any_nonfinite(vel):  # (a finite sum's overflow is a SPEED)
-            return NONFINITE, k, npairs, full, cross, CHECK
-        if max(vz2, vb2) > vmax2 or not math.isfinite(tot):
+        if not math.isfinite(tot):  # a non-finite speed, or finite ones whose sum overflows
+            return (NONFINITE if _any_nonfinite(vel) else SPEED), k, npairs, full, cross, CHECK
+        if max(vz2, vb2) > vmax2:
             return SPEED, k, npairs, full, cross, CHECK
         t2 = (step0 + k + 1) * dt
         strain2, rate2 = strain_and_rate(t2, drive.protocol, drive.rate, drive.amplitude)

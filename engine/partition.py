@@ -41,9 +41,10 @@ Reference = namedtuple("Reference", ["pos", "row", "strain"])
 Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
 #: the neighbour list.  skin, r_max [length]; ncx, ncy cells; plane_rows cell rows per side of
 #: the sliding plane in the often-rebuilt part; fast: a bulk particle deviating from its row by
-#: more than fast x skin joins that part when the bulk goes stale (0: never; :func:`zone_fast`); Cells: the particles sorted by cell (below); zone (N,)
-#: particles of that part; pi, pj (capacity,) pairs; pc (capacity,) each pair's contact distance
-#: r_i + r_j [length], written by the search (the contact loop then reads one array in order
+#: more than fast x skin joins that part when the bulk goes stale (0: never; :func:`zone_fast`);
+#: cells: the particles sorted by cell (:class:`Cells`); zone (N,) particles of that part; pi,
+#: pj (capacity,) pairs; pc (capacity,) each pair's contact distance r_i + r_j [length], written
+#: by the search (the contact loop then reads one array in order
 #: instead of gathering two radii: ~13% of its time); counts [bulk pairs, cross pairs] (-1: must
 #: be rebuilt); bulk/cross: :class:`Reference` of each part; margin (2,) each part's remaining
 #: slack [length]; excl_prev, excl_next (N,) bonded partners left out of the list (-1: none), or
@@ -519,12 +520,12 @@ def zone_fast(nl, pos, Lx, Ly, offset, strain):
     part (a stable compaction: the others keep their order) and the caller rebuilds the cross
     part, which holds every pair of a zone particle, so each pair is listed once.  Returns
     False with nothing changed (the caller then rebuilds all) when ``nl.fast`` is 0, no
-    particle qualifies, the part would take in more than ``ZONE_EXTRA`` of all particles, or the bulk would
-    keep less than ``nl.fast`` x skin of slack without them."""
+    particle qualifies, the part would take in more than ``ZONE_EXTRA`` of all particles, or
+    the bulk would keep less than ``nl.fast`` x skin of slack without them."""
     if nl.fast <= 0.0:
         return False
     counts, zone, pi, pj, pc = nl.counts, nl.zone, nl.pi, nl.pj, nl.pc
-    row_sum, row_cnt, row_dev, disp = nl.scratch
+    row_sum, disp = nl.scratch.row_sum, nl.scratch.disp
     ref_row = nl.bulk.row
     n = pos.shape[0]
     lim = nl.fast * nl.skin

@@ -30,6 +30,7 @@ code: numba specialises ``advance`` on the tuple's types.
 
 from collections import namedtuple
 
+import numpy as np
 from numba import literal_unroll, njit
 from numba.extending import overload
 
@@ -39,12 +40,12 @@ Frame = namedtuple("Frame", ["pos", "rad", "Lx", "Ly", "offset", "pi", "pj", "pc
 def pair_frame(pos, rad, Lx, Ly, offset, pi, pj, npairs=None):
     """A :class:`Frame` for given pairs, their contact distances r_i + r_j computed here (the
     neighbour list writes them itself; this is for pairs from elsewhere, e.g. tests)."""
-    import numpy as np
     pi = np.ascontiguousarray(pi, dtype=np.int32)
     pj = np.ascontiguousarray(pj, dtype=np.int32)
     n = len(pi) if npairs is None else int(npairs)
     pc = rad[pi] + rad[pj]
     return Frame(pos, rad, Lx, Ly, offset, pi, pj, pc, n)
+
 
 #: particle classes the stability bound distinguishes
 MONOMER, BEAD = "monomer", "bead"
