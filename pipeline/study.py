@@ -25,8 +25,8 @@ A study file (TOML)::
     hue = "chain_length"
 
 Axes combine as a full grid, except axes named together in a ``zip`` group (their lists must
-have equal length; the group is one dimension named after its first axis, the others become
-coordinates along it) and ``cases``.  Every task's scene is built and validated -- including
+have equal length; the group is one dimension named after its first axis, which must list
+distinct values, the others become coordinates along it and may repeat values) and ``cases``.  Every task's scene is built and validated -- including
 the stability bound and the chain placement -- when the study is loaded.
 """
 
@@ -129,7 +129,9 @@ def _axis_path(kind, name, where):
     _fail(where, f"sweep.{name}", None, "unknown sweep axis", fix)
 
 
-def _check_values(where, name, values):
+def _check_values(where, name, values, unique=True):
+    """An axis' list of values; ``unique`` False for a zipped axis that is not its group's
+    dimension (its values label the dimension's points, which the first axis keeps distinct)."""
     if not isinstance(values, list):
         _fail(where, f"sweep.{name}", values, "an axis must be a list of values", f"write {name} = [{values!r}]")
     if not values:
@@ -137,7 +139,7 @@ def _check_values(where, name, values):
     for v in values:
         if isinstance(v, float) and not math.isfinite(v):
             _fail(where, f"sweep.{name}", v, "not a finite number", "use finite values")
-    if len(set(map(repr, values))) != len(values):
+    if unique and len(set(map(repr, values))) != len(values):
         _fail(where, f"sweep.{name}", values, "repeated values", "list each value once")
 
 
@@ -340,8 +342,11 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
     for n in zipped:
         if n not in sweep:
             _fail(where, "sweep.zip", n, "names an axis that is not in the sweep", f"add {n} = [...] to [sweep]")
+    # a zip group is one dimension named after the axis of the group that comes first in [sweep];
+    # only that axis must list distinct values (rate = [1e-3, 1e-2] may share final_strain = 2.0)
+    leaders = {next(n for n in sweep if n in g) for g in zips}
     for axis, values in sweep.items():
-        _check_values(where, axis, values)
+        _check_values(where, axis, values, unique=axis not in zipped or axis in leaders)
         _axis_path(kind, axis, where)
     done = set()
     for axis in sweep:

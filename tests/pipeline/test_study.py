@@ -41,6 +41,30 @@ def test_zip_and_cases(tmp_path):
     assert st2.dims == [("case", [0, 1])] and st2.tasks[1].scene["chains"]["length"] == 10
 
 
+def test_a_zipped_axis_may_repeat_values_along_its_groups_dimension(tmp_path):
+    """Fig. 4's studies zip dt with the stiffness: three stiffnesses share dt = 0.01.  Only the
+    axis that names the dimension (the group's first in [sweep]) must list distinct values."""
+    st = load_study(write_study(tmp_path, """
+        [scene]
+        n_particles = 128
+        [sweep]
+        rate = [0.01, 0.02, 0.05]
+        final_strain = [0.5, 0.5, 1.0]
+        zip = [["rate", "final_strain"]]
+        """))
+    assert st.dims == [("rate", [0.01, 0.02, 0.05])] and len({t.hash for t in st.tasks}) == 3
+    assert [t.scene["protocol"]["strain"] for t in st.tasks] == [0.5, 0.5, 1.0]
+    with pytest.raises(StudyError, match="sweep.rate.*repeated"):
+        load_study(write_study(tmp_path, """
+            [scene]
+            n_particles = 128
+            [sweep]
+            rate = [0.01, 0.01]
+            final_strain = [0.5, 1.0]
+            zip = [["rate", "final_strain"]]
+            """, "leader_repeats"))
+
+
 def test_any_scene_field_by_dotted_path(tmp_path):
     st = load_study(write_study(tmp_path, """
         [scene]
