@@ -513,6 +513,22 @@ def _ways_to_pay(r, cost, size):
                                                                "accuracy_size-seed_spread.png"], lines))
 
 
+def _time_steps(ds):
+    """The time steps a study's tasks ran at (its file, parsed as the runner parses it: a [sweep]
+    axis, [scene.numerics] or the scene kind's default), e.g. "0.005, 0.01"; "?" if unreadable."""
+    from .study import parse_study
+
+    try:
+        import tomllib
+
+        st = parse_study(tomllib.loads(ds.attrs["study_text"]), where=ds.attrs.get("study_name", "study"))
+        # the sheared packing keeps dt in its numerics, the pulled chain at the top level
+        dts = sorted({float(t.scene["numerics"]["dt"] if "numerics" in t.scene else t.scene["dt"]) for t in st.tasks})
+    except Exception:  # an old dataset, or a file this version no longer reads: the table still prints
+        return "?"
+    return ", ".join(f"{v:g}" for v in dts)
+
+
 def write_report(studies, store):
     """Write ``<store>/report.md``; ``studies`` is ignored beyond naming (the paper's set is fixed)."""
     r = Report(store)
@@ -559,12 +575,12 @@ def write_report(studies, store):
              "| claim | paper | chainshear | verdict | note |", "|---|---|---|---|---|"]
     for c, p, o, v, w in r.rows:
         lines.append(f"| {c} | {p} | {o} | **{v}** | {w} |")
-    lines += ["", "## Cost of each study", "", "| study | tasks | core-seconds (sum of task wall times) | "
-              "wall time of the last run that computed |", "|---|---|---|---|"]
+    lines += ["", "## Cost of each study", "", "| study | tasks | time step dt | core-seconds (sum of task wall "
+              "times) | wall time of the last run that computed |", "|---|---|---|---|---|"]
     for name, ds in timing:
         used = ds.task_status == 1  # an accuracy study's unneeded seeds are not its cost
         wall = float(np.nansum(ds.wall_time.where(used).values))
-        lines.append(f"| {name} | {int(used.sum())} | {wall:.0f} | "
+        lines.append(f"| {name} | {int(used.sum())} | {_time_steps(ds)} | {wall:.0f} | "
                      f"{float(ds.attrs.get('run_elapsed_s', float('nan'))):.0f} s |")
     for title, figs, *text in r.sections:
         lines += ["", f"## {title}", ""]

@@ -1,5 +1,7 @@
 """Analysis functions on synthetic data with known answers; plots and the report run end to end."""
 
+import os
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -77,7 +79,24 @@ def test_pulled_chain_studies_reproduce_the_papers_claims_in_the_report(tmp_path
     rows = [line for line in open(write_report(None, str(tmp_path))).read().splitlines()
             if line.startswith("| Pulled chain")]
     assert len(rows) == 5
+    assert "| fig3d_4cd_pulled | 9 | 0.05 |" in open(os.path.join(tmp_path, "report.md")).read()
     for row in rows:
         verdict = row.split("|")[4].strip()
         assert verdict in ("**reproduced**", "**information**"), row
     assert "softer-higher with: projected;" in [r for r in rows if "which drag law" in r][0]
+
+
+def test_the_cost_table_states_the_time_steps_each_study_ran_at():
+    """Read from the study file as the runner reads it: [scene.numerics], a (zipped) dt axis,
+    the kind's default; a dataset without its file gets "?", not a guess."""
+    from chainshear.pipeline.report import _time_steps
+
+    def steps(text):
+        return _time_steps(xr.Dataset(attrs={"study_text": text}))
+
+    assert steps('[scene]\nn_particles = 128\n[scene.numerics]\ndt = 0.01\n[sweep]\nseed = [0, 1]') == "0.01"
+    assert steps('[scene]\nn_particles = 128\n[sweep]\nrate = [0.01, 0.02, 0.05]\ndt = [0.01, 0.01, 0.005]\n'
+                 'zip = [["rate", "dt"]]') == "0.005, 0.01"
+    assert steps('[scene]\nn_particles = 128') == "0.005"
+    assert steps('kind = "pulled_chain"\n[scene]\nlength = 10') == "0.05"
+    assert _time_steps(xr.Dataset()) == "?"
