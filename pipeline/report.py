@@ -514,16 +514,13 @@ def _ways_to_pay(r, cost, size):
 
 
 def _time_steps(ds):
-    """The time steps a study's tasks ran at (its file, parsed as the runner parses it: a [sweep]
-    axis, [scene.numerics] or the scene kind's default), e.g. "0.005, 0.01"; "?" if unreadable."""
-    from .study import parse_study
-
+    """The time steps a study's tasks ran at (its tasks' resolved scenes, :func:`_task_scenes`: a
+    [sweep] axis, [scene.numerics] or the scene kind's default), e.g. "0.005, 0.01"; "?" if
+    unreadable."""
     try:
-        import tomllib
-
-        st = parse_study(tomllib.loads(ds.attrs["study_text"]), where=ds.attrs.get("study_name", "study"))
         # the sheared packing keeps dt in its numerics, the pulled chain at the top level
-        dts = sorted({float(t.scene["numerics"]["dt"] if "numerics" in t.scene else t.scene["dt"]) for t in st.tasks})
+        dts = sorted({float(sc["numerics"]["dt"] if "numerics" in sc else sc["dt"])
+                      for sc in _task_scenes(ds).values()})
     except Exception:  # an old dataset, or a file this version no longer reads: the table still prints
         return "?"
     return ", ".join(f"{v:g}" for v in dts)

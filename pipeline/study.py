@@ -26,8 +26,9 @@ A study file (TOML)::
 
 Axes combine as a full grid, except axes named together in a ``zip`` group (their lists must
 have equal length; the group is one dimension named after its first axis, which must list
-distinct values, the others become coordinates along it and may repeat values) and ``cases``.  Every task's scene is built and validated -- including
-the stability bound and the chain placement -- when the study is loaded.
+distinct values, the others become coordinates along it and may repeat values) and ``cases``.
+Every task's scene is built and validated -- including the stability bound and the chain
+placement -- when the study is loaded.
 """
 
 import copy
