@@ -190,6 +190,17 @@ Observables = SHEARED.table_class(
     observables are recorded only when the scene has chains.""")
 
 
+#: the default leap-frog step (time units); see :class:`Numerics`
+DEFAULT_DT = 0.005
+
+
+def _round_down(x, digits=3):
+    """``x`` > 0 rounded down to ``digits`` significant digits (a relative 1e-9 of slack, so
+    that 0.6 x 1/60 gives 0.01 and not 0.00999)."""
+    scale = 10.0 ** (digits - 1 - math.floor(math.log10(x)))
+    return math.floor(x * scale * (1.0 + 1e-9)) / scale
+
+
 @dataclass(frozen=True)
 class Numerics:
     """Integration settings.
@@ -197,6 +208,13 @@ class Numerics:
     dt           leap-frog time step.  Default 0.005: below 0.9 of the stability bound for every
                  chain stiffness up to k_c = 100 (see ``engine.stability``); the accuracy-cost
                  study (studies/accuracy_cost.toml) measures what it costs and gains.
+    dt_fraction  instead of ``dt``: the step as this fraction of the scene's own stability bound
+                 (``engine.stability.dt_bound``), rounded down to three significant digits.  0
+                 (default) means off: ``dt`` is used as given.  Resolved when the scene is built,
+                 so the scene (and every task hash, result and cost) carries the plain ``dt`` it
+                 runs at and no ``dt_fraction``: 0.6 gives 0.01 at k_c = 10, 0.00738 at k_c = 20
+                 and 0.02 without a chain, the same distance from the stability limit in each.
+                 Give ``dt`` or ``dt_fraction``, not both.
     dt_safety    a scene is refused when dt > dt_safety * stability bound.
     allow_unstable_dt  expert override of that refusal (blow-up detection still runs).
     skin         neighbour-list skin (length units).  1.0 was the fastest in LAMMPS on this
@@ -221,7 +239,8 @@ class Numerics:
     max_speed    blow-up when any speed exceeds this multiple of max(rate * Ly, 1).
     """
 
-    dt: float = 0.005
+    dt: float = DEFAULT_DT
+    dt_fraction: float = field(default=0.0, metadata=_f.ADDITIVE)
     dt_safety: float = 0.9
     allow_unstable_dt: bool = False
     skin: float = 1.0
@@ -233,6 +252,15 @@ class Numerics:
 
     def __post_init__(self):
         require(self.dt > 0, "dt", self.dt, "must be > 0", "use the default 0.005")
+        require(0 <= self.dt_fraction <= 1, "dt_fraction", self.dt_fraction,
+                "must be in [0, 1] (a fraction of the stability bound; 0 switches it off)",
+                "use e.g. 0.6, or give numerics.dt instead")
+        require(self.dt_fraction == 0 or self.dt == DEFAULT_DT, "dt_fraction", self.dt_fraction,
+                f"sets the time step itself, but numerics.dt = {self.dt} is given too",
+                "give numerics.dt or numerics.dt_fraction, not both")
+        require(self.dt_fraction <= self.dt_safety or self.allow_unstable_dt, "dt_fraction", self.dt_fraction,
+                f"above numerics.dt_safety = {self.dt_safety}, the largest stable fraction of the bound",
+                f"use dt_fraction <= {self.dt_safety} (0.6 is what the paper's studies use)")
         require(0 < self.dt_safety <= 1, "dt_safety", self.dt_safety, "must be in (0, 1]", "use 0.9")
         require(self.skin > 0, "skin", self.skin, "must be > 0", "use 1.0")
         require(self.plane_rows >= 1, "plane_rows", self.plane_rows, "must be >= 1", "use 2")
@@ -303,6 +331,9 @@ class Scene(_f.SceneDict):
             require(self.chains.count * self.chains.length <= self.n_particles // 2, "chains.length",
                     self.chains.length, "chains would take more than half of the disks",
                     "use fewer or shorter chains, or more n_particles")
+        if self.numerics.dt_fraction:
+            dt = _round_down(self.numerics.dt_fraction * stability.dt_bound(self))
+            object.__setattr__(self, "numerics", dataclasses.replace(self.numerics, dt=dt, dt_fraction=0.0))
         stability.check_scene(self)
         steps = self.protocol.strain_path / (self.protocol.rate * self.numerics.dt)
         field_ = "protocol.strain" if self.protocol.kind == "steady" else "protocol.cycles"

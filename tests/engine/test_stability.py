@@ -195,3 +195,46 @@ def test_chain_crossing_the_sliding_plane_keeps_its_bonds(chain_scene, chain_pac
         assert 0.2 * sim.Lx < off < 0.8 * sim.Lx
         lengths = [np.hypot(*displacement(*sim.pos[i], *sim.pos[i + 1], sim.Lx, sim.Ly, off)) for i in range(31)]
         assert 1.5 < min(lengths) and max(lengths) < 2.5
+
+
+@pytest.mark.parametrize("length, kc, expected", [(0, 10.0, 0.02), (64, 10.0, 0.01), (64, 20.0, 0.00738),
+                                                  (64, 2.5, 0.0163)])
+def test_dt_fraction_sets_dt_from_the_scenes_own_bound(length, kc, expected):
+    """numerics.dt_fraction = 0.6: dt = 0.6 x the stability bound, rounded down to three
+    significant digits; the built scene carries only the plain dt, so it is the same scene (the
+    same dict, the same task hash) as one given that dt directly."""
+    chains = Chains(count=1, length=length, stiffness=kc)
+    scene = Scene(n_particles=4096, chains=chains, numerics=Numerics(dt_fraction=0.6))
+    assert scene.numerics.dt == expected
+    assert expected <= 0.6 * dt_bound(scene) < expected * 1.002
+    assert "dt_fraction" not in scene.to_dict()["numerics"]
+    direct = Scene(n_particles=4096, chains=chains, numerics=Numerics(dt=expected))
+    assert scene.to_dict() == direct.to_dict()
+    assert Scene.from_dict(scene.to_dict()) == scene
+
+
+def test_dt_fraction_follows_every_field_that_sets_the_bound():
+    """The bound comes from the declared terms: stiffer contacts or bending shorten the step."""
+    base = Scene(numerics=Numerics(dt_fraction=0.5))
+    stiff = Scene(contact_stiffness=1200.0, numerics=Numerics(dt_fraction=0.5))
+    assert stiff.numerics.dt == pytest.approx(base.numerics.dt / 2, rel=1e-2)  # to the rounding
+    bent = Scene(chains=Chains(count=1, length=16, bending=5.0), numerics=Numerics(dt_fraction=0.5))
+    plain = Scene(chains=Chains(count=1, length=16), numerics=Numerics(dt_fraction=0.5))
+    assert bent.numerics.dt < plain.numerics.dt
+
+
+@pytest.mark.parametrize("numerics, problem", [
+    (dict(dt=0.01, dt_fraction=0.6), "not both"),
+    (dict(dt_fraction=-0.1), "must be in [0, 1]"),
+    (dict(dt_fraction=1.5), "must be in [0, 1]"),
+    (dict(dt_fraction=0.95), "dt_safety"),
+])
+def test_bad_dt_fraction_is_refused_naming_the_field(numerics, problem):
+    with pytest.raises(SceneError) as err:
+        Scene.from_dict({"numerics": numerics})
+    assert "numerics.dt_fraction" in str(err.value) and problem in str(err.value)
+
+
+def test_dt_fraction_above_the_safety_limit_runs_only_with_the_override():
+    scene = Scene(numerics=Numerics(dt_fraction=0.95, allow_unstable_dt=True))
+    assert scene.numerics.dt > 0.9 * dt_bound(scene)

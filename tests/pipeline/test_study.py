@@ -42,8 +42,8 @@ def test_zip_and_cases(tmp_path):
 
 
 def test_a_zipped_axis_may_repeat_values_along_its_groups_dimension(tmp_path):
-    """Fig. 4's studies zip dt with the stiffness: three stiffnesses share dt = 0.01.  Only the
-    axis that names the dimension (the group's first in [sweep]) must list distinct values."""
+    """Two rates run to the same final strain.  Only the axis that names the dimension (the
+    group's first in [sweep]) must list distinct values."""
     st = load_study(write_study(tmp_path, """
         [scene]
         n_particles = 128
@@ -63,6 +63,35 @@ def test_a_zipped_axis_may_repeat_values_along_its_groups_dimension(tmp_path):
             final_strain = [0.5, 1.0]
             zip = [["rate", "final_strain"]]
             """, "leader_repeats"))
+
+
+def test_dt_fraction_gives_each_task_the_step_of_its_own_bound(tmp_path):
+    """The paper's studies set numerics.dt_fraction: each task's scene (and hash) carries the
+    resolved dt, so a chain-free task and a chain task get different steps, and the tasks are the
+    very ones a study giving those steps directly would run (one store computes them once)."""
+    from chainshear.engine import Chains, Scene, dt_bound
+
+    st = load_study(write_study(tmp_path, """
+        [scene]
+        n_particles = 256
+        [scene.numerics]
+        dt_fraction = 0.6
+        [sweep]
+        chain_length = [0, 8]
+        """))
+    dts = [t.scene["numerics"]["dt"] for t in st.tasks]
+    assert dts[0] == 0.02 and dts[1] == 0.01
+    assert dts[1] <= 0.6 * dt_bound(Scene(n_particles=256, chains=Chains(count=1, length=8)))
+    assert all("dt_fraction" not in t.scene["numerics"] for t in st.tasks)
+    direct = load_study(write_study(tmp_path, """
+        [scene]
+        n_particles = 256
+        [sweep]
+        chain_length = [0, 8]
+        dt = [0.02, 0.01]
+        zip = [["chain_length", "dt"]]
+        """, "direct"))
+    assert [t.hash for t in st.tasks] == [t.hash for t in direct.tasks]
 
 
 def test_any_scene_field_by_dotted_path(tmp_path):
@@ -130,6 +159,10 @@ BAD = {
     # types, special numbers, signs, lists
     "inf_in_sweep": ('[sweep]\nrate = [0.01, inf]', "sweep.rate", "finite"),
     "nan_in_sweep": ('[sweep]\nrate = [nan]', "sweep.rate", "finite"),
+    "dt_and_dt_fraction": ('[scene.numerics]\ndt = 0.01\ndt_fraction = 0.6', "numerics.dt_fraction", "not both"),
+    "dt_axis_and_dt_fraction": ('[scene.numerics]\ndt_fraction = 0.6\n[sweep]\ndt = [0.01, 0.02]',
+                                "numerics.dt_fraction", "not both"),
+    "dt_fraction_above_safety": ('[scene.numerics]\ndt_fraction = 0.95', "numerics.dt_fraction", "dt_safety"),
     "zero_rate": ('[scene.protocol]\nrate = 0.0', "protocol.rate", "positive"),
     "negative_n": ('[scene]\nn_particles = -5', "n_particles", "too few"),
     "bool_for_number": ('[scene]\nphi = true', "phi", "expected a number"),
