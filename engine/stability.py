@@ -14,8 +14,8 @@ z the contact number (``numerics.z_contact``, default 6, a dense 2D packing's ty
 maximum) and z_b = z - 2 contacts besides its two bonds (with bonded contacts on, each bond
 adds k_g in compression).  For an infinite chain the bond term is exact (its highest mode has
 omega^2 = 4 k / m).  Measured in LAMMPS on this model (field notes): no chain stable to
-dt ~ 0.045 (our bound 0.033); k_c = 10 to ~0.0175 (bound 0.0178); k_c = 20 to ~0.0125 (bound
-0.0126).  The bound is therefore a safe, slightly conservative limit.
+dt ~ 0.045 (our bound 0.033); k_c = 10 to ~0.0175 (bound 0.0167); k_c = 20 to ~0.0125 (bound
+0.0123).  The bound is therefore a safe, slightly conservative limit.
 """
 
 import math
