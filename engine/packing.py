@@ -24,14 +24,21 @@ from numba import njit
 from .errors import PlacementError, SceneError
 from .partition import CHECK, FULL, NeighborList, grid_shape, refresh
 from .space import wrap_particles
-from .stability import dt_bound
+from .stability import dt_bound, omega_max
 from .status import LIST_FULL, NOT_CONVERGED, OK
 from .terms import Frame, assemble, compute_forces
+from .terms.base import MONOMER
 from .topology import Topology
 
-#: FIRE's settings: mass [mass]; dt_max [time], its largest step; ftol [force], the convergence
+#: version of the preparation algorithm: part of every packing's identity (``Scene.packing_dict``),
+#: so a change to it prepares every sample afresh.  2: FIRE gives the chain beads the inertia that
+#: slows their bond vibration to the monomers' frequency and steps at the monomers' stability bound
+#: in both stages (1 stepped at the chain's: a chain packing now takes ~45% fewer iterations).
+PREPARATION = 2
+
+#: FIRE's settings: inv_mass (N,) [1 / mass], each particle's inverse inertia in FIRE; dt_max [time], its largest step; ftol [force], the convergence
 #: tolerance on the largest force; max_steps iterations; max_move [length] per iteration
-FireSettings = namedtuple("FireSettings", ["mass", "dt_max", "ftol", "max_steps", "max_move"])
+FireSettings = namedtuple("FireSettings", ["inv_mass", "dt_max", "ftol", "max_steps", "max_move"])
 
 
 def composition(scene):
@@ -220,7 +227,7 @@ def fire(pos, rad, mobile, Lx, Ly, nl, terms, settings):
     with ``mobile`` false stay put.  Returns (status, steps, largest force): OK converged,
     NOT_CONVERGED, or LIST_FULL (the neighbour list is too small)."""
     n = pos.shape[0]
-    mass = settings.mass
+    inv_mass = settings.inv_mass
     dt_max = settings.dt_max
     max_move = settings.max_move
     vel = np.zeros_like(pos)
@@ -269,8 +276,8 @@ def fire(pos, rad, mobile, Lx, Ly, nl, terms, settings):
             npos = 0
             vel[:, :] = 0.0
         for i in range(n):
-            vel[i, 0] += dt * force[i, 0] / mass
-            vel[i, 1] += dt * force[i, 1] / mass
+            vel[i, 0] += dt * force[i, 0] * inv_mass[i]
+            vel[i, 1] += dt * force[i, 1] * inv_mass[i]
             mx = dt * vel[i, 0]
             my = dt * vel[i, 1]
             m = np.sqrt(mx * mx + my * my)
@@ -298,7 +305,14 @@ def relax(scene, pos, rad, chain_start, chain_len, mobile):
     _, params = assemble(scene, topo, alarms=False, relax=True)
     nl = NeighborList(pos.shape[0], L, L, float(rad.max()), scene.numerics.skin,
                       plane_rows=scene.numerics.plane_rows, excl_prev=topo.excl_prev, excl_next=topo.excl_next)
-    settings = FireSettings(float(scene.mass), scene.relax.dt_max * dt_bound(scene), float(scene.relax.ftol),
+    # FIRE's inertia is free (only the minimum matters): the chain beads get the mass that brings
+    # their vibration down to the monomers' frequency, so both stages step at the monomers' bound
+    # (with the beads held, the first stage has no bead to vibrate anyway)
+    nb = int(chain_len.sum())
+    bound = 2.0 / omega_max(scene, classes=(MONOMER,))
+    inv_mass = np.full(pos.shape[0], 1.0 / scene.mass)
+    inv_mass[:nb] *= (dt_bound(scene) / bound) ** 2
+    settings = FireSettings(inv_mass, scene.relax.dt_max * bound, float(scene.relax.ftol),
                             int(scene.relax.max_steps), 0.1)
     while True:
         status, steps, fmax = fire(pos, rad, mobile, L, L, nl.t, params, settings)

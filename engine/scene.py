@@ -22,7 +22,7 @@ from . import fields as _f
 from . import stability
 from .fields import require
 from .observe import SHEARED
-from .packing import check_placement, composition
+from .packing import PREPARATION, check_placement, composition
 from .errors import SceneError
 from .terms import declared
 
@@ -356,16 +356,23 @@ class Scene(_f.SceneDict):
 
     # -- what determines the prepared sample ----------------------------------------------------
     def packing_dict(self):
-        """The fields that determine the prepared packing.  Runs that differ only in anything else
-        (rate, protocol, drive, damping, observables, dt) start from the same sample."""
+        """Everything that determines the prepared packing, bit for bit: the composition and seed,
+        the FIRE settings, what sets FIRE's step (the stiffnesses, the mass, ``z_contact``), the
+        neighbour list's layout (its summation order), and the preparation algorithm's version
+        (:data:`engine.packing.PREPARATION`).  Runs that differ only in anything else (rate,
+        protocol, drive, damping, observables, dt, the blow-up alarms) start from the same sample."""
         d = self.to_dict()
         return {
             "kind": "packing",
+            "preparation": PREPARATION,
             "n_particles": d["n_particles"],
             "phi": d["phi"],
             "radii": d["radii"],
             "small_fraction": d["small_fraction"],
             "chains": _f.prepared_fields(self.chains, d["chains"]) if self.chains.active else None,
+            "contact_stiffness": d["contact_stiffness"],
+            "mass": d["mass"],
+            "numerics": {k: d["numerics"][k] for k in ("skin", "plane_rows", "z_contact")},
             "relax": d["relax"],
             "seed": d["seed"],
         }

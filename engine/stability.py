@@ -24,14 +24,16 @@ from .errors import SceneError
 from .terms import declared
 
 
-def omega_max(scene):
+def omega_max(scene, classes=None):
     """Upper bound of the highest vibration frequency (1/time) of a sheared packing scene: the
     Gershgorin bound over the particle classes, summing each declared force term's
-    :meth:`~engine.terms.base.Term.stiffness`."""
+    :meth:`~engine.terms.base.Term.stiffness`.  ``classes`` (default: all) limits it to the
+    particles of those classes that move (FIRE's first stage holds the chain beads still)."""
     rows = {}
     for term in declared(scene):
         for cls, k in term.stiffness(scene).items():
-            rows[cls] = rows[cls] + k if cls in rows else k
+            if classes is None or cls in classes:
+                rows[cls] = rows[cls] + k if cls in rows else k
     w2 = max(2.0 * k / scene.mass for k in rows.values())
     return math.sqrt(w2)
 

@@ -60,7 +60,7 @@ TOP_KEYS = ("name", "description", "kind", "checkpoint_every", "scene", "sweep",
 @dataclasses.dataclass(frozen=True)
 class Task:
     """One run of a study: its resolved scene (as a dict), its place in the sweep, its hash
-    (of the resolved scene and the task-file layout version)."""
+    (of the resolved scene, its packing's identity and the task-file layout version)."""
 
     scene: dict
     coords: dict          # dimension -> value of this task's point in the sweep
@@ -389,14 +389,16 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
         built.append(sc)
         for obs in sc.observables.active(sc.features()):
             variables.update({v.name: (catalogue[obs].layout, v.units) for v in catalogue[obs].variables})
-        h = digest({"scene": resolved, "result_format": RESULT_FORMAT})
+        pk = sc.packing_dict()
+        pk_hash = digest(pk) if pk is not None else None
+        # the packing's identity is part of the task's: a new preparation recomputes its runs
+        h = digest({"scene": resolved, "result_format": RESULT_FORMAT, "packing": pk_hash})
         if h in seen:
             raise StudyError(f"{where}: tasks ({seen[h]}) and ({label}) are the same scene. Fix: make the "
                              "sweep values differ in the scene they set")
         seen[h] = label
-        pk = sc.packing_dict()
         tasks.append(Task(scene=resolved, coords=coords, index=tuple(index), hash=h,
-                          packing_hash=digest(pk) if pk is not None else None, cost=kinds.of(sc).cost(sc)))
+                          packing_hash=pk_hash, cost=kinds.of(sc).cost(sc)))
     plots = data.get("plot", [])
     if isinstance(plots, dict):
         plots = [plots]

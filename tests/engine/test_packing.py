@@ -97,3 +97,31 @@ def test_zigzag_too_long_or_not_perpendicular_is_refused():
     with pytest.raises(SceneError) as err:
         scene_from_dict({"n_particles": 4096, "chains": {"length": 128, "placement": "zigzag", "orientation": 60}})
     assert err.value.field == "chains.placement"
+
+
+def test_fire_steps_at_the_monomers_bound_with_the_beads_made_heavier(monkeypatch):
+    """FIRE's inertia is free: the beads get the mass that slows their bond vibration to the
+    monomers' frequency, so both stages (chain held, then everything free) step at the chain-free
+    bound; the held beads do not move in the first stage, and the packing is relaxed all the same."""
+    from chainshear.engine import dt_bound, packing
+
+    scene = Scene(n_particles=512, chains=Chains(count=1, length=16, stiffness=10.0))
+    seen = []
+    real = packing.fire
+
+    def spy(pos, rad, mobile, *args):
+        before = pos[~mobile].copy()
+        out = real(pos, rad, mobile, *args)
+        seen.append((mobile.all(), args[-1], np.array_equal(before, pos[~mobile])))
+        return out
+
+    monkeypatch.setattr(packing, "fire", spy)
+    pk = prepare(scene)
+    chain_free = dt_bound(scene.replace(chains=Chains(count=0)))
+    assert [s[0] for s in seen] == [False, True] and seen[0][2]
+    for _, settings, _ in seen:
+        assert settings.dt_max == pytest.approx(scene.relax.dt_max * chain_free)
+        heavier = (chain_free / dt_bound(scene)) ** 2
+        assert np.allclose(settings.inv_mass[:16], 1.0 / (scene.mass * heavier))
+        assert np.all(settings.inv_mass[16:] == 1.0 / scene.mass)
+    assert heavier > 3.5 and pk.max_force < scene.relax.ftol

@@ -2,7 +2,7 @@
 
 import pytest
 
-from chainshear.engine import Chains, Protocol, PulledChainScene, Scene, SceneError, scene_from_dict
+from chainshear.engine import Chains, Numerics, Protocol, PulledChainScene, Scene, SceneError, scene_from_dict
 
 
 def test_round_trip_through_builtins():
@@ -45,6 +45,18 @@ def test_packing_dict_ignores_run_parameters():
     b = a.replace(protocol=Protocol(rate=1e-3), damping=5.0)
     assert a.packing_dict() == b.packing_dict()
     assert a.packing_dict() != a.replace(seed=3).packing_dict()
+    assert a.packing_dict() == a.replace(numerics=Numerics(dt=0.01, max_speed=30.0)).packing_dict()
+
+
+@pytest.mark.parametrize("change", [dict(contact_stiffness=600.0), dict(mass=2.0),
+                                    dict(numerics=Numerics(skin=0.8)), dict(numerics=Numerics(plane_rows=3)),
+                                    dict(numerics=Numerics(z_contact=5))])
+def test_packing_dict_names_every_field_fire_reads(change):
+    """FIRE's step comes from the stability bound (stiffnesses, mass, z_contact) and its sums from
+    the neighbour list (skin, plane rows): scenes differing in them must not share a sample, or
+    which one a store holds would depend on which run prepared it first."""
+    a = Scene(chains=Chains(count=1, length=16))
+    assert a.packing_dict() != a.replace(**change).packing_dict()
 
 
 def test_python_callers_may_pass_plain_dicts_for_tables():
