@@ -76,7 +76,9 @@ def test_forces_and_stress_agree_with_lammps_to_round_off(packings, name, frac):
     # round-off is measured on the scale of one contact force, k_g x (a small-disk radius)
     scale = scene.contact_stiffness
     assert np.abs(f - fl).max() < 1e-10 * scale
-    assert np.abs(f).max() > 1e-6 * scale
+    # not a comparison of zeros: at rest (offset 0) the net forces are FIRE's residuals, below
+    # relax.ftol = 1e-3 (measured 1e-4 ... 5e-4), still a thousand times the tolerance above
+    assert np.abs(f).max() > 1e3 * 1e-10 * scale
     assert sxy == pytest.approx(sl, rel=1e-10, abs=1e-10 * abs(p))
     assert p == pytest.approx(pl, rel=1e-10)
 
@@ -112,11 +114,14 @@ def test_sheared_from_rest_the_stress_curves_agree_in_the_deterministic_window(d
 
 def test_the_difference_shrinks_with_dt(dynamics):
     """The integrators differ at O(dt) (leap-frog from v(-dt/2) = 0 with mid-step damping
-    against velocity Verlet with fix viscous): halving dt halves the difference."""
+    against velocity Verlet with fix viscous): halving dt halves the difference.  Measured over
+    gamma <= 0.02, where it halves exactly (ratio 0.49-0.50 for seeds 1, 2, 3, 7, also from 0.0025
+    to 0.00125); by gamma = 0.05 some packings' trajectories have begun to diverge chaotically,
+    which no dt removes (ratio 0.5-0.82 over gamma <= 0.05 for the same seeds)."""
     d = {}
     for dt, (g, ours, theirs) in dynamics.items():
-        d[dt] = np.abs(ours - theirs)[g <= 0.05].max()
-    assert d[0.0025] < 0.65 * d[0.005]
+        d[dt] = np.abs(ours - theirs)[g <= 0.02].max()
+    assert d[0.0025] < 0.6 * d[0.005]
 
 
 @pytest.mark.parametrize("field, scene", [
