@@ -14,11 +14,10 @@ Against the finest time step as the reference (same seed, so the same sample):
 
 import math
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from . import analysis as an
-from .plotkinds import kind
+from .plotkinds import kind, subplots
 
 
 def metrics(ds):
@@ -155,7 +154,7 @@ def _table_beside(ds, spec, stem):
 def accuracy(ds, spec, ax=None):
     rows, g_d, order, g_w = table(ds)
     default = spec.get("default_dt", 0.005)
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.3))
+    fig, axes = subplots(1, 3, figsize=(16, 4.3))
     early = (rf"max |Δσ| for γ ≤ {g_w:g} (deterministic window)" if g_w > 0 else
              rf"max |Δσ| for γ ≤ {g_d / 4:.3f} (no deterministic window)")
     for a, key, label in ((axes[0], "early_error", early),
@@ -250,7 +249,7 @@ def _convergence_table(ds, spec, stem):
 def convergence_plot(ds, spec, ax=None):
     """The integrator's convergence order: error against dt, log-log, in the deterministic window
     (:func:`deterministic_window`), each seed and the mean, with the fitted slope."""
-    fig, a = (plt.subplots(figsize=(5.8, 4.4)) if ax is None else (ax.figure, ax))
+    fig, a = (subplots(figsize=(5.8, 4.4)) if ax is None else (ax.figure, ax))
     _convergence_panel(a, ds)
     if "title" in spec:
         fig.suptitle(spec["title"])
@@ -260,7 +259,7 @@ def convergence_plot(ds, spec, ax=None):
 
 @kind("skin")
 def skin(ds, spec, ax=None):
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, axes = subplots(1, 2, figsize=(11, 4.2))
     s = ds.sigma_xy
     ref = s.sel(skin=1.0)
     for k in ds.skin.values:
@@ -285,7 +284,7 @@ def seed_spread(ds, spec, ax=None):
     s = ds.sigma_xy
     pk = an.peak(s.sel(strain=slice(0, 2.5))).value
     pl = an.plateau(s, (2.0, 3.0))
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    fig, axes = subplots(1, 3, figsize=(14, 4.2))
     Ns = ds.n_particles.values
     for N in Ns:
         for a, v, lab in ((axes[0], pk, "peak"), (axes[1], pl, "plateau")):

@@ -62,18 +62,73 @@ def cmd_run(args):
             print(f"{st.name}: {len(todo)} of {len(st.tasks)} task(s) to compute, estimated "
                   f"{describe_cost(st, workers, todo)}")
     failed = 0
-    with Cluster(args.scheduler, args.workers) as cluster:  # one dask cluster for all the studies
+    # with several studies, each one's figures are drawn in a background thread while the next
+    # one computes (the driver would otherwise draw them while the workers wait)
+    with Cluster(args.scheduler, args.workers) as cluster, \
+            _Figures(args.out, background=len(studies) > 1 and not args.no_plot) as figures:
         for st in studies:
-            failed += _run_one(st, args, cluster)
+            failed += _run_one(st, args, cluster, figures)
+            failed += figures.print_finished()
+        failed += figures.print_finished(wait=True)
     return 1 if failed else 0
 
 
-def _run_one(st, args, cluster):
+class _Figures:
+    """The figures of ``chainshear run``'s studies, drawn in one background thread (in study
+    order) when ``background``, else by ``run_study`` itself.  Figures use no pyplot state
+    (``plotkinds.subplots``), and every netCDF access goes through xarray's file locks, so the
+    thread may read a study's dataset while the main thread writes the next study's tasks."""
+
+    def __init__(self, store_root, background):
+        self.store_root, self.background = store_root, background
+        self.pending = []
+        self.pool = None
+
+    def __enter__(self):
+        if self.background:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="chainshear-figures")
+        return self
+
+    def __exit__(self, *exc):
+        if self.pool is not None:
+            self.pool.shutdown(wait=True)
+
+    def submit(self, study):
+        from .plots import plot_study
+
+        self.pending.append((study, self.pool.submit(plot_study, study, self.store_root, log=lambda *a: None)))
+
+    def print_finished(self, wait=False):
+        """Print the figures of the studies whose drawing is done, in study order; returns how
+        many studies' figures failed."""
+        from .plots import FigureError
+
+        failed = 0
+        while self.pending and (wait or self.pending[0][1].done()):
+            study, fut = self.pending.pop(0)
+            try:
+                paths, error = fut.result(), None
+            except FigureError as err:  # the data are written already; the figures are reported
+                paths, error = err.written, str(err)
+            for fig in paths:
+                print(f"  figure {os.path.relpath(fig)}")
+            if error:
+                failed += 1
+                _err(f"error: {error}")
+        return failed
+
+
+def _run_one(st, args, cluster, figures=None):
     """Run one study of ``chainshear run`` and print its outcome; returns how many things failed."""
     from .runner import run_study
 
+    later = figures is not None and figures.background
     summary = run_study(st, args.out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet,
-                        retry_failed=args.retry_failed, plot=not args.no_plot, cluster=cluster)
+                        retry_failed=args.retry_failed, plot=not args.no_plot and not later, cluster=cluster)
+    if later and st.plots and summary["computed"] + summary["skipped"] > 0:
+        figures.submit(st)
     if summary["computed"] or summary["failed"]:
         print(f"{st.name}: computed {summary['computed']}, reused {summary['skipped']}, "
               f"failed {len(summary['failed'])} of {summary['tasks']} tasks in {summary['elapsed']:.1f} s "

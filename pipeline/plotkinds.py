@@ -6,6 +6,26 @@ of its own, so that every module defining plot kinds imports it and none imports
 """
 
 KINDS = {}
+
+
+def subplots(nrows=1, ncols=1, figsize=None, **kw):
+    """(figure, axes) like ``pyplot.subplots``, but a bare :class:`matplotlib.figure.Figure` with
+    its own Agg canvas and no pyplot state: plot kinds use it, so that the figures of one study can
+    be drawn in a background thread while the next study runs (``chainshear run``), and a figure
+    is freed with its last reference instead of living on in pyplot's registry."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(nrows, ncols, **kw)
+
+
+def cmap_colors(name, values):
+    """Colours of the named matplotlib colormap at ``values`` (in [0, 1])."""
+    import matplotlib
+
+    return matplotlib.colormaps[name](values)
 #: the keys a [[plot]] table of each kind may hold (checked before any task runs)
 KEYS = {}
 #: kind -> function(dataset, spec, stem) -> [paths]: files a kind writes beside its figure

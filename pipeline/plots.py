@@ -26,13 +26,12 @@ import os
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
 from . import analysis as an  # noqa: E402
 
-from .plotkinds import CHOICES, COMMON_KEYS, KEYS, KINDS, REQUIRED, SIDE_OUTPUTS, kind  # noqa: E402,F401
+from .plotkinds import CHOICES, COMMON_KEYS, KEYS, KINDS, REQUIRED, SIDE_OUTPUTS, cmap_colors, kind, subplots  # noqa: E402,F401
 
 
 def _label(da):
@@ -94,14 +93,14 @@ def lines(ds, spec, ax=None):
     col = spec.get("col")
     cols = list(da[col].values) if col else [None]
     if ax is None:
-        fig, axes = plt.subplots(1, len(cols), figsize=(5.5 * len(cols), 4.2), squeeze=False)
+        fig, axes = subplots(1, len(cols), figsize=(5.5 * len(cols), 4.2), squeeze=False)
         axes = axes[0]
     else:
         fig, axes = ax.figure, [ax]
     for a, cv in zip(axes, cols):
         sub = da.sel({col: cv}) if col else da
         hues = list(sub[hue].values) if hue else [None]
-        colors = plt.cm.viridis(np.linspace(0, 0.9, max(len(hues), 1)))
+        colors = cmap_colors("viridis", np.linspace(0, 0.9, max(len(hues), 1)))
         for c, hv in zip(colors, hues):
             line = sub.sel({hue: hv}) if hue else sub
             if spread and spread in line.dims:
@@ -146,7 +145,7 @@ def peaks(ds, spec, ax=None):
     pk = an.peak(da, dim)
     spread = spec.get("spread")
     if ax is None:
-        fig, axes = plt.subplots(1, 2, figsize=(9.5, 3.8))
+        fig, axes = subplots(1, 2, figsize=(9.5, 3.8))
     else:
         fig, axes = ax.figure, [ax, ax.twinx()]
     xs = np.asarray(pk[x].values)
@@ -208,9 +207,9 @@ def profile(ds, spec, ax=None):
     box_y = float(spec.get("box_y") or np.nanmax(ds["box_y"].values))
     hue = spec.get("hue")
     spread = spec.get("spread")
-    fig, a = (plt.subplots(figsize=(5.5, 4.2)) if ax is None else (ax.figure, ax))
+    fig, a = (subplots(figsize=(5.5, 4.2)) if ax is None else (ax.figure, ax))
     hues = list(v[hue].values) if hue else [None]
-    colors = plt.cm.plasma(np.linspace(0, 0.8, len(hues)))
+    colors = cmap_colors("plasma", np.linspace(0, 0.8, len(hues)))
     for c, hv in zip(colors, hues):
         sub = v.sel({hue: hv}) if hue else v
         prof = an.boundary_profile(sub, box_y)
@@ -272,7 +271,7 @@ def snapshots(ds, spec, ax=None, particles=None):
     frames = ([int(np.argmin(np.abs(coord - a))) for a in spec["at"]] if "at" in spec else range(p.sizes[dim]))
     frames = list(frames)
     n = len(frames)
-    fig, axes = plt.subplots(1, n, figsize=(3.6 * n, 3.8), squeeze=False)
+    fig, axes = subplots(1, n, figsize=(3.6 * n, 3.8), squeeze=False)
     for a, k in zip(axes[0], frames):
         _draw_frame(a, p, k, dim)
     _finish(fig, axes[0], spec)
@@ -283,7 +282,7 @@ def animate(p, path, fps=8):
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     dim = [d for d in p.dims if d.startswith("snapshot_")][0]
-    fig, a = plt.subplots(figsize=(5, 5))
+    fig, a = subplots(figsize=(5, 5))
 
     def draw(k):
         a.clear()
@@ -291,7 +290,6 @@ def animate(p, path, fps=8):
 
     anim = FuncAnimation(fig, draw, frames=p.sizes[dim])
     anim.save(path, writer=PillowWriter(fps=fps))
-    plt.close(fig)
     return path
 
 
@@ -299,9 +297,9 @@ def animate(p, path, fps=8):
 def beads(ds, spec, ax=None, particles=None):
     p = particles if particles is not None and "bead_x" in particles else ds
     dim = [d for d in p["bead_x"].dims if d != "bead"][0]
-    fig, a = (plt.subplots(figsize=(6, 4.2)) if ax is None else (ax.figure, ax))
+    fig, a = (subplots(figsize=(6, 4.2)) if ax is None else (ax.figure, ax))
     n = p.sizes[dim]
-    colors = plt.cm.winter(np.linspace(0, 1, n))
+    colors = cmap_colors("winter", np.linspace(0, 1, n))
     frame = spec.get("frame", "lab")
     for k in range(n):
         x = p["bead_x"].isel({dim: k})
@@ -367,7 +365,6 @@ def _one_plot(study, k, spec, ds, particles, out_dir):
     stem = os.path.join(out_dir, f"{study.name}-{spec.get('name', spec.get('kind', 'lines') + str(k))}")
     for ext in ("png", "pdf"):
         fig.savefig(f"{stem}.{ext}", dpi=130)
-    plt.close(fig)
     written.append(f"{stem}.png")
     if spec.get("animate") and psub is not None:
         written.append(animate(psub, f"{stem}.gif"))

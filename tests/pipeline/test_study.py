@@ -247,8 +247,8 @@ def test_a_study_beyond_reason_is_refused_with_its_estimate(tmp_path, capsys):
 
 
 def test_a_figure_that_fails_after_the_run_is_an_error_and_the_data_stay(tmp_path, capsys, monkeypatch):
-    from chainshear.pipeline import plotkinds
-    from chainshear.pipeline.cli import main
+    from chainshear.pipeline import plotkinds, plots  # noqa: F401 -- plots registers the kinds first,
+    from chainshear.pipeline.cli import main  # or its import would undo the monkeypatch below
 
     def broken(ds, spec, **kw):
         raise ValueError("drawing failed on purpose")
@@ -262,3 +262,35 @@ def test_a_figure_that_fails_after_the_run_is_an_error_and_the_data_stay(tmp_pat
     assert "figure 0 (lines)" in err and "drawing failed on purpose" in err and "chainshear plot" in err
     assert (out / "fig.nc").exists()
     assert main(["plot", path, "--out", str(out)]) == 1
+
+
+def test_several_studies_draw_their_figures_behind_the_next_one(tmp_path, capsys, monkeypatch):
+    """With more than one study, ``run`` draws each study's figures in a background thread while
+    the next one computes: every figure is still written and listed, in study order, and a
+    figure that fails is still an error that names it, with the data kept."""
+    from chainshear.pipeline import plotkinds, plots  # noqa: F401 -- plots registers the kinds first,
+    from chainshear.pipeline.cli import main  # or its import would undo the monkeypatch below
+
+    text = '[scene]\nn_particles = 128\n[scene.protocol]\nstrain = 0.1\n[[plot]]\ny = "sigma_xy"\n'
+    a, b = write_study(tmp_path, text, "first"), write_study(tmp_path, text.replace("0.1", "0.2"), "second")
+    out = tmp_path / "s"
+    assert main(["run", a, b, "--out", str(out), "--scheduler", "sync", "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    figs = [line.split()[-1] for line in printed.splitlines() if line.strip().startswith("figure ")]
+    assert [os.path.basename(f) for f in figs] == ["first-lines0.png", "second-lines0.png"]
+    assert all(os.path.getsize(out / "figures" / f"{n}-lines0.{ext}") > 0 for n in ("first", "second")
+               for ext in ("png", "pdf"))
+
+    real = plotkinds.KINDS["lines"]
+
+    def broken_for_second(ds, spec, **kw):
+        if spec.get("title") == "broken":
+            raise ValueError("drawing failed on purpose")
+        return real(ds, spec, **kw)
+
+    monkeypatch.setitem(plotkinds.KINDS, "lines", broken_for_second)
+    c = write_study(tmp_path, text.replace("0.1", "0.3") + 'title = "broken"\n', "third")
+    assert main(["run", a, c, "--out", str(out), "--scheduler", "sync", "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "figure 0 (lines) of third" in err and "drawing failed on purpose" in err
+    assert (out / "third.nc").exists()
