@@ -174,9 +174,10 @@ def _warm_up(scene):
 #: whole-run speeds measured on the development machine (README "Performance"), particle-steps
 #: per second: the median over the paper's tasks run two side by side on its two cores
 #: (observables and checkpoints included), and FIRE's cost at N = 4096 (seconds); used only for
-#: estimates
+#: estimates.  FIRE with a chain: 0.85 s since the beads step at the monomers' bound (engine.packing
+#: PREPARATION 2; 0.5-0.9 s measured alone, ~5000 -> ~2800 iterations); 1.4 s before
 SPEED_NO_CHAIN, SPEED_CHAIN = 29e6, 28e6
-PREP_4096_NO_CHAIN, PREP_4096_CHAIN = 0.35, 1.4
+PREP_4096_NO_CHAIN, PREP_4096_CHAIN = 0.35, 0.85
 
 
 def _cost(scene):
