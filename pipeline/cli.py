@@ -76,8 +76,11 @@ def cmd_run(args):
 class _Figures:
     """The figures of ``chainshear run``'s studies, drawn in one background thread (in study
     order) when ``background``, else by ``run_study`` itself.  Figures use no pyplot state
-    (``plotkinds.subplots``), and every netCDF access goes through xarray's file locks, so the
-    thread may read a study's dataset while the main thread writes the next study's tasks."""
+    (``plotkinds.subplots``), and the thread never touches a netCDF file: HDF5 is not
+    thread-safe (a version that let the thread read the study's dataset while the main thread
+    wrote the next study's tasks segfaulted in libhdf5 in its first run of the paper, silently:
+    the kernel log held the only trace), so the main thread reads the study's datasets into
+    memory and hands them over."""
 
     def __init__(self, store_root, background):
         self.store_root, self.background = store_root, background
@@ -96,9 +99,10 @@ class _Figures:
             self.pool.shutdown(wait=True)
 
     def submit(self, study):
-        from .plots import plot_study
+        from .plots import draw_study, load_study_data
 
-        self.pending.append((study, self.pool.submit(plot_study, study, self.store_root, log=lambda *a: None)))
+        data = load_study_data(study, self.store_root)  # here, in the main thread: see above
+        self.pending.append((study, self.pool.submit(draw_study, study, *data, self.store_root)))
 
     def print_finished(self, wait=False):
         """Print the figures of the studies whose drawing is done, in study order; returns how

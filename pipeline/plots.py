@@ -329,17 +329,29 @@ class FigureError(RuntimeError):
 def plot_study(study, store_root, log=print):
     """Draw every ``[[plot]]`` of ``study`` from ``<store>/<study>.nc``; returns file paths.
     Raises :class:`FigureError` (after drawing all the others) if any figure failed."""
+    return draw_study(study, *load_study_data(study, store_root), store_root)
+
+
+def load_study_data(study, store_root):
+    """(dataset, per-particle dataset or None) of a study, read into memory from the store."""
     path = os.path.join(store_root, f"{study.name}.nc")
     ppath = os.path.join(store_root, f"{study.name}_particles.nc")
-    out_dir = os.path.join(store_root, "figures")
-    os.makedirs(out_dir, exist_ok=True)
-    written = []
     with xr.open_dataset(path) as ds:
         ds = ds.load()
     particles = None
     if os.path.exists(ppath):
         with xr.open_dataset(ppath) as p:
             particles = p.load()
+    return ds, particles
+
+
+def draw_study(study, ds, particles, store_root):
+    """Draw every ``[[plot]]`` of ``study`` from its datasets in memory into
+    ``<store>/figures``: no netCDF access (HDF5 is not thread-safe), so ``chainshear run`` may
+    call it from a background thread.  Returns file paths; raises :class:`FigureError`."""
+    out_dir = os.path.join(store_root, "figures")
+    os.makedirs(out_dir, exist_ok=True)
+    written = []
     failures = []
     for k, spec in enumerate(study.plots):
         try:
