@@ -36,8 +36,9 @@ from .topology import Topology
 #: in both stages (1 stepped at the chain's: a chain packing now takes ~45% fewer iterations).
 PREPARATION = 2
 
-#: FIRE's settings: inv_mass (N,) [1 / mass], each particle's inverse inertia in FIRE; dt_max [time], its largest step; ftol [force], the convergence
-#: tolerance on the largest force; max_steps iterations; max_move [length] per iteration
+#: FIRE's settings: inv_mass (N,) [1 / mass], each particle's inverse inertia in FIRE; dt_max
+#: [time], its largest step; ftol [force], the convergence tolerance on the largest force;
+#: max_steps iterations; max_move [length] per iteration
 FireSettings = namedtuple("FireSettings", ["inv_mass", "dt_max", "ftol", "max_steps", "max_move"])
 
 
