@@ -27,8 +27,8 @@ from .terms import declared
 def omega_max(scene, classes=None):
     """Upper bound of the highest vibration frequency (1/time) of a sheared packing scene: the
     Gershgorin bound over the particle classes, summing each declared force term's
-    :meth:`~engine.terms.base.Term.stiffness`.  ``classes`` (default: all) limits it to the
-    particles of those classes that move (FIRE's first stage holds the chain beads still)."""
+    :meth:`~engine.terms.base.Term.stiffness`.  ``classes`` (default: all) limits it to those
+    particle classes (FIRE steps at the monomers' bound and slows the beads by their inertia)."""
     rows = {}
     for term in declared(scene):
         for cls, k in term.stiffness(scene).items():

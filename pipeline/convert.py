@@ -22,8 +22,9 @@ from chainshear.engine.catalogue import PER_PARTICLE, PROFILE
 #: version of the task-file layout; part of every task's identity, so a layout change recomputes
 RESULT_FORMAT = 4  # 4: a task's identity includes its packing's (which now names the preparation
 #   algorithm, engine.packing.PREPARATION, and every field FIRE reads), so a new preparation
-#   recomputes the runs on it; 3: the neighbour list moves fast bulk particles to its plane part (numerics.fast_deviation):
-#   the same physics, a different summation order; 2: the pulled chain's sample dimension is pull_time
+#   recomputes the runs on it; 3: the neighbour list moves fast bulk particles to its plane part
+#   (numerics.fast_deviation): the same physics, a different summation order; 2: the pulled
+#   chain's sample dimension is pull_time
 SAMPLE_UNITS = {"strain": ("1", "shear strain"), "strain_path": ("1", "accumulated |shear strain|"),
                 "pull_time": ("time", "time since the pull began")}
 #: which array of the engine's sample grid each sample dimension holds

@@ -2,11 +2,10 @@
 
 A task is named by the SHA-256 of the canonical JSON of its fully resolved scene, its packing's
 identity and the task-file layout version (``pipeline.study``), a packing by that of
-``Scene.packing_dict()``.  Values are
-normalised first (the signac pitfall: ``1`` and ``1.0``, or ``0.1 + 0.2`` and ``0.3``, must
-not name different tasks): floats are rounded to 12 significant digits and written as floats,
-integral floats of int fields are already ints (the scene converts them), -0.0 is 0.0, tuples
-are lists, and keys are sorted.
+``Scene.packing_dict()``.  Values are normalised first (the signac pitfall: ``1`` and ``1.0``,
+or ``0.1 + 0.2`` and ``0.3``, must not name different tasks): floats are rounded to 12
+significant digits and written as floats, integral floats of int fields are already ints (the
+scene converts them), -0.0 is 0.0, tuples are lists, and keys are sorted.
 """
 
 import hashlib

@@ -2,10 +2,20 @@
 
 Plot kinds register with :func:`kind` (``pipeline.plots`` and ``pipeline.accuracy`` hold them);
 studies check their ``[[plot]]`` tables against these declarations before any task runs.  A module
-of its own, so that every module defining plot kinds imports it and none imports another.
+of its own, so that every module defining plot kinds imports it and none imports another; it
+also holds the two figure helpers every kind draws with (:func:`subplots`, :func:`cmap_colors`).
 """
 
 KINDS = {}
+#: the keys a [[plot]] table of each kind may hold (checked before any task runs)
+KEYS = {}
+#: kind -> function(dataset, spec, stem) -> [paths]: files a kind writes beside its figure
+SIDE_OUTPUTS = {}
+COMMON_KEYS = ("name", "kind", "title", "sel", "xlim", "ylim", "logx", "logy")
+
+
+#: kind -> keys a table of that kind must have; kind -> {key: allowed values}
+REQUIRED, CHOICES = {}, {}
 
 
 def subplots(nrows=1, ncols=1, figsize=None, **kw):
@@ -26,15 +36,6 @@ def cmap_colors(name, values):
     import matplotlib
 
     return matplotlib.colormaps[name](values)
-#: the keys a [[plot]] table of each kind may hold (checked before any task runs)
-KEYS = {}
-#: kind -> function(dataset, spec, stem) -> [paths]: files a kind writes beside its figure
-SIDE_OUTPUTS = {}
-COMMON_KEYS = ("name", "kind", "title", "sel", "xlim", "ylim", "logx", "logy")
-
-
-#: kind -> keys a table of that kind must have; kind -> {key: allowed values}
-REQUIRED, CHOICES = {}, {}
 
 
 def kind(name, keys=(), side_output=None, required=(), choices=None):

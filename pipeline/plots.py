@@ -31,7 +31,8 @@ import xarray as xr  # noqa: E402
 
 from . import analysis as an  # noqa: E402
 
-from .plotkinds import CHOICES, COMMON_KEYS, KEYS, KINDS, REQUIRED, SIDE_OUTPUTS, cmap_colors, kind, subplots  # noqa: E402,F401
+from .plotkinds import (CHOICES, COMMON_KEYS, KEYS, KINDS, REQUIRED, SIDE_OUTPUTS,  # noqa: E402,F401
+                        cmap_colors, kind, subplots)
 
 
 def _label(da):
