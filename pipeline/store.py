@@ -68,9 +68,22 @@ def atomic_write(path, writer):
 
 
 def write_netcdf(ds, path, history=None, title=None):
-    """Write ``ds`` atomically as CF-1.8 netCDF (see :mod:`pipeline.cf`)."""
+    """Write ``ds`` atomically as CF-1.8 netCDF (see :mod:`pipeline.cf`).
+
+    The write runs under dask's synchronous scheduler: with a dask.distributed client open (a
+    run), xarray would otherwise guard every access to the file with a cluster-wide lock, two
+    round trips to the scheduler each, ~50 per file: 0.1 s of a task file's 0.14 s, and CPU taken
+    from the workers on a small machine.  The datasets written here hold numpy arrays, written by
+    this process alone, so a local lock is the right one."""
+    import dask
+
     ds, encoding = to_cf(ds, history, title)
-    atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding))
+
+    def write(tmp):
+        with dask.config.set(scheduler="synchronous"):
+            ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding)
+
+    atomic_write(path, write)
 
 
 def write_npz(arrays, path):
