@@ -57,6 +57,27 @@ def test_distributed_cluster_on_loopback_matches(small_study, tmp_path):
     _same(_values(tmp_path / "a" / "small.nc"), _values(tmp_path / "b" / "small.nc"))
 
 
+def test_the_runs_own_cluster_silences_the_dashboard_monitors_and_a_given_one_keeps_its_own():
+    """The LocalCluster a run starts takes runner.QUIET_CLUSTER (no stack profiler, slow
+    watchdogs) in its workers; the caller's dask configuration is left as it was."""
+    import dask
+
+    from chainshear.pipeline.runner import QUIET_CLUSTER, make_client
+
+    before = {k: dask.config.get(k) for k in QUIET_CLUSTER}
+    client, owned = make_client("local", 1)
+    try:
+        assert owned
+        seen = client.run(lambda: {k: __import__("dask").config.get(k) for k in QUIET_CLUSTER})
+        assert list(seen.values()) == [QUIET_CLUSTER]
+    finally:
+        cluster = client.cluster
+        client.close()
+        cluster.close()
+    assert {k: dask.config.get(k) for k in QUIET_CLUSTER} == before
+    assert before["distributed.worker.profile.enabled"] is True  # dask's default, untouched
+
+
 def test_packings_from_the_store_reach_the_right_tasks_on_a_cluster(tmp_path):
     """Two studies share samples: the second loads them from the store and scatters them to the
     workers.  Every task must get its own sample (a scattered dict once mixed them up)."""
