@@ -29,7 +29,7 @@ from .pulled import PulledChainScene, PulledObservables
 from .sampling import ProfileSampling, Sampling, StressSampling
 from .scene import Chains, Numerics, Observables, Protocol, Relax, Scene
 from .sheared import ShearedPacking
-from .simulate import Result, run
+from .simulate import Result, prefix_samples, run
 from .stability import dt_bound
 from .status import Status
 
@@ -38,5 +38,5 @@ __version__ = "0.2.0"
 __all__ = [
     "Chains", "InstabilityError", "Numerics", "Observables", "Packing", "PlacementError", "ProfileSampling",
     "Protocol", "PulledChainScene", "PulledObservables", "Relax", "Result", "Sampling", "Scene", "SceneError",
-    "ShearedPacking", "Status", "StressSampling", "dt_bound", "prepare", "run", "scene_from_dict",
+    "ShearedPacking", "Status", "StressSampling", "dt_bound", "prefix_samples", "prepare", "run", "scene_from_dict",
 ]

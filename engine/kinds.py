@@ -20,6 +20,12 @@ driver (:mod:`engine.simulate`) and the pipeline need to know about it:
                   estimated core-seconds of its preparation) at this engine's measured speed
     extent        ``extent(scene)``: the sample coordinate the run ends at (final accumulated
                   strain; the pulled chain's duration), in the units of ``sample_dim``
+    trajectory    ``trajectory(scene)``: (key, per_step, features) when a run of the kind is,
+                  bit for bit, the first part of any longer run with the same key: ``key`` a
+                  dict of every scene field but the run's length and its observables,
+                  ``per_step`` one step in sample units, ``features`` what observables may
+                  need (see :func:`engine.simulate.prefix_samples`).  None (the default): runs
+                  are never cut from longer ones.
 """
 
 from dataclasses import dataclass
@@ -42,6 +48,7 @@ class SceneKind:
     checkpoint_every: float = 0.5
     cost: Optional[Callable] = None
     extent: Optional[Callable] = None
+    trajectory: Optional[Callable] = None
 
 
 KINDS = {}

@@ -180,6 +180,18 @@ SPEED_NO_CHAIN, SPEED_CHAIN = 29e6, 28e6
 PREP_4096_NO_CHAIN, PREP_4096_CHAIN = 0.35, 0.85
 
 
+def _trajectory(scene):
+    """(key, per_step, features): a steady run is the first part of a longer one (the final
+    strain only stops the driver), a cyclic run of fewer cycles the first part of more."""
+    d = scene.to_dict()
+    d.pop("observables", None)
+    d["protocol"] = {k: v for k, v in d["protocol"].items()
+                     if k != ("strain" if scene.protocol.kind == "steady" else "cycles")}
+    if scene.protocol.kind == "cyclic":
+        d["protocol"].pop("strain", None)  # unused by a cyclic run
+    return d, scene.protocol.rate * scene.numerics.dt, scene.features()
+
+
 def _cost(scene):
     """(particle-steps, run core-seconds, preparation core-seconds) of a scene, estimated."""
     p = scene.protocol
@@ -209,4 +221,4 @@ kinds.register(kinds.SceneKind(
         **{name: axis for term in terms.REGISTRY.values() for name, axis in term.axes.items()},
     },
     warm_up=_warm_up, prepare=prepare, packing_class=Packing, cost=_cost,
-    extent=lambda scene: scene.protocol.strain_path))
+    extent=lambda scene: scene.protocol.strain_path, trajectory=_trajectory))

@@ -18,6 +18,7 @@ A model provides:
                          :class:`Result` (coordinates of extra dimensions come from the observables)
 """
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -48,10 +49,48 @@ def sample_plan(spec, extent, per_step):
 def schedule(scene, model):
     """{observable: (sample steps, nominal values)} of what ``scene`` records, and the number
     of steps of the run."""
-    total = int(round(model.extent / model.per_step))
-    out = {name: sample_plan(spec, model.extent, model.per_step)
-           for name, spec in scene.observables.active(model.features()).items()}
+    return _plan(scene, model.extent, model.per_step, model.features())
+
+
+def _plan(scene, extent, per_step, features):
+    total = int(round(extent / per_step))
+    out = {name: sample_plan(spec, extent, per_step) for name, spec in scene.observables.active(features).items()}
     return out, total
+
+
+def _settings(spec):
+    """A sampling without its times (``every``, ``at``): what it measures (``kinetic``, ``bins``)."""
+    return type(spec), {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec) if f.name not in ("every", "at")}
+
+
+def prefix_samples(short, long):
+    """({observable: sample steps}, number of steps) of ``short`` when its run is, bit for bit,
+    the first part of ``long``'s, else None.  That holds when both are of a kind that declares its
+    trajectory (:attr:`engine.kinds.SceneKind.trajectory`), with equal keys (every field but the
+    run's length and its observables) and steps, ``short`` ends no later, and each observable
+    of ``short`` is one of ``long``'s with the same settings (``kinetic``, ``bins``), recorded at
+    the same first steps and nominal values.  The dynamics never depend on what is observed or on the final strain
+    (the driver only stops there), so the first samples of ``long`` are then ``short``'s
+    record; ``tests/engine/test_simulate.py`` checks it on every observable."""
+    ks, kl = kinds.of(short), kinds.of(long)
+    if ks is not kl or ks.trajectory is None:
+        return None
+    key_s, step_s, feat_s = ks.trajectory(short)
+    key_l, step_l, feat_l = kl.trajectory(long)
+    if key_s != key_l or step_s != step_l or ks.extent(short) > kl.extent(long):
+        return None
+    plan_s, total = _plan(short, ks.extent(short), step_s, feat_s)
+    plan_l, _ = _plan(long, kl.extent(long), step_l, feat_l)
+    counts = {}
+    for name, (steps, marks) in plan_s.items():
+        if name not in plan_l or _settings(getattr(short.observables, name)) != _settings(getattr(long.observables, name)):
+            return None
+        lsteps, lmarks = plan_l[name]
+        n = steps.size
+        if n > lsteps.size or not (np.array_equal(steps, lsteps[:n]) and np.array_equal(marks, lmarks[:n])):
+            return None
+        counts[name] = steps
+    return counts, total
 
 
 @dataclass

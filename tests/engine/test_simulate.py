@@ -107,3 +107,71 @@ def test_velocity_profile_shows_boundary_driven_shear():
     # the centre of the box is nearly at rest (damping against the lab frame)
     assert v[-1] > 0.2 * 0.05 * Ly / 2 and v[0] < -0.2 * 0.05 * Ly / 2
     assert abs(v[7]) + abs(v[8]) < 0.5 * (v[-1] - v[0])
+
+
+def _all_observables_scene(chain_scene, protocol):
+    """The chain scene with every force term (bending, bond breaking) and every observable on."""
+    import dataclasses
+
+    from chainshear.engine import Sampling
+
+    chains = dataclasses.replace(chain_scene.chains, bending=0.05, break_strain=0.2)
+    obs = dataclasses.replace(ALL_OBS, broken_bonds=Sampling(every=0.05))
+    return chain_scene.replace(chains=chains, protocol=protocol, observables=obs)
+
+
+@pytest.mark.parametrize("kind", ["steady", "cyclic"])
+def test_a_shorter_run_is_the_bitwise_first_part_of_a_longer_one(chain_scene, kind):
+    """What lets the pipeline cut a task from a stored longer run of the same scene: every
+    variable of every observable, and the sample grid, equal the longer run's first samples."""
+    from chainshear.engine import prefix_samples, prepare
+
+    if kind == "steady":
+        long = _all_observables_scene(chain_scene, Protocol(rate=0.05, strain=0.5))
+        short = long.replace(protocol=Protocol(rate=0.05, strain=0.23))
+    else:
+        long = _all_observables_scene(chain_scene, Protocol(kind="cyclic", rate=0.1, amplitude=0.05, cycles=3))
+        short = long.replace(protocol=Protocol(kind="cyclic", rate=0.1, amplitude=0.05, cycles=1))
+    pk = prepare(long)
+    a, b = run(long, packing=pk), run(short, packing=pk)
+    plan = prefix_samples(short, long)
+    assert plan is not None
+    samples, n_steps = plan
+    assert n_steps == b.n_steps < a.n_steps
+    assert set(samples) == set(b.samples) == set(a.samples)  # every observable is on
+    for obs, steps in samples.items():
+        assert np.array_equal(steps, b.samples[obs]["step"]), obs  # the plan is the run's
+        n = steps.size
+        assert 0 < n < a.samples[obs]["step"].size or obs == "snapshot", obs
+        for key in ("step", "time", "strain", "strain_path"):
+            assert np.array_equal(b.samples[obs][key], a.samples[obs][key][:n]), (obs, key)
+    for var in b.data:
+        n = samples[b.meta[var][0]].size
+        assert b.data[var].shape[0] == n
+        assert np.array_equal(b.data[var], a.data[var][:n], equal_nan=True), var
+    assert np.nanmax(a.broken_bonds) >= 0 and np.isfinite(b.sigma_xy).all()
+
+
+def test_prefix_samples_refuses_runs_that_are_not_the_first_part(chain_scene):
+    """Another rate, seed, step or drive; an observable the longer run lacks or samples
+    otherwise; a 'shorter' run that is longer; another kind of run."""
+    from chainshear.engine import PulledChainScene, prefix_samples
+
+    obs = Observables(sigma_xy=StressSampling(every=0.01), f_perp=Sampling(every=0.01))
+    long = chain_scene.replace(protocol=Protocol(rate=0.05, strain=2.0), observables=obs)
+    short = long.replace(protocol=Protocol(rate=0.05, strain=1.0))
+    assert prefix_samples(short, long) is not None
+    assert prefix_samples(long, short) is None
+    assert prefix_samples(short.replace(protocol=Protocol(rate=0.01, strain=1.0)), long) is None
+    assert prefix_samples(short.replace(seed=1), long) is None
+    assert prefix_samples(short.replace(numerics=Numerics(dt=0.004)), long) is None
+    assert prefix_samples(short.replace(drive="affine"), long) is None
+    assert prefix_samples(short.replace(observables=Observables(sigma_xy=StressSampling(every=0.02))), long) is None
+    assert prefix_samples(short.replace(observables=Observables(
+        sigma_xy=StressSampling(every=0.01, kinetic=True))), long) is None
+    assert prefix_samples(short.replace(observables=Observables(pressure=Sampling(every=0.01))), long) is None
+    # an extra sample beyond the shorter run's end moves no sample of it: still a prefix
+    extra = long.replace(observables=Observables(sigma_xy=StressSampling(every=0.01, at=(1.5,)), f_perp=Sampling(every=0.01)))
+    assert prefix_samples(short, extra) is not None
+    pulled = PulledChainScene()
+    assert prefix_samples(pulled, pulled) is None  # the pulled chain declares no trajectory
