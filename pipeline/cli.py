@@ -131,10 +131,11 @@ def _run_one(st, args, cluster, figures=None):
     later = figures is not None and figures.background
     summary = run_study(st, args.out, scheduler=args.scheduler, workers=args.workers, quiet=args.quiet,
                         retry_failed=args.retry_failed, plot=not args.no_plot and not later, cluster=cluster)
-    if later and st.plots and summary["computed"] + summary["skipped"] > 0:
+    if later and st.plots and summary["computed"] + summary["cut"] + summary["skipped"] > 0:
         figures.submit(st)
-    if summary["computed"] or summary["failed"]:
-        print(f"{st.name}: computed {summary['computed']}, reused {summary['skipped']}, "
+    if summary["computed"] or summary["cut"] or summary["failed"]:
+        cut = f"cut {summary['cut']} from longer runs, " if summary["cut"] else ""
+        print(f"{st.name}: computed {summary['computed']}, {cut}reused {summary['skipped']}, "
               f"failed {len(summary['failed'])} of {summary['tasks']} tasks in {summary['elapsed']:.1f} s "
               f"-> {os.path.relpath(summary['dataset'])}")
     if summary.get("accuracy") is not None:

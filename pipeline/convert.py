@@ -41,20 +41,7 @@ def result_to_dataset(result, attrs=None):
     kind = kinds.of(scene)
     main = kind.sample_dim(scene)
     layout = {name: kind.catalogue[name].layout for name in result.samples}
-    groups = {}
-    order = list(result.samples)
-    first_scalar = next((o for o in order if layout[o] not in (PER_PARTICLE, PROFILE)), None)
-    for obs in order:
-        steps = result.samples[obs]["step"]
-        if layout[obs] == PER_PARTICLE:
-            dim = f"{obs}_{main}"
-        elif layout[obs] == PROFILE:
-            dim = f"profile_{main}"
-        elif first_scalar is not None and np.array_equal(steps, result.samples[first_scalar]["step"]):
-            dim = main
-        else:
-            dim = f"{obs}_{main}"
-        groups[obs] = dim
+    groups = _sample_dims(kind, main, {obs: smp["step"] for obs, smp in result.samples.items()})
     data_vars, coords = {}, {}
     pvars, pcoords = {}, {}
     for obs, dim in groups.items():
@@ -100,6 +87,73 @@ def result_to_dataset(result, attrs=None):
     ds = xr.Dataset(data_vars, coords=coords, attrs=dict(common))
     pds = xr.Dataset(pvars, coords=pcoords, attrs=dict(common)) if pvars else None
     return ds, pds
+
+
+def _sample_dims(kind, main, steps):
+    """{observable: its sample dimension}, from each observable's sample steps (in the run's
+    order): scalar observables on the first one's steps share ``main``."""
+    layout = {name: kind.catalogue[name].layout for name in steps}
+    first_scalar = next((o for o in steps if layout[o] not in (PER_PARTICLE, PROFILE)), None)
+    groups = {}
+    for obs, st in steps.items():
+        if layout[obs] == PER_PARTICLE:
+            groups[obs] = f"{obs}_{main}"
+        elif layout[obs] == PROFILE:
+            groups[obs] = f"profile_{main}"
+        elif first_scalar is not None and np.array_equal(st, steps[first_scalar]):
+            groups[obs] = main
+        else:
+            groups[obs] = f"{obs}_{main}"
+    return groups
+
+
+def trajectory_key(scene):
+    """The identifier of ``scene``'s trajectory (every field but its length and observables,
+    see :attr:`engine.kinds.SceneKind.trajectory`) and its extent; (None, None) for a kind whose
+    runs are not cut from longer ones."""
+    from .hashing import digest
+
+    kind = kinds.of(scene)
+    if kind.trajectory is None:
+        return None, None
+    key, per_step, _ = kind.trajectory(scene)
+    return digest({"trajectory": key, "per_step": per_step, "result_format": RESULT_FORMAT}), kind.extent(scene)
+
+
+def cut(long_ds, scene, plan):
+    """The task dataset of ``scene`` cut from ``long_ds``, the dataset of a longer run of the same
+    trajectory; ``plan`` is :func:`engine.prefix_samples` (scene, long scene).  Its variables
+    and coordinates are those a run of ``scene`` writes, bit for bit; None when this dataset
+    cannot give them (an observable with per-particle data, whose file is apart, or a sample
+    dimension laid out otherwise).  Attributes: those of the longer run, but the scene, steps
+    and wall time of this one, ``n_builds`` = -1 (not known: the longer run counted its own),
+    and ``cut_from_task`` / ``cut_from_wall_time`` naming the source."""
+    samples, n_steps = plan
+    kind = kinds.of(scene)
+    if any(kind.catalogue[o].layout == PER_PARTICLE for o in samples):
+        return None
+    dims = _sample_dims(kind, kind.sample_dim(scene), samples)
+    names, lengths = [], {}
+    for obs, steps in samples.items():
+        dim = dims[obs]
+        if lengths.setdefault(dim, steps.size) != steps.size:
+            return None
+        for v in kind.catalogue[obs].variables:
+            if v.name not in long_ds.data_vars or long_ds[v.name].dims[:1] != (dim,):
+                return None
+            names.append(v.name)
+    if any(long_ds.sizes[d] < n for d, n in lengths.items()):
+        return None
+    out = long_ds[names].isel({d: slice(0, n) for d, n in lengths.items()})
+    for var in out.variables.values():
+        var.encoding = {}  # the file's (chunk sizes of the longer run, ...): written afresh
+    drop = ("task_hash", "complete", "has_particles", "title")
+    attrs = {k: v for k, v in long_ds.attrs.items() if k not in drop}
+    attrs.update({"scene_json": json.dumps(scene.to_dict(), sort_keys=True), "n_steps": int(n_steps),
+                  "n_builds": -1, "resumed_from_step": 0, "cut_from_task": str(long_ds.attrs.get("task_hash", "")),
+                  "cut_from_wall_time": float(long_ds.attrs.get("wall_time", np.nan))})
+    out.attrs = attrs
+    return out
 
 
 def assemble(study, task_datasets, status, provenance):

@@ -10,6 +10,7 @@ Results are identical bit for bit whichever is used: every task is a pure functi
 scene and its prepared packing.
 """
 
+import json
 import os
 import platform
 import subprocess
@@ -171,9 +172,10 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
         if ds is not None:
             datasets[t.hash] = ds
             status[t.hash] = 1
+            _note_run(store, t)  # a store written before the index existed learns its tasks here
         elif store.failure(t.hash) is not None and not retry_failed:
             status[t.hash] = -1
-    summary = {"computed": 0, "failed": [], "skipped": 0, "tasks": len(study.tasks)}
+    summary = {"computed": 0, "cut": 0, "failed": [], "skipped": 0, "tasks": len(study.tasks)}
     own = cluster is None
     cluster = cluster or Cluster(scheduler, workers)
     scheduler = cluster.scheduler
@@ -197,14 +199,14 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
         status.update({t.hash: 2 for t in view.tasks if t.hash not in planned})
         summary["accuracy"] = points
     summary["tasks"] = len(tasks)
-    summary["skipped"] = sum(1 for t in tasks if status.get(t.hash) == 1) - summary["computed"]
+    summary["skipped"] = sum(1 for t in tasks if status.get(t.hash) == 1) - summary["computed"] - summary["cut"]
     for t in tasks:
         if status.get(t.hash) == -1 and t.hash not in [f["hash"] for f in summary["failed"]]:
             rec = store.failure(t.hash) or {}
             summary["failed"].append({"hash": t.hash, "coords": t.coords, "error": rec.get("error", "?"),
                                       "earlier": True})
     prov = provenance(study, scheduler)
-    prov["run_elapsed_s"] = time.perf_counter() - t0 if summary["computed"] or summary["failed"] else \
+    prov["run_elapsed_s"] = time.perf_counter() - t0 if summary["computed"] or summary["cut"] or summary["failed"] else \
         _previous_elapsed(store, study)
     used = {t.hash: datasets[t.hash] for t in view.tasks if status.get(t.hash) == 1}
     ds = assemble(view, used, status, prov)
@@ -287,6 +289,7 @@ class _Compute:
     def __call__(self, todo, desc=None):
         from . import tasks as T
 
+        todo = [t for t in todo if not _cut_from_longer(self.store, t, self.datasets, self.status, self.summary)]
         if not todo:
             return
         T.warm_up([t.scene for t in todo])
@@ -334,11 +337,57 @@ def _assemble_particles(study, store, status):
     return ds
 
 
-def _record(store, t, ds, pds, datasets, status, summary):
+def _record(store, t, ds, pds, datasets, status, summary, how="computed"):
     store.save_task(t.hash, ds, pds)
     datasets[t.hash] = ds
     status[t.hash] = 1
-    summary["computed"] += 1
+    summary[how] += 1
+    _note_run(store, t)
+
+
+def _note_run(store, t):
+    """Index a stored task under its trajectory (``<store>/trajectories``), so that a shorter
+    run of it is cut, not computed."""
+    from chainshear.engine import scene_from_dict
+
+    from .convert import trajectory_key
+
+    key, extent = trajectory_key(scene_from_dict(t.scene))
+    if key is not None:
+        store.note_run(key, t.hash, extent)
+
+
+def _cut_from_longer(store, t, datasets, status, summary):
+    """Record task ``t`` cut from a stored longer run of its trajectory, when there is one whose
+    first samples are exactly ``t``'s (:func:`engine.prefix_samples`); returns whether it was.
+    The shortest such run is used (the least to read).  Cutting is exact -- the variables are
+    those computing ``t`` would write, bit for bit -- and takes milliseconds; the dataset says
+    where it came from (``cut_from_task``)."""
+    from chainshear.engine import prefix_samples, scene_from_dict
+
+    from .convert import cut, trajectory_key
+
+    t0 = time.perf_counter()
+    scene = scene_from_dict(t.scene)
+    key, extent = trajectory_key(scene)
+    if key is None:
+        return False
+    for h, end in sorted(store.runs_of(key).items(), key=lambda kv: (kv[1], kv[0])):
+        if h == t.hash or end < extent:
+            continue
+        src = datasets.get(h)
+        if src is None:
+            src = store.load_done(h)
+        if src is None or int(src.attrs.get("has_particles", 0)):
+            continue
+        plan = prefix_samples(scene, scene_from_dict(json.loads(src.attrs["scene_json"])))
+        ds = cut(src, scene, plan) if plan is not None else None
+        if ds is None:
+            continue
+        ds.attrs["wall_time"] = time.perf_counter() - t0
+        _record(store, t, ds, None, datasets, status, summary, how="cut")
+        return True
+    return False
 
 
 def _fail(store, t, err, status, summary):

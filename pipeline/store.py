@@ -7,6 +7,9 @@ Layout (shared by every study run into the same store, so identical tasks are co
     <store>/packings/<hash>.npz        prepared samples, reused by every run on that sample
     <store>/checkpoints/<hash>.npz     state of an unfinished task (deleted when it finishes)
     <store>/failed/<hash>.json         why a task failed (kept until it succeeds)
+    <store>/trajectories/<key>.json    the stored tasks of one trajectory (a scene but its length
+                                       and observables) and where each ends: a shorter task of
+                                       it is cut from a longer one instead of computed
     <store>/corrupt/                   unreadable files moved aside, never deleted
     <store>/<study>.nc                 the assembled study dataset (+ <study>_particles.nc)
     <store>/<study>.toml               the study file as last run
@@ -105,7 +108,7 @@ def write_text(text, path):
 class Store:
     def __init__(self, root):
         self.root = os.path.abspath(root)
-        for sub in ("tasks", "packings", "checkpoints", "failed", "corrupt"):
+        for sub in ("tasks", "packings", "checkpoints", "failed", "corrupt", "trajectories"):
             os.makedirs(os.path.join(self.root, sub), exist_ok=True)
         self._lock_fh = None
 
@@ -236,6 +239,33 @@ class Store:
 
     def has_checkpoint(self, h):
         return os.path.exists(self.checkpoint_path(h))
+
+    # -- trajectories -----------------------------------------------------------------------------
+    def trajectory_path(self, key):
+        return os.path.join(self.root, "trajectories", f"{key}.json")
+
+    def runs_of(self, key):
+        """{task hash: extent} of the stored tasks on trajectory ``key`` (an index only: each
+        entry is checked against its task file before use; an unreadable index is moved aside
+        and counts as empty)."""
+        path = self.trajectory_path(key)
+        if not os.path.exists(path):
+            return {}
+        try:
+            with open(path) as fh:
+                runs = json.load(fh)["tasks"]
+            return {str(h): float(x) for h, x in runs.items()}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            self.quarantine(path)
+            return {}
+
+    def note_run(self, key, h, extent):
+        """Add task ``h`` ending at ``extent`` to trajectory ``key``'s index (atomically)."""
+        runs = self.runs_of(key)
+        if runs.get(h) == float(extent):
+            return
+        runs[h] = float(extent)
+        write_text(json.dumps({"tasks": runs}, indent=1, sort_keys=True), self.trajectory_path(key))
 
     # -- packings ---------------------------------------------------------------------------------
     def load_packing(self, h):

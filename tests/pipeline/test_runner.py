@@ -441,3 +441,73 @@ def test_a_worker_killed_mid_task_on_a_distributed_cluster_is_retried_to_the_sam
             resumed.append(int(ds.attrs["resumed_from_step"]))
     assert max(resumed) > 0, "no task was continued: the kill did not land mid-task"
     _same(_values(os.path.join(str(tmp_path / "ref"), "slow.nc")), _values(os.path.join(out, "slow.nc")))
+
+
+LONG = """
+name = "long"
+[scene]
+n_particles = 128
+[scene.protocol]
+rate = 0.1
+strain = 0.6
+[scene.observables]
+sigma_xy = { every = 0.05 }
+f_perp = { every = 0.05 }
+chain_com = { every = 0.1 }
+velocity_profile = { every = 0.1, bins = 4 }
+[sweep]
+chain_length = [0, 10]
+seed = [0, 1]
+"""
+SHORT = """
+name = "short"
+[scene]
+n_particles = 128
+[scene.protocol]
+rate = 0.1
+strain = 0.3
+[scene.observables]
+sigma_xy = { every = 0.05 }
+velocity_profile = { every = 0.1, bins = 4 }
+f_perp = { every = 0.05 }
+[sweep]
+chain_length = [0, 10]
+seed = [0, 1, 2]
+"""
+
+
+def test_a_shorter_study_is_cut_from_stored_longer_runs_bitwise(tmp_path):
+    """Tasks whose runs are the first part of stored ones are cut, not computed: the study
+    dataset equals the one computed from scratch in every variable (wall times aside), and
+    each cut task says where it came from.  Seed 2 has no longer run: it is computed."""
+    long = load_study(write_study(tmp_path, LONG, "long"))
+    short = load_study(write_study(tmp_path, SHORT, "short"))
+    quiet = {"quiet": True, "plot": False, "log": lambda *a: None}
+    run_study(long, str(tmp_path / "a"), scheduler="sync", **quiet)
+    summary = run_study(short, str(tmp_path / "a"), scheduler="sync", **quiet)
+    assert (summary["cut"], summary["computed"], summary["skipped"]) == (4, 2, 0)
+    alone = run_study(short, str(tmp_path / "b"), scheduler="sync", **quiet)
+    assert (alone["cut"], alone["computed"]) == (0, 6)
+    _same(_values(tmp_path / "a" / "short.nc"), _values(tmp_path / "b" / "short.nc"))
+    store = Store(str(tmp_path / "a"))
+    sources = {t.hash for t in long.tasks}
+    for t in short.tasks:
+        with xr.open_dataset(store.task_path(t.hash)) as ds:
+            if t.coords["seed"] < 2:
+                assert ds.attrs["cut_from_task"] in sources and int(ds.attrs["n_builds"]) == -1
+                assert ds.attrs["n_steps"] == 600 and ds.sizes["strain"] == 7
+            else:
+                assert "cut_from_task" not in ds.attrs
+    # the index is in the store: a later invocation cuts too; and a damaged index costs only
+    # the cut (it is moved aside, the tasks are computed)
+    for t in short.tasks:
+        os.unlink(store.task_path(t.hash))
+    assert run_study(short, str(tmp_path / "a"), scheduler="sync", **quiet)["cut"] == 4
+    for t in short.tasks:
+        os.unlink(store.task_path(t.hash))
+    for name in os.listdir(tmp_path / "a" / "trajectories"):
+        (tmp_path / "a" / "trajectories" / name).write_text("{not json")
+    again = run_study(short, str(tmp_path / "a"), scheduler="sync", **quiet)
+    assert (again["cut"], again["computed"]) == (0, 6)
+    assert any(n.endswith(".json") for n in os.listdir(tmp_path / "a" / "corrupt"))
+    _same(_values(tmp_path / "a" / "short.nc"), _values(tmp_path / "b" / "short.nc"))
