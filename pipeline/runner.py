@@ -377,10 +377,12 @@ def _cut_from_longer(store, t, datasets, status, summary):
             continue
         src = datasets.get(h)
         if src is None:
-            src = store.load_done(h)
-        if src is None or int(src.attrs.get("has_particles", 0)):
+            src = store.load_done(h)  # None for a task file deleted since it was indexed
+        try:
+            long = scene_from_dict(json.loads(src.attrs["scene_json"])) if src is not None else None
+        except Exception:  # a scene this version cannot read: not a source
             continue
-        plan = prefix_samples(scene, scene_from_dict(json.loads(src.attrs["scene_json"])))
+        plan = prefix_samples(scene, long) if long is not None else None
         ds = cut(src, scene, plan) if plan is not None else None
         if ds is None:
             continue

@@ -511,3 +511,11 @@ def test_a_shorter_study_is_cut_from_stored_longer_runs_bitwise(tmp_path):
     assert (again["cut"], again["computed"]) == (0, 6)
     assert any(n.endswith(".json") for n in os.listdir(tmp_path / "a" / "corrupt"))
     _same(_values(tmp_path / "a" / "short.nc"), _values(tmp_path / "b" / "short.nc"))
+    # an index naming task files deleted since: nothing to cut from, everything computed.
+    # (Loading the long study indexes its tasks again, as for a store older than the index.)
+    assert run_study(long, str(tmp_path / "a"), scheduler="sync", **quiet)["computed"] == 0
+    assert sum(len(store.runs_of(k)) for k in (n[:-5] for n in os.listdir(tmp_path / "a" / "trajectories"))) == 10
+    for t in short.tasks + long.tasks:
+        os.unlink(store.task_path(t.hash))
+    stale = run_study(short, str(tmp_path / "a"), scheduler="sync", **quiet)
+    assert (stale["cut"], stale["computed"]) == (0, 6)
