@@ -577,7 +577,9 @@ def write_report(studies, store):
     for name, ds in timing:
         used = ds.task_status == 1  # an accuracy study's unneeded seeds are not its cost
         wall = float(np.nansum(ds.wall_time.where(used).values))
-        lines.append(f"| {name} | {int(used.sum())} | {_time_steps(ds)} | {wall:.0f} | "
+        n_cut = int(((ds.cut_from_task != "") & used).sum()) if "cut_from_task" in ds else 0
+        tasks = f"{int(used.sum())}" + (f" ({n_cut} cut from longer runs)" if n_cut else "")
+        lines.append(f"| {name} | {tasks} | {_time_steps(ds)} | {wall:.0f} | "
                      f"{float(ds.attrs.get('run_elapsed_s', float('nan'))):.0f} s |")
     for title, figs, *text in r.sections:
         lines += ["", f"## {title}", ""]

@@ -488,7 +488,10 @@ def test_a_shorter_study_is_cut_from_stored_longer_runs_bitwise(tmp_path):
     assert (summary["cut"], summary["computed"], summary["skipped"]) == (4, 2, 0)
     alone = run_study(short, str(tmp_path / "b"), scheduler="sync", **quiet)
     assert (alone["cut"], alone["computed"]) == (0, 6)
-    _same(_values(tmp_path / "a" / "short.nc"), _values(tmp_path / "b" / "short.nc"))
+    cut_values, alone_values = _values(tmp_path / "a" / "short.nc"), _values(tmp_path / "b" / "short.nc")
+    sources = cut_values.pop("cut_from_task")  # the one variable that says how a task was made
+    assert (sources != "").sum() == 4 and (alone_values.pop("cut_from_task") == "").all()
+    _same(cut_values, alone_values)
     store = Store(str(tmp_path / "a"))
     sources = {t.hash for t in long.tasks}
     for t in short.tasks:
@@ -510,7 +513,7 @@ def test_a_shorter_study_is_cut_from_stored_longer_runs_bitwise(tmp_path):
     again = run_study(short, str(tmp_path / "a"), scheduler="sync", **quiet)
     assert (again["cut"], again["computed"]) == (0, 6)
     assert any(n.endswith(".json") for n in os.listdir(tmp_path / "a" / "corrupt"))
-    _same(_values(tmp_path / "a" / "short.nc"), _values(tmp_path / "b" / "short.nc"))
+    _same(_values(tmp_path / "a" / "short.nc"), _values(tmp_path / "b" / "short.nc"))  # all computed now
     # an index naming task files deleted since: nothing to cut from, everything computed.
     # (Loading the long study indexes its tasks again, as for a store older than the index.)
     assert run_study(long, str(tmp_path / "a"), scheduler="sync", **quiet)["computed"] == 0
