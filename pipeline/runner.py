@@ -287,9 +287,17 @@ class _Compute:
         self.datasets, self.status, self.summary = datasets, status, summary
 
     def __call__(self, todo, desc=None):
+        todo = [t for t in todo if not _cut_from_longer(self.store, t, self.datasets, self.status, self.summary)]
+        # a task that is the first part of another one in this batch waits for it, then is cut
+        # from it (computed after all only if that run failed)
+        todo, later = _defer_prefixes(todo)
+        self._compute(todo, desc)
+        later = [t for t in later if not _cut_from_longer(self.store, t, self.datasets, self.status, self.summary)]
+        self._compute(later, desc)
+
+    def _compute(self, todo, desc):
         from . import tasks as T
 
-        todo = [t for t in todo if not _cut_from_longer(self.store, t, self.datasets, self.status, self.summary)]
         if not todo:
             return
         T.warm_up([t.scene for t in todo])
@@ -355,6 +363,33 @@ def _note_run(store, t):
     key, extent = trajectory_key(scene_from_dict(t.scene))
     if key is not None:
         store.note_run(key, t.hash, extent)
+
+
+def _defer_prefixes(todo):
+    """(the tasks to compute, those to cut afterwards): a task whose run is the first part of
+    another task's in ``todo`` (:func:`engine.prefix_samples`) waits for it.  Within a
+    trajectory the longest runs are kept, so nothing waits for a task that waits itself."""
+    from chainshear.engine import prefix_samples, scene_from_dict
+
+    from .convert import trajectory_key
+
+    groups = {}
+    for t in todo:
+        scene = scene_from_dict(t.scene)
+        key, extent = trajectory_key(scene)
+        if key is not None:
+            groups.setdefault(key, []).append((extent, t, scene))
+    deferred = set()
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        kept = []
+        for extent, t, scene in sorted(members, key=lambda m: (-m[0], m[1].hash)):
+            if any(prefix_samples(scene, other) is not None for other in kept):
+                deferred.add(t.hash)
+            else:
+                kept.append(scene)
+    return [t for t in todo if t.hash not in deferred], [t for t in todo if t.hash in deferred]
 
 
 def _cut_from_longer(store, t, datasets, status, summary):

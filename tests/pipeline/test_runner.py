@@ -522,3 +522,48 @@ def test_a_shorter_study_is_cut_from_stored_longer_runs_bitwise(tmp_path):
         os.unlink(store.task_path(t.hash))
     stale = run_study(short, str(tmp_path / "a"), scheduler="sync", **quiet)
     assert (stale["cut"], stale["computed"]) == (0, 6)
+
+
+STRAINS = """
+name = "strains"
+[scene]
+n_particles = 128
+[scene.protocol]
+rate = 0.1
+[scene.observables]
+sigma_xy = { every = 0.05 }
+f_perp = { every = 0.05 }
+[sweep]
+final_strain = [0.2, 0.5, 0.3]
+chain_length = [0, 10]
+"""
+
+
+@pytest.mark.parametrize("scheduler", ["sync", "threads"])
+def test_a_sweep_over_the_final_strain_computes_only_the_longest_runs(tmp_path, scheduler):
+    """Within one study the shorter runs wait for the longest of their trajectory and are cut
+    from it; each equals the same task computed alone, in every variable."""
+    study = load_study(write_study(tmp_path, STRAINS, "strains"))
+    quiet = {"quiet": True, "plot": False, "log": lambda *a: None}
+    summary = run_study(study, str(tmp_path / "a"), scheduler=scheduler, workers=2, **quiet)
+    assert (summary["computed"], summary["cut"]) == (2, 4)
+    a = _values(tmp_path / "a" / "strains.nc")
+    assert (a.pop("cut_from_task") != "").sum() == 4
+    with xr.open_dataset(tmp_path / "a" / "strains.nc") as ds:
+        cut_ds = ds.load()
+    for g in (0.2, 0.3):  # each shorter strain alone, computed from scratch in its own store
+        one = load_study(write_study(tmp_path, STRAINS.replace("[0.2, 0.5, 0.3]", f"[{g}]").replace(
+            'name = "strains"', 'name = "one"'), "one"))
+        alone = run_study(one, str(tmp_path / f"b{g}"), scheduler="sync", **quiet)
+        assert (alone["computed"], alone["cut"]) == (2, 0)
+        with xr.open_dataset(tmp_path / f"b{g}" / "one.nc") as ds:
+            ref = ds.sel(final_strain=g).load()
+        got = cut_ds.sel(final_strain=g)
+        for name in ("sigma_xy", "f_perp", "time", "n_steps", "task_status", "task_hash"):
+            want = ref[name]
+            have = got[name].sel(strain=ref.strain) if "strain" in got[name].dims else got[name]
+            assert np.array_equal(have.values, want.values) if want.dtype.kind not in "fc" else \
+                np.array_equal(have.values, want.values, equal_nan=True), (g, name)
+        beyond = got.sigma_xy.sel(strain=slice(g + 0.01, None))
+        assert beyond.size and bool(np.isnan(beyond).all())  # the study's axis runs to 0.5: NaN after g
+        assert (got.cut_from_task != "").all() and (ref.cut_from_task == "").all()
