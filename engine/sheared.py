@@ -185,10 +185,8 @@ def _trajectory(scene):
     strain only stops the driver), a cyclic run of fewer cycles the first part of more."""
     d = scene.to_dict()
     d.pop("observables", None)
-    d["protocol"] = {k: v for k, v in d["protocol"].items()
-                     if k != ("strain" if scene.protocol.kind == "steady" else "cycles")}
-    if scene.protocol.kind == "cyclic":
-        d["protocol"].pop("strain", None)  # unused by a cyclic run
+    length = ("strain",) if scene.protocol.kind == "steady" else ("cycles", "strain")  # a cyclic run ignores strain
+    d["protocol"] = {k: v for k, v in d["protocol"].items() if k not in length}
     return d, scene.protocol.rate * scene.numerics.dt, scene.features()
 
 

@@ -60,7 +60,8 @@ def _plan(scene, extent, per_step, features):
 
 def _settings(spec):
     """A sampling without its times (``every``, ``at``): what it measures (``kinetic``, ``bins``)."""
-    return type(spec), {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec) if f.name not in ("every", "at")}
+    return type(spec), {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec)
+                        if f.name not in ("every", "at")}
 
 
 def prefix_samples(short, long):
@@ -69,9 +70,9 @@ def prefix_samples(short, long):
     trajectory (:attr:`engine.kinds.SceneKind.trajectory`), with equal keys (every field but the
     run's length and its observables) and steps, ``short`` ends no later, and each observable
     of ``short`` is one of ``long``'s with the same settings (``kinetic``, ``bins``), recorded at
-    the same first steps and nominal values.  The dynamics never depend on what is observed or on the final strain
-    (the driver only stops there), so the first samples of ``long`` are then ``short``'s
-    record; ``tests/engine/test_simulate.py`` checks it on every observable."""
+    the same first steps and nominal values.  The dynamics never depend on what is observed or
+    on the final strain (the driver only stops there), so the first samples of ``long`` are then
+    ``short``'s record; ``tests/engine/test_simulate.py`` checks it on every observable."""
     ks, kl = kinds.of(short), kinds.of(long)
     if ks is not kl or ks.trajectory is None:
         return None
@@ -81,16 +82,18 @@ def prefix_samples(short, long):
         return None
     plan_s, total = _plan(short, ks.extent(short), step_s, feat_s)
     plan_l, _ = _plan(long, kl.extent(long), step_l, feat_l)
-    counts = {}
+    samples = {}
     for name, (steps, marks) in plan_s.items():
-        if name not in plan_l or _settings(getattr(short.observables, name)) != _settings(getattr(long.observables, name)):
+        if name not in plan_l:
+            return None
+        if _settings(getattr(short.observables, name)) != _settings(getattr(long.observables, name)):
             return None
         lsteps, lmarks = plan_l[name]
         n = steps.size
         if n > lsteps.size or not (np.array_equal(steps, lsteps[:n]) and np.array_equal(marks, lmarks[:n])):
             return None
-        counts[name] = steps
-    return counts, total
+        samples[name] = steps
+    return samples, total
 
 
 @dataclass

@@ -206,8 +206,8 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
             summary["failed"].append({"hash": t.hash, "coords": t.coords, "error": rec.get("error", "?"),
                                       "earlier": True})
     prov = provenance(study, scheduler)
-    prov["run_elapsed_s"] = time.perf_counter() - t0 if summary["computed"] or summary["cut"] or summary["failed"] else \
-        _previous_elapsed(store, study)
+    worked = summary["computed"] or summary["cut"] or summary["failed"]
+    prov["run_elapsed_s"] = time.perf_counter() - t0 if worked else _previous_elapsed(store, study)
     used = {t.hash: datasets[t.hash] for t in view.tasks if status.get(t.hash) == 1}
     ds = assemble(view, used, status, prov)
     if study.accuracy is not None:
@@ -356,11 +356,7 @@ def _record(store, t, ds, pds, datasets, status, summary, how="computed"):
 def _note_run(store, t):
     """Index a stored task under its trajectory (``<store>/trajectories``), so that a shorter
     run of it is cut, not computed."""
-    from chainshear.engine import scene_from_dict
-
-    from .convert import trajectory_key
-
-    key, extent = trajectory_key(scene_from_dict(t.scene))
+    key, extent = t.trajectory
     if key is not None:
         store.note_run(key, t.hash, extent)
 
@@ -371,20 +367,18 @@ def _defer_prefixes(todo):
     trajectory the longest runs are kept, so nothing waits for a task that waits itself."""
     from chainshear.engine import prefix_samples, scene_from_dict
 
-    from .convert import trajectory_key
-
     groups = {}
     for t in todo:
-        scene = scene_from_dict(t.scene)
-        key, extent = trajectory_key(scene)
+        key, extent = t.trajectory
         if key is not None:
-            groups.setdefault(key, []).append((extent, t, scene))
+            groups.setdefault(key, []).append((extent, t))
     deferred = set()
     for members in groups.values():
         if len(members) < 2:
             continue
         kept = []
-        for extent, t, scene in sorted(members, key=lambda m: (-m[0], m[1].hash)):
+        for extent, t in sorted(members, key=lambda m: (-m[0], m[1].hash)):
+            scene = scene_from_dict(t.scene)
             if any(prefix_samples(scene, other) is not None for other in kept):
                 deferred.add(t.hash)
             else:
@@ -400,16 +394,17 @@ def _cut_from_longer(store, t, datasets, status, summary):
     where it came from (``cut_from_task``)."""
     from chainshear.engine import prefix_samples, scene_from_dict
 
-    from .convert import cut, trajectory_key
+    from .convert import cut
 
     t0 = time.perf_counter()
-    scene = scene_from_dict(t.scene)
-    key, extent = trajectory_key(scene)
+    key, extent = t.trajectory
     if key is None:
         return False
+    scene = None
     for h, end in sorted(store.runs_of(key).items(), key=lambda kv: (kv[1], kv[0])):
         if h == t.hash or end < extent:
             continue
+        scene = scene or scene_from_dict(t.scene)
         src = datasets.get(h)
         if src is None:
             src = store.load_done(h)  # None for a task file deleted since it was indexed

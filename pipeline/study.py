@@ -42,7 +42,7 @@ import tomllib
 from chainshear.engine import SceneError, kinds, scene_from_dict
 from chainshear.engine.fields import field_paths
 
-from .convert import RESULT_FORMAT
+from .convert import RESULT_FORMAT, trajectory_key
 from .errors import StudyError
 from .hashing import digest
 
@@ -68,6 +68,7 @@ class Task:
     hash: str
     packing_hash: str | None
     cost: tuple = (0.0, 0.0, 0.0)  # (particle-steps, run core-seconds, preparation core-seconds), estimated
+    trajectory: tuple = (None, None)  # (trajectory key, extent): see convert.trajectory_key
 
     def build_scene(self):
         return scene_from_dict(self.scene)
@@ -398,7 +399,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
                              "sweep values differ in the scene they set")
         seen[h] = label
         tasks.append(Task(scene=resolved, coords=coords, index=tuple(index), hash=h,
-                          packing_hash=pk_hash, cost=kinds.of(sc).cost(sc)))
+                          packing_hash=pk_hash, cost=kinds.of(sc).cost(sc), trajectory=trajectory_key(sc)))
     plots = data.get("plot", [])
     if isinstance(plots, dict):
         plots = [plots]
