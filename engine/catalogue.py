@@ -87,6 +87,17 @@ class _Table:
                 raise error(f"{where}.every", spec.every, f"would record {extent / spec.every:.3g} samples "
                       f"(at most {MAX_SAMPLES:.0e})", f"use every >= {extent / MAX_SAMPLES:.3g}")
 
+    def warm_up(self):
+        """A table with the observables this one switches on, each at its declaration's warm-up
+        cadence (its other settings, e.g. ``kinetic``, kept): what a tiny run needs to compile
+        exactly the observable kernels of a scene with this table, and nothing else."""
+        specs = {}
+        for name, obs in self.catalogue.items.items():
+            spec = getattr(self, name)
+            specs[name] = None if spec is None else dataclasses.replace(spec, every=obs.warm_up.every,
+                                                                         at=obs.warm_up.at)
+        return type(self)(**specs)
+
     def active(self, features):
         """{name: sampling} of the observables switched on whose needs the scene's ``features``
         (the names of its declared force terms) meet, in declaration order."""

@@ -31,8 +31,13 @@ from numba import njit
 
 from .space import displacement
 
-#: what :func:`refresh` does / did: test only, rebuild the sliding-plane part, rebuild everything
-CHECK, CROSS, FULL = 0, 1, 2
+#: what :func:`refresh` does / did: test only, rebuild the sliding-plane part, rebuild everything.
+#: numpy integers, not Python ints: numba types a Python int constant as a literal and compiles a
+#: separate specialisation of ``refresh`` for every literal mode a caller passes (three per kernel
+#: set, ~1.6 s of a first run's compilation each); an ``int64`` constant shares one.
+CHECK, CROSS, FULL = np.int64(0), np.int64(1), np.int64(2)
+#: :func:`slack`'s ``use_skip``, as numpy booleans for the same reason
+SKIP_MARKED, SKIP_NONE = np.bool_(True), np.bool_(False)
 
 #: positions, cell rows and strain at a build: the origin of the skin check
 Reference = namedtuple("Reference", ["pos", "row", "strain"])
@@ -414,11 +419,12 @@ def set_reference(ref, pos, Ly, ncy, strain):
 
 
 @njit(cache=True, nogil=True)
-def slack(nl, ref, pos, Lx, Ly, offset, strain, skip):
+def slack(nl, ref, pos, Lx, Ly, offset, strain, skip, use_skip):
     """How much further (length) any unlisted pair's separation may still change before it could
     reach contact, for the list built at ``ref`` (local-frame skin check) and the particles not
-    marked in ``skip`` (None: all).  Negative: the list may miss a contact now.  Uses the
-    list's scratch arrays."""
+    marked in ``skip`` (every particle when ``use_skip`` is false: the cross part's test).
+    Negative: the list may miss a contact now.  Uses the list's scratch arrays.  ``skip`` is
+    always an array, never None, so that both parts' tests share one compiled specialisation."""
     skin, r_max = nl.skin, nl.r_max
     row_sum, row_cnt, row_dev, disp = nl.scratch
     ref_pos, ref_row = ref.pos, ref.row
@@ -431,9 +437,8 @@ def slack(nl, ref, pos, Lx, Ly, offset, strain, skip):
     hy = 0.5 * Ly
     hx = 0.5 * Lx
     for i in range(n):
-        if skip is not None:
-            if skip[i]:
-                continue
+        if use_skip and skip[i]:
+            continue
         dx = pos[i, 0] - ref_pos[i, 0]
         dy = pos[i, 1] - ref_pos[i, 1]
         if dy < -hy:  # crossed the top since the build: its image above continues the old frame
@@ -457,9 +462,8 @@ def slack(nl, ref, pos, Lx, Ly, offset, strain, skip):
             row_sum[r, 0] /= row_cnt[r]
             row_sum[r, 1] /= row_cnt[r]
     for i in range(n):
-        if skip is not None:
-            if skip[i]:
-                continue
+        if use_skip and skip[i]:
+            continue
         r = ref_row[i]
         ex = disp[i, 0] - row_sum[r, 0]
         ey = disp[i, 1] - row_sum[r, 1]
@@ -549,7 +553,7 @@ def zone_fast(nl, pos, Lx, Ly, offset, strain):
         return False
     for k in range(nm):
         zone[moved[k]] = True
-    left = slack(nl, nl.bulk, pos, Lx, Ly, offset, strain, zone)
+    left = slack(nl, nl.bulk, pos, Lx, Ly, offset, strain, zone, SKIP_MARKED)
     if left < lim:
         for k in range(nm):
             zone[moved[k]] = False
@@ -592,11 +596,11 @@ def refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
         mode = FULL
     if mode == CHECK:
         if margin[0] < 0.0:
-            margin[0] = slack(nl, nl.bulk, pos, Lx, Ly, offset, strain, zone)
+            margin[0] = slack(nl, nl.bulk, pos, Lx, Ly, offset, strain, zone, SKIP_MARKED)
             if margin[0] < 0.0:
                 mode = CROSS if zone_fast(nl, pos, Lx, Ly, offset, strain) else FULL
         if mode == CHECK and margin[1] < 0.0:
-            margin[1] = slack(nl, nl.cross, pos, Lx, Ly, offset, strain, None)
+            margin[1] = slack(nl, nl.cross, pos, Lx, Ly, offset, strain, zone, SKIP_NONE)
             if margin[1] < 0.0:
                 mode = CROSS
         if mode == CHECK:

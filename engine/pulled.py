@@ -327,8 +327,8 @@ class PulledChain:
 
 
 def _warm_up(scene):
-    """A 4-bead chain with every observable on (the kernel has one specialisation)."""
-    obs = PulledObservables(**{o.name: o.warm_up for o in PULLED})
+    """A 4-bead chain with the scene's observables (the kernel has one specialisation)."""
+    obs = scene.observables.warm_up()
     return dataclasses.replace(scene, length=4, duration=1.0, observables=obs, height=None)
 
 

@@ -160,12 +160,14 @@ def _sample_dim(scene):
 
 
 def _warm_up(scene):
-    """A 64-disk scene with the same force terms as ``scene`` and every observable on: the chain
-    keeps every field of ``scene``'s (so every term it switches on), only shorter."""
+    """A 64-disk scene with the same force terms and the same observables as ``scene``: the chain
+    keeps every field of ``scene``'s (so every term it switches on), only shorter, and each
+    observable the scene records is sampled at its warm-up cadence.  Observables the scene does
+    not record are not compiled (a first run compiles only what its study needs)."""
     ch = scene.chains
     if ch.active:
         ch = dataclasses.replace(ch, count=1, length=6, orientation=90.0, y_center=0.0, placement="helix")
-    obs = scene.observables.__class__(**{o.name: o.warm_up for o in SHEARED})
+    obs = scene.observables.warm_up()
     return Scene(n_particles=64, chains=ch, protocol=Protocol(rate=0.5, strain=0.01), observables=obs,
                  relax=Relax(max_steps=50, ftol=1e9), numerics=dataclasses.replace(scene.numerics, max_overlap=1.0),
                  drive=scene.drive, contact_stiffness=scene.contact_stiffness, mass=scene.mass)

@@ -61,6 +61,7 @@ def cmd_run(args):
         elif todo:
             print(f"{st.name}: {len(todo)} of {len(st.tasks)} task(s) to compute, estimated "
                   f"{describe_cost(st, workers, todo)}")
+    _announce_compile(studies, store, workers)
     failed = 0
     # with several studies, each one's figures are drawn in a background thread while the next
     # one computes (the driver would otherwise draw them while the workers wait)
@@ -122,6 +123,21 @@ class _Figures:
                 failed += 1
                 _err(f"error: {error}")
         return failed
+
+
+def _announce_compile(studies, store, workers):
+    """On a cold numba cache (the first run after an install), say before anything runs that the
+    engine is compiled first and about how long that takes: part of the estimate."""
+    from chainshear.engine import compiled, scene_from_dict
+
+    if not compiled.cache_is_cold():
+        return
+    todo = [t for st in studies for t in st.tasks if store is None or not os.path.exists(store.task_path(t.hash))]
+    sets = compiled.kernel_sets([scene_from_dict(t.scene) for t in todo])
+    if sets:
+        print(f"first run after an install: the engine is compiled for this machine before the tasks start, "
+              f"{len(sets)} kernel set(s), about {compiled.compile_seconds(sets):.0f} s more than the estimate above "
+              "(numba caches it; later runs load it in under a second)")
 
 
 def _run_one(st, args, cluster, figures=None):

@@ -179,7 +179,7 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
     own = cluster is None
     cluster = cluster or Cluster(scheduler, workers)
     scheduler = cluster.scheduler
-    compute = _Compute(study, store, cluster, quiet, datasets, status, summary)
+    compute = _Compute(study, store, cluster, quiet, datasets, status, summary, log)
     try:
         if study.accuracy is None:
             tasks = study.tasks
@@ -282,8 +282,8 @@ class _Compute:
     :class:`Cluster` (one client for every call: the rounds of an accuracy study, the studies of
     one invocation)."""
 
-    def __init__(self, study, store, cluster, quiet, datasets, status, summary):
-        self.study, self.store, self.cluster, self.quiet = study, store, cluster, quiet
+    def __init__(self, study, store, cluster, quiet, datasets, status, summary, log=print):
+        self.study, self.store, self.cluster, self.quiet, self.log = study, store, cluster, quiet, log
         self.datasets, self.status, self.summary = datasets, status, summary
 
     def __call__(self, todo, desc=None):
@@ -300,7 +300,7 @@ class _Compute:
 
         if not todo:
             return
-        T.warm_up([t.scene for t in todo])
+        T.warm_up([t.scene for t in todo], log=None if self.quiet else self.log)
         # the costliest first (by the cost estimate), so that no long task starts last while the
         # other workers wait; the order changes no result
         todo = sorted(todo, key=lambda t: -(t.cost[1] + t.cost[2]))

@@ -65,17 +65,30 @@ def run_task(scene_dict, task_hash, packing_arrays=None, checkpoint_path=None, c
     return ds, pds, resumed
 
 
-def warm_up(scene_dicts):
+def warm_up(scene_dicts, log=None):
     """Compile (or load from numba's cache) every kernel specialisation the given scenes need,
     once, in the driver, before fanning out -- so workers only read the cache and never race to
-    write it.  Each scene kind makes a tiny scene with the same force terms and every observable
-    on (:attr:`engine.kinds.SceneKind.warm_up`); scenes that share one are compiled once."""
-    seen = set()
+    write it.  Each scene kind makes a tiny scene with the same force terms and the same
+    observables (:attr:`engine.kinds.SceneKind.warm_up`); scenes that share one are compiled once.
+    ``log``: told once, when numba starts compiling rather than loading (a first run after an
+    install, or a new combination of force terms), what is compiled and about how long it takes."""
+    from chainshear.engine import compiled
+
+    seen, scenes = set(), []
     for d in scene_dicts:
         scene = scene_from_dict(d)
         tiny = kinds.of(scene).warm_up(scene)
         key = digest(tiny.to_dict())
-        if key in seen:
-            continue
-        seen.add(key)
-        engine.run(tiny)
+        if key not in seen:
+            seen.add(key)
+            scenes.append((scene, tiny))
+    sets = compiled.kernel_sets([s for s, _ in scenes])
+
+    def announce():
+        if log is not None:
+            log(f"compiling the engine for this machine now: {len(sets)} kernel set(s), about "
+                f"{compiled.compile_seconds(sets):.0f} s (numba caches them for later runs)")
+
+    with compiled.on_first_compile(announce):
+        for _, tiny in scenes:
+            engine.run(tiny)

@@ -1,0 +1,88 @@
+"""What a first run compiles: the engine's kernel sets and numba's on-disk cache of them.
+
+numba compiles each kernel for the argument types it is called with and caches the machine code
+beside the source (``cache=True``).  A *kernel set* is what one combination of declared force
+terms (and drive) compiles: the time loop, FIRE and the neighbour-list kernels are typed by the
+terms' params, so a chain-free scene and a scene with a chain are two sets, while scenes that
+differ only in numbers share one.  Observables add small kernels of their own.
+
+    cache_is_cold()              True when numba's cache holds no compiled engine yet (first
+                                 run after an install), False when it does, None if unknown
+    kernel_sets(scenes)          the distinct kernel sets some scenes need
+    compile_seconds(n_sets)      about how long compiling that many sets takes on one core
+    on_first_compile(callback)   a context manager: ``callback()`` once, as soon as numba starts
+                                 compiling (not loading) any kernel inside it
+
+Nothing here runs a simulation; the pipeline's warm-up uses it to say what it is doing.
+"""
+
+import contextlib
+import os
+
+#: one kernel set compiled from an empty cache, on one core of the development machine (2-core
+#: AMD EPYC VM, 2026-12-17, numba 0.68): ~22 s for the sheared packing's chain-free set, ~26 s
+#: with a chain (docs/measured/first-run.md); the pulled chain's single kernel ~3 s.  Only for
+#: the estimate printed before a first run.
+SECONDS_PER_SET = {"sheared_packing": 24.0, "pulled_chain": 3.0}
+
+
+def _probe():
+    """The dispatcher whose cache entry stands for the whole engine: the time loop."""
+    from .integrate import advance
+
+    return advance
+
+
+def cache_is_cold():
+    """Whether numba's on-disk cache holds no compiled time loop for this engine's source yet.
+
+    Reads the index file numba keeps for :func:`engine.integrate.advance` (its location is
+    numba's choice: ``__pycache__`` beside the source, or ``NUMBA_CACHE_DIR``).  None when numba
+    does not say where it caches (a numba whose internals changed): the caller then announces
+    nothing in advance and relies on :func:`on_first_compile`."""
+    try:
+        cache = _probe()._cache
+        path = cache._cache_file._index_path
+    except AttributeError:
+        return None
+    return not os.path.exists(path)
+
+
+def kernel_sets(scenes):
+    """The distinct kernel sets ``scenes`` (engine scene objects) need: (kind, force terms,
+    drive) for each."""
+    out = set()
+    for s in scenes:
+        features = tuple(sorted(s.features())) if hasattr(s, "features") else ()
+        out.add((s.kind, features, getattr(s, "drive", None)))
+    return out
+
+
+def compile_seconds(sets):
+    """Estimated core-seconds to compile ``sets`` (from :func:`kernel_sets`) from an empty cache."""
+    return sum(SECONDS_PER_SET.get(kind, 24.0) for kind, _, _ in sets)
+
+
+@contextlib.contextmanager
+def on_first_compile(callback):
+    """Call ``callback()`` once, when numba first compiles a kernel (a cache miss) inside the
+    block; loading kernels from the cache calls nothing."""
+    from numba.core import event
+
+    fired = [False]
+
+    class _Listener(event.Listener):
+        def on_start(self, ev):
+            if not fired[0]:
+                fired[0] = True
+                callback()
+
+        def on_end(self, ev):
+            pass
+
+    listener = _Listener()
+    event.register("numba:compile", listener)
+    try:
+        yield
+    finally:
+        event.unregister("numba:compile", listener)
