@@ -10,9 +10,9 @@ import pytest
 
 from chainshear.engine import (Chains, Numerics, Observables, Protocol, Scene, ShearedPacking, StressSampling,
                                prepare, run, terms)
-from chainshear.engine import lammps as L
+from tests import references
 
-pytestmark = pytest.mark.skipif(not L.available(), reason='LAMMPS is not installed: pip install ".[lammps]"')
+L = references.lammps()  # CI fails without it; a local run without the extra skips this module
 
 FRACTIONS = [0.0, 1e-6, 0.25, 0.5 - 1e-3, 0.5, 0.5 + 1e-3, 0.75, 1.0 - 1e-3]
 SCENES = {

@@ -9,9 +9,11 @@ import os
 import pytest
 
 from chainshear.pipeline.cli import main
+from tests import references
 from tests.pipeline.conftest import write_study
 
-checker = pytest.importorskip("compliance_checker.runner")
+checker = references.module("compliance_checker.runner", "the IOOS CF compliance checker",
+                            'pip install compliance-checker (in the test extra)')
 
 STEADY = """
 name = "cf_steady"

@@ -3,14 +3,12 @@ lammps extra, which the test extra installs)."""
 
 import os
 
-import pytest
-
 from chainshear.engine import Chains, Observables, Protocol, Scene
-from chainshear.engine import lammps as L
 from chainshear.pipeline.cli import main
+from tests import references
 from tests.pipeline.conftest import write_study
 
-pytestmark = pytest.mark.skipif(not L.available(), reason='LAMMPS is not installed: pip install ".[lammps]"')
+L = references.lammps()  # CI fails without it; a local run without the extra skips this module
 
 STUDY = """
 name = "xc"

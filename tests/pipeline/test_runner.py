@@ -12,6 +12,7 @@ import xarray as xr
 
 from chainshear.pipeline import Store, load_study, run_study
 from chainshear.pipeline.convert import assemble
+from tests import references
 from tests.pipeline.conftest import SMALL, cli, write_study
 
 
@@ -293,7 +294,7 @@ def test_exported_frames_carry_the_lees_edwards_cell_read_by_ase(tmp_path, capsy
     """Every frame's cell is (Lx, 0, 0), (offset, Ly, 0) with offset = strain * Ly mod Lx (signed
     strain for cyclic runs), read back by ASE's extended-XYZ reader, an implementation no one
     here wrote; positions, radii and chain ids come through unchanged."""
-    ase_io = pytest.importorskip("ase.io")
+    ase_io = references.module("ase.io", "ASE (the extended-XYZ reader)", "pip install ase (in the test extra)")
     from chainshear.pipeline.cli import main
 
     proto = ("strain = 0.6" if protocol == "steady" else 'kind = "cyclic"\namplitude = 0.3\ncycles = 1')
