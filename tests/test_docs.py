@@ -56,16 +56,46 @@ def demo_store(tmp_path_factory):
     return work
 
 
-@pytest.mark.parametrize("page", WITH_PYTHON)
-def test_every_python_block_of_the_user_guide_runs(page, demo_store, monkeypatch):
-    blocks = _blocks(os.path.join(DOCS, "guide", page), "python")
-    monkeypatch.chdir(demo_store)
-    namespace = {"__name__": f"docs_{page[:-3]}"}
+def _run_blocks(where, blocks):
+    namespace = {"__name__": "docs_" + re.sub(r"\W", "_", where)}
     for k, code in enumerate(blocks):
         try:
-            exec(compile(code, f"docs/guide/{page}, python block {k + 1}", "exec"), namespace)
+            exec(compile(code, f"{where}, python block {k + 1}", "exec"), namespace)
         except Exception as err:
-            raise AssertionError(f"docs/guide/{page}, python block {k + 1} fails:\n{code}") from err
+            raise AssertionError(f"{where}, python block {k + 1} fails:\n{code}") from err
+
+
+@pytest.mark.parametrize("page", WITH_PYTHON)
+def test_every_python_block_of_the_user_guide_runs(page, demo_store, monkeypatch):
+    monkeypatch.chdir(demo_store)
+    _run_blocks(f"docs/guide/{page}", _blocks(os.path.join(DOCS, "guide", page), "python"))
+
+
+def test_the_readme_python_blocks_run_after_its_demo(demo_store, monkeypatch):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    monkeypatch.chdir(demo_store)
+    blocks = _blocks(os.path.join(ROOT, "README.md"), "python")
+    assert len(blocks) >= 2
+    _run_blocks("README.md", blocks)
+
+
+def test_the_readme_study_file_validates():
+    (text,) = _studies(os.path.join(ROOT, "README.md"))
+    study = parse_study(tomllib.loads(text), where="README.md", text=text)
+    assert len(study.tasks) == 12
+
+
+def test_the_readme_stays_the_front_door():
+    with open(os.path.join(ROOT, "README.md")) as f:
+        lines = f.read().splitlines()
+    assert len(lines) <= 300
+    with open(os.path.join(ROOT, ".ci", "run")) as f:
+        ci = f.read()
+    # .ci/run installs and tests exactly as the README's test command says
+    assert '.venv/bin/pip install ".[test,docs]"' in "\n".join(lines) and '.ci/venv/bin/pip install --quiet ".[test,docs]"' in ci
+    assert ".venv/bin/python -m pytest -q -p no:cacheprovider" in "\n".join(lines)
 
 
 @pytest.mark.parametrize("page", WITH_STUDIES)
