@@ -19,11 +19,13 @@ Nothing here runs a simulation; the pipeline's warm-up uses it to say what it is
 import contextlib
 import os
 
-#: one kernel set compiled from an empty cache, on one core of the development machine (2-core
-#: AMD EPYC VM, 2026-12-17, numba 0.68): ~22 s for the sheared packing's chain-free set, ~26 s
-#: with a chain (docs/measured/first-run.md); the pulled chain's single kernel ~3 s.  Only for
-#: the estimate printed before a first run.
-SECONDS_PER_SET = {"sheared_packing": 24.0, "pulled_chain": 3.0}
+#: compile seconds from an empty cache on one core of the development machine (2-core AMD EPYC
+#: VM, 2026-12-17, numba 0.68; docs/measured/first-run.md), only for the estimate printed before
+#: a first run: the sheared packing's first kernel set ~20 s (the neighbour-list kernels, shared
+#: by every set since they have one type, are ~12 s of it), each further set ~8 s (its time loop,
+#: FIRE and force terms); the pulled chain's single kernel ~3 s
+SECONDS_FIRST_SET = {"sheared_packing": 20.0, "pulled_chain": 3.0}
+SECONDS_FURTHER_SET = {"sheared_packing": 8.0, "pulled_chain": 3.0}
 
 
 def _probe():
@@ -59,8 +61,14 @@ def kernel_sets(scenes):
 
 
 def compile_seconds(sets):
-    """Estimated core-seconds to compile ``sets`` (from :func:`kernel_sets`) from an empty cache."""
-    return sum(SECONDS_PER_SET.get(kind, 24.0) for kind, _, _ in sets)
+    """Estimated core-seconds to compile ``sets`` (from :func:`kernel_sets`) from an empty cache:
+    the first set of a kind brings the kernels every set of that kind shares."""
+    total, seen = 0.0, set()
+    for kind, _, _ in sorted(sets, key=repr):
+        table = SECONDS_FURTHER_SET if kind in seen else SECONDS_FIRST_SET
+        total += table.get(kind, 20.0)
+        seen.add(kind)
+    return total
 
 
 @contextlib.contextmanager
