@@ -50,6 +50,10 @@ SCENES = {
     "affine_bonded": {"n_particles": 128, "drive": "affine",
                       "chains": {"count": 1, "length": 10, "bonded_contacts": True, "orientation": 60.0},
                       "protocol": _STEADY, "observables": _ALL_OBS, "seed": 4},
+    # every force term at once (bending and breakable bonds besides contacts and bonds) and the
+    # observable that needs breaking; bonds break within the run (2 % threshold)
+    "bending_breaking": {"n_particles": 256, "chains": {"count": 1, "length": 14, "bending": 0.2, "break_strain": 0.02},
+                         "protocol": _STEADY, "observables": dict(_ALL_OBS, broken_bonds={"every": 0.02}), "seed": 6},
     "pulled_chain": {"kind": "pulled_chain", "length": 10, "duration": 60.0,
                      "observables": {"force": {"every": 1.0}, "f_perp": {"every": 2.0},
                                      "configuration": {"every": 20.0}}},

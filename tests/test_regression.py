@@ -42,14 +42,23 @@ def test_demo_task_hashes_are_unchanged(fresh, stored):
     assert fresh[1] == stored[1]
 
 
-def test_the_guard_covers_every_scene_kind_and_observable(stored):
+def test_the_guard_covers_every_scene_kind_force_term_and_observable(stored):
+    """Every variable of every declared observable of both scene kinds is in the reference, and
+    every registered force term is declared by one of its scenes (read from the registries, so a
+    new observable or term must join the guard)."""
+    from chainshear.engine import kinds, scene_from_dict, terms
+
     arrays, _ = stored
     keys = set(arrays)
-    for var in ("sigma_xy", "pressure", "potential_energy", "kinetic_energy", "v_x", "f_perp", "chain_x",
-                "chain_y", "x", "y", "vx", "vy"):
-        assert any(k.endswith(f"/{var}") and k.startswith("one_chain/") for k in keys), var
-    for var in ("F_tot", "F_x", "f_perp", "bead_x", "bead_y"):
-        assert f"pulled_chain/{var}" in keys, var
-    # the guard is not vacuous: the stress moved, the cyclic run went both ways
+    for kind in ("sheared_packing", "pulled_chain"):
+        names = [n for n, d in regression.SCENES.items() if d.get("kind", "sheared_packing") == kind]
+        for obs in kinds.get(kind).catalogue:
+            for var in obs.variables:
+                assert any(f"{n}/{var.name}" in keys for n in names), (kind, var.name)
+    declared = set().union(*(scene_from_dict(d).features() for d in regression.SCENES.values()
+                             if d.get("kind", "sheared_packing") == "sheared_packing"))
+    assert declared == set(terms.REGISTRY)
+    # the guard is not vacuous: the stress moved, the cyclic run went both ways, bonds broke
     assert np.ptp(arrays["one_chain/sigma_xy"]) > 0
     assert arrays["cyclic/sigma_xy/strain"].min() < 0 < arrays["cyclic/sigma_xy/strain"].max()
+    assert arrays["bending_breaking/broken_bonds"].max() >= 1
