@@ -107,17 +107,21 @@ def _sample_dims(kind, main, steps):
     return groups
 
 
-def trajectory_key(scene):
+def trajectory_key(scene, packing_hash):
     """The identifier of ``scene``'s trajectory (every field but its length and observables,
-    see :attr:`engine.kinds.SceneKind.trajectory`) and its extent; (None, None) for a kind whose
-    runs are not cut from longer ones."""
+    see :attr:`engine.kinds.SceneKind.trajectory`, and the identity of the packing it starts
+    from, ``packing_hash``) and its extent; (None, None) for a kind whose runs are not cut from
+    longer ones.  The packing is part of the key because the scene does not name the
+    preparation algorithm (``engine.packing.PREPARATION``): without it, after a new preparation
+    a shorter run would be cut from a longer one made on the old packings."""
     from .hashing import digest
 
     kind = kinds.of(scene)
     if kind.trajectory is None:
         return None, None
     key, per_step, _ = kind.trajectory(scene)
-    return digest({"trajectory": key, "per_step": per_step, "result_format": RESULT_FORMAT}), kind.extent(scene)
+    return digest({"trajectory": key, "per_step": per_step, "result_format": RESULT_FORMAT,
+                   "packing": packing_hash}), kind.extent(scene)
 
 
 def cut(long_ds, scene, plan):

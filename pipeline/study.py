@@ -37,6 +37,7 @@ import difflib
 import itertools
 import math
 import os
+import re
 import tomllib
 
 from chainshear.engine import SceneError, kinds, scene_from_dict
@@ -131,6 +132,28 @@ def _axis_path(kind, name, where):
     _fail(where, f"sweep.{name}", None, "unknown sweep axis", fix)
 
 
+#: the integers a dataset coordinate can hold: CF-1.8 has no 64-bit integers, so the store writes
+#: integer coordinates (sweep values such as seeds) as 32-bit
+COORD_INT_RANGE = (-2**31, 2**31 - 1)
+#: what a study or figure name may be: it becomes a file name in the store (``<name>.nc``,
+#: ``figures/<study>-<name>.png``), so no path separators, no leading dot, nothing a shell or
+#: another file system would read otherwise
+SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]{0,99}$")
+
+
+def _check_name(where, field, name):
+    if not isinstance(name, str) or not SAFE_NAME.match(name) or name.endswith("."):
+        _fail(where, field, name, "not a usable name (it becomes a file name in the store)",
+              "use up to 100 letters, digits, '_', '-', '+' and '.', starting with a letter or digit")
+
+
+def _check_int(where, field, v):
+    lo, hi = COORD_INT_RANGE
+    if isinstance(v, int) and not isinstance(v, bool) and not lo <= v <= hi:
+        _fail(where, field, v, f"beyond the 32-bit integers a dataset coordinate holds ({lo} to {hi})",
+              "use a smaller integer (for seeds: any value below 2**31 gives an independent sample)")
+
+
 def _check_values(where, name, values, unique=True):
     """An axis' list of values; ``unique`` False for a zipped axis that is not its group's
     dimension (its values label the dimension's points, which the first axis keeps distinct)."""
@@ -141,6 +164,7 @@ def _check_values(where, name, values, unique=True):
     for v in values:
         if isinstance(v, float) and not math.isfinite(v):
             _fail(where, f"sweep.{name}", v, "not a finite number", "use finite values")
+        _check_int(where, f"sweep.{name}", v)
     if unique and len(set(map(repr, values))) != len(values):
         _fail(where, f"sweep.{name}", values, "repeated values", "list each value once")
 
@@ -174,6 +198,8 @@ def _check_plot_values(where, k, spec, dims, extra, variables):
     for key in _STRING_KEYS:
         if key in spec and not isinstance(spec[key], str):
             _fail(where, f"{at}.{key}", spec[key], "expected a string", f'write {key} = "..." (quoted)')
+    if "name" in spec:
+        _check_name(where, f"{at}.name", spec["name"])
     for key in _BOOL_KEYS:
         if key in spec and not isinstance(spec[key], bool):
             _fail(where, f"{at}.{key}", spec[key], "expected true or false", f"write {key} = true")
@@ -296,8 +322,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
     if kind not in kinds.KINDS:
         _fail(where, "kind", kind, "unknown study kind", f"use one of {', '.join(kinds.KINDS)}")
     name = data.get("name", default_name)
-    if not isinstance(name, str) or not name or any(c in name for c in "/\\ "):
-        _fail(where, "name", name, "not a usable name", "use letters, digits, '-' and '_'")
+    _check_name(where, "name", name)
     if "scene" not in data and "sweep" not in data:
         _fail(where, "scene", None, "the study declares nothing to run (no [scene] table and no [sweep])",
               "add a [scene] table with the fields to set (e.g. n_particles = 1024) and, for a sweep, a [sweep] "
@@ -333,6 +358,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
                 if n not in c:
                     _fail(where, f"sweep.cases[...].{n}", None, "every case must set the same axes",
                           f"add {n} to every case")
+                _check_int(where, f"sweep.cases[...].{n}", c[n])
         dims.append(("case", list(range(len(cases)))))
         points.append([{_axis_path(kind, n, where): c[n] for n in names} for c in cases])
         for n in names:
@@ -399,7 +425,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
                              "sweep values differ in the scene they set")
         seen[h] = label
         tasks.append(Task(scene=resolved, coords=coords, index=tuple(index), hash=h,
-                          packing_hash=pk_hash, cost=kinds.of(sc).cost(sc), trajectory=trajectory_key(sc)))
+                          packing_hash=pk_hash, cost=kinds.of(sc).cost(sc), trajectory=trajectory_key(sc, pk_hash)))
     plots = data.get("plot", [])
     if isinstance(plots, dict):
         plots = [plots]

@@ -39,6 +39,27 @@ def test_softer_chains_peak_higher_and_later():
     assert peaks[2][0] > 1.05 * peaks[0][0]
 
 
+@pytest.mark.parametrize("drag", [0.5, 2.0])
+@pytest.mark.parametrize("damping", [0.02, 0.05])
+@pytest.mark.parametrize("velocity", [0.1, 0.3, 1.0])
+def test_softer_chains_peak_later_over_a_grid_of_drag_damping_and_velocity(drag, damping, velocity):
+    """Fig. 4c's claim over a grid of the model's free parameters (c, eta, v_x), not at one point:
+    k_c = 0.3 -> 0.2 -> 0.1 (L = 30, projected law) peak later everywhere, and higher everywhere
+    but at the slowest pull with the strongest damping (c = 0.5, eta = 0.05, v_x = 0.1), where
+    the three heights agree within 0.5 % (0.648, 0.647, 0.650: measured, 2026-12-17).  Every
+    peak lies inside the run (not at its end)."""
+    duration = 8000.0
+    peaks = [_peak(length=30, stiffness=k, drag=drag, damping=damping, velocity=velocity, duration=duration)[:2]
+             for k in (0.3, 0.2, 0.1)]
+    times = [t for _, t in peaks]
+    heights = [F for F, _ in peaks]
+    assert times[0] < times[1] < times[2] < 0.9 * duration
+    if (drag, damping, velocity) == (0.5, 0.05, 0.1):
+        assert max(heights) / min(heights) < 1.01
+    else:
+        assert heights[0] < heights[1] < heights[2]
+
+
 @pytest.mark.parametrize("orientation", [60.0, 120.0])
 def test_softer_chains_peak_higher_and_later_from_a_tilted_start(orientation):
     """Regression pin: the same ordering from tilted starts at the default point."""

@@ -110,12 +110,14 @@ def test_velocity_profile_shows_boundary_driven_shear():
 
 
 def _all_observables_scene(chain_scene, protocol):
-    """The chain scene with every force term (bending, bond breaking) and every observable on."""
+    """The chain scene with every force term (bending, bond breaking) and every observable on.
+    Bonds break at 2 % strain: the first breaks by strain path 0.04, 2-3 by the end of both
+    protocols' longer runs (measured), so the runs compared below include breaks."""
     import dataclasses
 
     from chainshear.engine import Sampling
 
-    chains = dataclasses.replace(chain_scene.chains, bending=0.05, break_strain=0.2)
+    chains = dataclasses.replace(chain_scene.chains, bending=0.05, break_strain=0.02)
     obs = dataclasses.replace(ALL_OBS, broken_bonds=Sampling(every=0.05))
     return chain_scene.replace(chains=chains, protocol=protocol, observables=obs)
 
@@ -149,7 +151,9 @@ def test_a_shorter_run_is_the_bitwise_first_part_of_a_longer_one(chain_scene, ki
         n = samples[b.meta[var][0]].size
         assert b.data[var].shape[0] == n
         assert np.array_equal(b.data[var], a.data[var][:n], equal_nan=True), var
-    assert np.nanmax(a.broken_bonds) >= 0 and np.isfinite(b.sigma_xy).all()
+    assert np.isfinite(b.sigma_xy).all()
+    # bonds broke inside the shorter run, and more or as many by the end of the longer one
+    assert b.broken_bonds[-1].sum() >= 1 and a.broken_bonds[-1].sum() >= b.broken_bonds[-1].sum()
 
 
 def test_prefix_samples_refuses_runs_that_are_not_the_first_part(chain_scene):

@@ -223,6 +223,49 @@ BREAK_OBS = Observables(sigma_xy=StressSampling(every=0.01), broken_bonds=Sampli
                         f_perp=Sampling(every=0.05))
 
 
+def _max_bond_strain(sim):
+    """The largest strain |r| / r0 - 1 of the intact bonds, from the positions (minimum image
+    under the current Lees-Edwards offset)."""
+    t, off = sim.topology, sim.offset()
+    worst = -1.0
+    for b in np.flatnonzero(t.alive):
+        i, j = t.bi[b], t.bj[b]
+        dx, dy = displacement(sim.pos[i, 0], sim.pos[i, 1], sim.pos[j, 0], sim.pos[j, 1], sim.Lx, sim.Ly, off)
+        worst = max(worst, np.hypot(dx, dy) / t.rest[b] - 1.0)
+    return worst
+
+
+@pytest.mark.parametrize("break_strain", [0.02, 0.05])
+def test_bonds_break_exactly_when_stretched_past_the_scene_threshold(break_strain):
+    """The rule and the mapping from ``chains.break_strain`` to the threshold, in a whole run of
+    the scene (no hand-built parameters): stepping one step at a time, a step breaks a bond if
+    and only if, at its start, some intact bond was stretched beyond break_strain, and then the
+    bonds it breaks are exactly those; a bond once broken stays broken."""
+    scene = Scene(n_particles=1024, chains=Chains(count=1, length=32, break_strain=break_strain),
+                  protocol=Protocol(rate=0.05, strain=1.0))
+    sim = ShearedPacking(scene)
+    assert REGISTRY["bond_breaking"].params(scene, sim.topology).limit == 1.0 + break_strain
+    broke_at = []
+    for step in range(2500):
+        t = sim.topology
+        off = sim.offset()
+        over = set()
+        for b in np.flatnonzero(t.alive):
+            i, j = t.bi[b], t.bj[b]
+            dx, dy = displacement(sim.pos[i, 0], sim.pos[i, 1], sim.pos[j, 0], sim.pos[j, 1], sim.Lx, sim.Ly, off)
+            if np.hypot(dx, dy) > (1.0 + break_strain) * t.rest[b]:
+                over.add(int(b))
+        alive_before = t.alive.copy()
+        sim.advance(1)
+        newly = set(np.flatnonzero((alive_before == 1) & (t.alive == 0)).tolist())
+        assert newly == over, (step, newly, over)
+        assert np.all(t.alive <= alive_before)  # permanent
+        if newly:
+            broke_at.append(step)
+    assert broke_at, "no bond broke: the threshold was never reached and the test says nothing"
+    assert _max_bond_strain(sim) <= break_strain * 1.5  # what is left intact is not far past it
+
+
 @pytest.fixture(scope="module")
 def breaking_runs():
     base = Scene(n_particles=1024, chains=Chains(count=1, length=32), protocol=Protocol(rate=0.05, strain=1.0),

@@ -117,3 +117,26 @@ def test_reduced_units_stay_machine_readable(store):
         assert ds.attrs["Conventions"] == "CF-1.8" and ds.attrs["history"] and ds.attrs["title"]
         assert "_FillValue" not in ds.strain.encoding or ds.strain.encoding["_FillValue"] is None
         assert ds.seed.dtype.itemsize <= 8
+
+
+def test_the_checker_flags_what_the_pipeline_avoids(store, tmp_path):
+    """Positive controls: the same checker, the same rule set, finds errors in files broken the
+    ways pipeline/cf.py guards against -- a variable in reduced units written with its reduced
+    unit as ``units`` (not UDUNITS), and a dimension ``time`` with units that are not calendar
+    time -- so the empty error lists above mean something."""
+    import xarray as xr
+
+    with xr.open_dataset(os.path.join(store, "cf_steady.nc")) as ds:
+        bad = ds.load()
+    bad.sigma_xy.attrs["units"] = "force / length"           # not a UDUNITS unit
+    path = str(tmp_path / "bad_units.nc")
+    bad.to_netcdf(path)
+    errors = _errors(path, tmp_path)
+    assert any("sigma_xy" in m and "units" in m for m in errors), errors
+    with xr.open_dataset(os.path.join(store, "cf_pulled.nc")) as ds:
+        pulled = ds.load()
+    renamed = pulled.rename({"pull_time": "time"})
+    renamed["time"].attrs["units"] = "time"                   # a dimension `time` that is not calendar time
+    path = str(tmp_path / "bad_time.nc")
+    renamed.to_netcdf(path)
+    assert any("time" in m for m in _errors(path, tmp_path))

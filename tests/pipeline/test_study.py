@@ -2,9 +2,11 @@
 
 import os
 
+import tomllib
+
 import pytest
 
-from chainshear.pipeline import StudyError, load_study
+from chainshear.pipeline import StudyError, load_study, parse_study
 from tests.pipeline.conftest import cli, write_study
 
 
@@ -177,6 +179,22 @@ BAD = {
     "cases_empty": ('[sweep]\ncases = []', "sweep.cases", "non-empty"),
     "bad_kind": ('kind = "sheared"', "kind", "unknown study kind"),
     "checkpoint_negative": ('[scene]\nn_particles = 128\ncheckpoint_every = -1', "checkpoint_every", ""),
+    # values the store could not write, or names it could not use as file names (before any task runs)
+    "seed_beyond_32_bits": ('[scene]\nn_particles = 128\n[sweep]\nseed = [0, 2147483648]', "sweep.seed", "32-bit"),
+    "seed_beyond_64_bits": ('[scene]\nn_particles = 128\n[sweep]\nseed = [0, 1180591620717411303424]', "sweep.seed",
+                            "32-bit"),
+    "int_axis_beyond_32_bits": ('[scene]\nn_particles = 128\n[sweep]\n"relax.max_steps" = [100, 4294967296]',
+                                "sweep.relax.max_steps", "32-bit"),
+    "case_beyond_32_bits": ('[scene]\nn_particles = 128\n[sweep]\ncases = [{seed = 3000000000}]', "sweep.cases[...].seed",
+                            "32-bit"),
+    "plot_name_with_a_path": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_xy"\nname = "../../escape"',
+                              "plot[0].name", "file name"),
+    "plot_name_with_a_separator": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_xy"\nname = "a/b"',
+                                   "plot[0].name", "file name"),
+    "plot_name_hidden": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_xy"\nname = ".hidden"', "plot[0].name",
+                         "file name"),
+    "study_name_dot_dot": ('name = ".."\n[scene]\nn_particles = 128', "name", "file name"),
+    "study_name_with_a_separator": ('name = "a\\\\b"\n[scene]\nn_particles = 128', "name", "file name"),
 }
 
 
@@ -244,6 +262,33 @@ def test_a_study_beyond_reason_is_refused_with_its_estimate(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "core time" in err and "--allow-expensive" in err and not (tmp_path / "s").exists()
     assert main(["validate", path, "--allow-expensive"]) == 0
+
+
+@pytest.mark.parametrize("per_task_days, n_tasks, refused", [
+    (8.0, 1, True),      # one task past the 7-day task limit, the study (8 days) within its 30
+    (1.0, 40, True),     # every task within its limit, the study (40 days) past 30
+    (6.9, 4, False),     # both within: 6.9 < 7 per task, 27.6 < 30 in all
+    (7.0, 4, False),     # at the task limit exactly (not beyond it)
+])
+def test_each_cost_limit_refuses_on_its_own(per_task_days, n_tasks, refused):
+    """The two limits of check_cost, each alone (the whole-study test above exceeds both)."""
+    import dataclasses
+
+    from chainshear.pipeline.study import MAX_STUDY_CORE_SECONDS, MAX_TASK_CORE_SECONDS, check_cost
+
+    base = parse_study(tomllib.loads("[scene]\nn_particles = 128"), text="")
+    task = base.tasks[0]
+    tasks = [dataclasses.replace(task, hash=f"{k:016x}", packing_hash=f"p{k}", cost=(1.0, per_task_days * 86400.0, 0.0))
+             for k in range(n_tasks)]
+    study = dataclasses.replace(base, tasks=tasks)
+    assert MAX_TASK_CORE_SECONDS == 7 * 86400 and MAX_STUDY_CORE_SECONDS == 30 * 86400
+    if refused:
+        with pytest.raises(StudyError) as err:
+            check_cost(study)
+        assert "--allow-expensive" in str(err.value) and "core time" in str(err.value)
+        check_cost(study, allow_expensive=True)  # the override
+    else:
+        check_cost(study)
 
 
 def test_a_figure_that_fails_after_the_run_is_an_error_and_the_data_stay(tmp_path, capsys, monkeypatch):
