@@ -69,6 +69,23 @@ def test_list_stays_complete_during_a_long_sheared_run(plane_rows):
     assert sim.n_cross_builds > sim.n_builds >= 1
 
 
+def test_the_list_keeps_up_with_images_that_outrun_the_particles():
+    """At a high rate the images slide past the sliding plane faster than any particle moves (the
+    plane slips: README "High rates"), so the plane part's margin must count the images' own
+    motion, rate * Ly per unit time.  Every contact is listed at every step of such a run."""
+    scene = Scene(n_particles=256, protocol=Protocol(rate=0.5, strain=1.5))
+    sim = ShearedPacking(scene, prepare(scene))
+    sim.ensure_list()
+    steps = int(round(1.5 / (0.5 * scene.numerics.dt)))
+    for _ in range(steps):
+        sim.advance(1)
+        nl = sim.nl
+        listed = _as_set(nl.pi, nl.pj, nl.npairs)
+        contacts = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, sim.offset_at(sim.step), 0.0, None, None))
+        assert contacts <= listed, (sim.step, contacts - listed)
+    assert sim.n_cross_builds > 10
+
+
 def test_two_part_list_equals_brute_force_right_after_a_rebuild():
     scene = Scene(n_particles=512, protocol=Protocol(rate=0.1, strain=1.0))
     sim = ShearedPacking(scene, prepare(scene))

@@ -34,6 +34,23 @@ def test_continued_run_equals_uninterrupted(chain_scene, chain_packing):
     assert np.array_equal(full.sigma_xy, with_ckpt.sigma_xy)
 
 
+def test_a_run_resumed_from_any_checkpoint_rebuilds_its_list_at_the_same_steps(chain_scene, chain_packing):
+    """Resumed from each of nine checkpoints of a run with many list rebuilds (a small skin), the
+    run is the uninterrupted one bit for bit and rebuilds its neighbour list as often: the
+    checkpoint carries what decides when the list is tested and rebuilt (its margins, its
+    reference positions), not only the particles."""
+    scene = chain_scene.replace(protocol=Protocol(rate=0.05, strain=1.0), numerics=Numerics(skin=0.4),
+                                observables=Observables(sigma_xy=StressSampling(every=0.01)))
+    full = run(scene, packing=chain_packing)
+    saved = []
+    run(scene, packing=chain_packing, on_checkpoint=saved.append, checkpoint_every=0.1)
+    assert len(saved) == 9 and full.n_builds > 20
+    for k, st in enumerate(saved):
+        cont = run(scene, packing=chain_packing, checkpoint=st)
+        assert cont.n_builds == full.n_builds, k
+        assert np.array_equal(full.sigma_xy, cont.sigma_xy), k
+
+
 def test_observing_does_not_perturb_the_trajectory(chain_scene, chain_packing):
     plain = run(chain_scene, packing=chain_packing)
     many = run(chain_scene.replace(observables=ALL_OBS), packing=chain_packing)
@@ -179,3 +196,7 @@ def test_prefix_samples_refuses_runs_that_are_not_the_first_part(chain_scene):
     assert prefix_samples(short, extra) is not None
     pulled = PulledChainScene()
     assert prefix_samples(pulled, pulled) is None  # the pulled chain declares no trajectory
+    # with nothing observed, only the lengths tell them apart: the longer run is not a prefix
+    blind = Observables(sigma_xy=None)
+    assert prefix_samples(long.replace(observables=blind), short.replace(observables=blind)) is None
+    assert prefix_samples(short.replace(observables=blind), long.replace(observables=blind)) is not None

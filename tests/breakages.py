@@ -1,0 +1,244 @@
+"""Deliberate breakages of the numba kernels, each of which the suite must catch.
+
+Mutation tools (mutmut, cosmic-ray) cannot see inside numba-compiled code, so for the engine's
+kernels this table is the equivalent: each entry is a small, plausible bug -- a sign, a factor,
+a dropped term, an index off by one -- in integration, Lees-Edwards geometry, every force term,
+the topology, the neighbour list, the observables, checkpoints, cuts and the drive, with the
+tests that should catch it.  The script applies each to a fresh copy of the tree, runs those
+tests there with an empty numba cache (a cached caller keeps the callees it was compiled with,
+so a shared cache could hide a broken kernel), and reports which test caught it.  It also runs
+the same tests on the unbroken copy first: a breakage only counts as caught if they pass there.
+
+    python -m tests.breakages               # every entry, two at a time; a markdown table
+    python -m tests.breakages --jobs 1 le_offset_sign contacts_reaction
+
+Not part of the test suite (each entry compiles the engine afresh: ~1 minute each); run it on
+demand after changing kernels or tests, and update docs/measured/breakages.md.
+"""
+
+import argparse
+import concurrent.futures
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+T_INTEGRATE = "tests/engine/test_integrate.py"
+T_TERMS = "tests/engine/test_terms.py"
+T_PARTITION = "tests/engine/test_partition.py"
+T_SIM = "tests/engine/test_simulate.py"
+T_OPTIONS = "tests/engine/test_options.py"
+T_REGRESSION = "tests/test_regression.py"
+
+#: (id, area, file, the exact text (once in the file), its replacement, tests to run, what it breaks)
+BREAKAGES = [
+    # -- integration
+    ("integ_damping_sign", "integration", "engine/integrate.py", "    a = 1.0 - c\n", "    a = 1.0 + c\n",
+     [T_INTEGRATE], "the mid-step damping factor (1 - c) becomes (1 + c)"),
+    ("integ_half_kick", "integration", "engine/integrate.py", "    dtm = dt / mass\n", "    dtm = 0.5 * dt / mass\n",
+     [T_INTEGRATE], "the force enters the kick with half its weight"),
+    ("integ_drift", "integration", "engine/integrate.py", "            pos[i, 1] += dt * vy\n",
+     "            pos[i, 1] += 0.5 * dt * vy\n", [T_INTEGRATE, T_REGRESSION], "positions drift at half the speed in y"),
+    ("speed_alarm_off", "integration", "engine/integrate.py", "        if max(vz2, vb2) > vmax2:\n",
+     "        if False:\n", [T_INTEGRATE], "the speed alarm never fires"),
+    # -- Lees-Edwards geometry and the drive
+    ("le_offset_sign", "Lees-Edwards", "engine/space.py", "        dy -= Ly\n        dx -= offset\n",
+     "        dy -= Ly\n        dx += offset\n", ["tests/engine/test_minimum_image.py"],
+     "the minimum image across the sliding plane shifts the wrong way"),
+    ("le_image_velocity", "Lees-Edwards", "engine/space.py", "            vel[i, 0] -= image_velocity\n",
+     "            vel[i, 0] += image_velocity\n", [T_SIM, T_REGRESSION],
+     "a particle leaving through the top keeps the wrong velocity jump"),
+    ("le_wrap_offset", "Lees-Edwards", "engine/space.py", "            pos[i, 1] = y + Ly\n            pos[i, 0] += offset\n",
+     "            pos[i, 1] = y + Ly\n", ["tests/engine/test_space.py", T_REGRESSION],
+     "a particle re-entering at the top is not shifted by the offset"),
+    ("cyclic_rate_sign", "drive", "engine/space.py", "        return 2.0 * amplitude - s, -rate\n",
+     "        return 2.0 * amplitude - s, rate\n", ["tests/engine/test_space.py", T_REGRESSION],
+     "the cyclic protocol's reverse leg keeps the forward rate"),
+    ("affine_centre", "drive", "engine/integrate.py", "                ux = rnow * (pos[i, 1] - 0.5 * Ly)\n",
+     "                ux = rnow * pos[i, 1]\n", [T_OPTIONS], "the affine streaming profile is centred at y = 0"),
+    ("margin_ignores_images", "drive", "engine/integrate.py", " + abs(rate2) * Ly * dt\n", "\n",
+     [T_PARTITION], "the list's plane-part margin forgets that the images slide at rate * Ly"),
+    # -- force terms
+    ("contacts_reaction", "contacts", "engine/terms/contacts.py", "        force[j, 0] -= fx\n",
+     "        force[j, 0] += fx\n", [T_TERMS], "Newton's third law broken for contacts (x)"),
+    ("contacts_energy_factor", "contacts", "engine/terms/contacts.py", "            e += 0.5 * cp.kg * d * d\n",
+     "            e += cp.kg * d * d\n", [T_TERMS], "contact energy twice the force's potential"),
+    ("contacts_virial_factor", "contacts", "engine/terms/contacts.py",
+     "            f = cp.kg * (s - r) / r if r > 1e-12 else 0.0\n",
+     "            f = 0.5 * cp.kg * (s - r) / r if r > 1e-12 else 0.0\n", [T_TERMS], "contact virial at half the force"),
+    ("bonds_rest_length", "bonds", "engine/terms/bonds.py",
+     "        r = math.sqrt(dx * dx + dy * dy)\n        f = kb * (bp.rest[b] - r) / r\n        force[i, 0]",
+     "        r = math.sqrt(dx * dx + dy * dy)\n        f = kb * (0.95 * bp.rest[b] - r) / r\n        force[i, 0]",
+     [T_TERMS], "bond forces about a rest length 5 % short of the energy's"),
+    ("bonds_ignore_broken", "bonds", "engine/terms/bonds.py",
+     "    kb = bp.kb\n    for b in range(bp.bi.shape[0]):\n        if not bp.alive[b]:\n            continue\n",
+     "    kb = bp.kb\n    for b in range(bp.bi.shape[0]):\n", [T_TERMS], "a broken bond still pulls"),
+    ("bending_stiffness", "bending", "engine/terms/bending.py", "    g = -ap.kappa * psi\n",
+     "    g = -0.5 * ap.kappa * psi\n", [T_TERMS], "bending force at half its energy's gradient"),
+    ("bending_centre", "bending", "engine/terms/bending.py", "        force[b, 0] -= fax + fcx\n",
+     "        force[b, 0] -= fax\n", [T_TERMS], "the centre bead does not take the end beads' reaction"),
+    ("breaking_threshold", "breaking", "engine/terms/breaking.py", "        lim = bp.limit * bp.rest[b]\n",
+     "        lim = bp.limit\n", [T_TERMS], "the break length is not scaled by the rest length"),
+    ("breaking_mapping", "breaking", "engine/terms/breaking.py", "1.0 + float(scene.chains.break_strain)",
+     "float(scene.chains.break_strain) + 1.05", [T_TERMS], "break_strain maps to a threshold 5 % too far"),
+    ("breaking_keeps_exclusion", "breaking", "engine/terms/breaking.py", "        excl_next[i] = -1\n",
+     "        excl_next[i] = excl_next[i]\n", [T_TERMS], "freed beads stay excluded from each other's contacts"),
+    # -- topology
+    ("topology_angles_short", "topology", "engine/topology.py", "            for k in range(int(L) - 2):\n",
+     "            for k in range(int(L) - 3):\n", ["tests/engine/test_topology.py", T_TERMS],
+     "each chain's last angle is missing"),
+    ("topology_exclusion_swap", "topology", "engine/topology.py", "            excl_prev[bj] = bi\n",
+     "            excl_prev[bi] = bj\n", ["tests/engine/test_topology.py", T_PARTITION],
+     "the backward exclusion is stored on the wrong bead"),
+    # -- neighbour list
+    ("list_no_skin", "neighbour list", "engine/partition.py", "                s = ri + sr[m]\n                rc = s + skin\n",
+     "                s = ri + sr[m]\n                rc = s\n", [T_PARTITION], "the bulk search drops the skin"),
+    ("list_stencil_shift", "neighbour list", "engine/partition.py",
+     "                    col = min(int(xs / cw), ncx - 1) + k - 3\n",
+     "                    col = min(int(xs / cw), ncx - 1) + k - 2\n", [T_PARTITION, "tests/engine/test_minimum_image.py"],
+     "the stencil's row above is one column off"),
+    ("list_margin_bulk", "neighbour list", "engine/integrate.py", "        margin[0] -= 2.0 * vb\n",
+     "        margin[0] -= 0.0 * vb\n", [T_PARTITION], "the bulk list's margin never shrinks: it is never tested"),
+    ("list_cross_test_skips_zone", "neighbour list", "engine/partition.py", "        if use_skip and skip[i]:\n            continue\n        dx = pos[i, 0] - ref_pos[i, 0]",
+     "        if skip[i]:\n            continue\n        dx = pos[i, 0] - ref_pos[i, 0]", [T_PARTITION],
+     "the plane part's staleness test ignores the plane particles"),
+    # -- observables
+    ("stress_sign", "observables", "engine/observe.py", "    sxy = -wxy / area\n", "    sxy = wxy / area\n",
+     ["tests/engine/test_physics.py", T_REGRESSION], "sigma_xy with the wrong sign"),
+    ("f_perp_component", "observables", "engine/observe.py", "            sy += abs(dy)\n", "            sy += abs(dx)\n",
+     ["tests/engine/test_physics.py", T_REGRESSION], "f_perp measures the flow-parallel extent"),
+    ("profile_bins", "observables", "engine/observe.py", "        b = int(pos[i, 1] / h)\n",
+     "        b = int(pos[i, 1] / h / 2)\n", [T_SIM, T_OPTIONS], "the velocity profile's slabs are twice as tall"),
+    ("kinetic_mass", "observables", "engine/observe.py", "        kxy += mass * vel[i, 0] * vel[i, 1]\n",
+     "        kxy += vel[i, 0] * vel[i, 1]\n", [T_OPTIONS], "the kinetic stress forgets the mass"),
+    ("chain_com_offset", "observables", "engine/observe.py", "        cx -= k * offset\n", "        cx += k * offset\n",
+     ["tests/engine/test_physics.py", T_REGRESSION], "a chain centre folded across the sliding plane shifts the wrong way"),
+    # -- checkpoints
+    ("checkpoint_velocities", "checkpoints", "engine/sheared.py", '        self.vel[:] = st["vel"]\n', "",
+     [T_SIM], "a restored run starts from rest"),
+    ("checkpoint_reference", "checkpoints", "engine/partition.py", '"zone": t.zone, "ref_pos": t.bulk.pos, ',
+     '"zone": t.zone, ', [T_SIM], "the bulk list's reference positions are not in the checkpoint"),
+    ("checkpoint_topology", "checkpoints", "engine/sheared.py",
+     '                st[f"term_{term.name}_{key}"] = arr.copy()\n', "                pass\n", [T_TERMS],
+     "the broken bonds are not in the checkpoint"),
+    # -- cuts from longer runs
+    ("prefix_ignores_settings", "cuts", "engine/simulate.py",
+     "        if _settings(getattr(short.observables, name)) != _settings(getattr(long.observables, name)):\n",
+     "        if False:\n", [T_SIM], "a run is cut from one that observed with other settings"),
+    ("prefix_longer_allowed", "cuts", "engine/simulate.py", " or ks.extent(short) > kl.extent(long):\n", ":\n",
+     [T_SIM], "a longer run is taken for the first part of a shorter one"),
+    ("trajectory_without_packing", "cuts", "pipeline/convert.py", ',\n                   "packing": packing_hash}', "}",
+     ["tests/pipeline/test_runner.py::test_nothing_is_cut_across_a_change_of_the_preparation"],
+     "the trajectory key forgets the packing (issue 25's latent bug)"),
+]
+
+
+#: breakages tried and found *equivalent* (no result can change), kept so that nobody tries them
+#: again as if they were holes: (id, file, the change, why no test can catch it)
+EQUIVALENT = [
+    ("checkpoint_margin", "engine/partition.py", "the list's remaining margins (nl.margin) left out of the checkpoint",
+     "a margin is a lower bound of the exact slack, lowered each step by an upper bound of the motion and reset "
+     "to the exact slack at each test, so it is negative whenever the exact slack is: the list is rebuilt at the "
+     "first step where the exact slack is negative whatever the margins were. A resumed run without them tests "
+     "once more at its first step and is otherwise the same (checked: nine checkpoints, the same bits and the "
+     "same 83 rebuilds)"),
+    ("prefix_longer_allowed", "engine/simulate.py", "prefix_samples without its extent check",
+     "equivalent whenever the scenes observe something (a longer run has more samples, which the sample check "
+     "refuses); not equivalent with nothing observed, and "
+     "test_prefix_samples_refuses_runs_that_are_not_the_first_part now covers that case (it is also in the "
+     "table above)"),
+]
+
+
+def _copy_tree(dest):
+    files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
+    for f in files:
+        src = os.path.join(ROOT, f)
+        if not os.path.isfile(src):
+            continue
+        os.makedirs(os.path.dirname(os.path.join(dest, f)) or dest, exist_ok=True)
+        shutil.copy2(src, os.path.join(dest, f))
+    # the package as installed: chainshear.engine -> engine/, chainshear.pipeline -> pipeline/
+    pkg = os.path.join(dest, "_pkg", "chainshear")
+    os.makedirs(pkg)
+    open(os.path.join(pkg, "__init__.py"), "w").close()
+    for name in ("engine", "pipeline"):
+        os.symlink(os.path.join(dest, name), os.path.join(pkg, name))
+
+
+def _run_tests(tree, tests):
+    env = {k: v for k, v in os.environ.items() if k not in ("CI", "CHAINSHEAR_REQUIRE_REFERENCES")}
+    env["PYTHONPATH"] = os.path.join(tree, "_pkg") + os.pathsep + tree
+    env["NUMBA_CACHE_DIR"] = os.path.join(tree, "_numba")
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-rf", *tests],
+                          cwd=tree, env=env, capture_output=True, text=True)
+    out = proc.stdout + proc.stderr
+    failed = re.findall(r"^FAILED (\S+)", out, re.M) or re.findall(r"^ERROR (\S+)", out, re.M)
+    return proc.returncode, failed, time.perf_counter() - t0, out
+
+
+def check(entry, keep=False):
+    """(id, caught, the catching test or why not, seconds) for one breakage."""
+    bid, area, path, old, new, tests, what = entry
+    with tempfile.TemporaryDirectory(prefix=f"breakage-{bid}-") as tree:
+        _copy_tree(tree)
+        target = os.path.join(tree, path)
+        with open(target) as f:
+            text = f.read()
+        if text.count(old) != 1:
+            return bid, False, f"the text to break occurs {text.count(old)} times in {path}", 0.0
+        with open(target, "w") as f:
+            f.write(text.replace(old, new))
+        rc, failed, secs, out = _run_tests(tree, tests)
+        if rc == 0:
+            return bid, False, "not caught: " + " ".join(tests), secs
+        if not failed:
+            return bid, False, "the tests did not run: " + out[-400:].replace("\n", " "), secs
+        return bid, True, failed[0], secs
+
+
+def control(tests):
+    """The same tests on the unbroken copy: they must pass, or a 'catch' means nothing."""
+    with tempfile.TemporaryDirectory(prefix="breakage-control-") as tree:
+        _copy_tree(tree)
+        return _run_tests(tree, sorted(set(tests)))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("ids", nargs="*", help="only these entries")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--no-control", action="store_true")
+    args = ap.parse_args(argv)
+    entries = [e for e in BREAKAGES if not args.ids or e[0] in args.ids]
+    if not args.no_control:
+        rc, failed, secs, out = control([t for e in entries for t in e[5]])
+        if rc != 0:
+            print(f"control failed: the unbroken tree fails {failed or out[-800:]}")
+            return 2
+        print(f"control: the named tests pass on the unbroken tree ({secs:.0f} s)", flush=True)
+    results = {}
+    with concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
+        for bid, caught, how, secs in pool.map(check, entries):
+            results[bid] = (caught, how, secs)
+            print(f"{bid}: {'caught by ' + how if caught else how} ({secs:.0f} s)", flush=True)
+    print("\n| breakage | area | what it breaks | caught by |\n|---|---|---|---|")
+    for bid, area, path, _, _, _, what in entries:
+        caught, how, _ = results[bid]
+        print(f"| `{bid}` ({path}) | {area} | {what} | {('`' + how + '`') if caught else '**' + how + '**'} |")
+    print("\nTried and equivalent (not run; see EQUIVALENT in tests/breakages.py):")
+    for bid, path, what, why in EQUIVALENT:
+        print(f"- `{bid}` ({path}): {what}. {why}")
+    missed = [b for b, (c, _, _) in results.items() if not c]
+    print(f"\n{len(results) - len(missed)} of {len(results)} caught" + (f"; not caught: {', '.join(missed)}" if missed else ""))
+    return 1 if missed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""Mutation testing of the pure-Python pipeline with cosmic-ray, on demand (not in CI).
+
+cosmic-ray mutates one module at a time (operators: comparisons, arithmetic, boolean and unary
+operators, numbers, break/continue, exceptions, ...) and runs the tests that cover that module
+for each mutant; a mutant the tests do not fail *survives*.  Each survivor is either killed by a
+new test or listed in docs/measured/mutation.md as equivalent (no behaviour changes), with why.
+
+The run happens in a fresh copy of the tree (cosmic-ray edits the files it mutates), importing
+the copy as ``chainshear`` (see tests/breakages.py), with one numba cache for the whole run (the
+engine is not mutated).  Needs ``pip install cosmic-ray``.
+
+    python -m tests.mutants hashing cf store      # these modules; a markdown summary
+    python -m tests.mutants --list                 # the modules and their tests
+"""
+
+import argparse
+import json
+import os
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import time
+
+from tests.breakages import _copy_tree
+
+#: module of pipeline/ -> the tests that cover it (short, so that a mutant's run is short)
+MODULES = {
+    "hashing": ["tests/pipeline/test_hashing.py", "tests/test_regression.py::test_demo_task_hashes_are_unchanged"],
+    "cf": ["tests/pipeline/test_cf.py"],
+    "store": ["tests/pipeline/test_store.py"],
+    "convert": ["tests/pipeline/test_runner.py", "tests/pipeline/test_cf.py"],
+    "study": ["tests/pipeline/test_study.py"],
+    "adaptive": ["tests/pipeline/test_adaptive.py"],
+    "runner": ["tests/pipeline/test_runner.py"],
+}
+
+CONFIG = """[cosmic-ray]
+module-path = "pipeline/{module}.py"
+timeout = {timeout}
+excluded-modules = []
+test-command = "{python} -m pytest -x -q -p no:cacheprovider {tests}"
+
+[cosmic-ray.distributor]
+name = "local"
+"""
+
+
+def _outcome(value):
+    """'killed', 'survived' or 'incompetent' whatever spelling the cosmic-ray version stores."""
+    return str(value).split(".")[-1].lower()
+
+
+def _survivors(db):
+    """[(job id, operator, occurrence, diff)] of the mutants that survived, from cosmic-ray's
+    session database."""
+    out = subprocess.run([sys.executable, "-m", "cosmic_ray.cli", "dump", db], capture_output=True, text=True)
+    rows = []
+    for line in out.stdout.splitlines():
+        job, result = json.loads(line)
+        if result and _outcome(result.get("test_outcome")) == "survived":
+            m = job["mutations"][0]
+            rows.append((job["job_id"], m["operator_name"], m["occurrence"], result.get("diff", "")))
+    return rows
+
+
+def _counts(db):
+    with sqlite3.connect(db) as con:
+        try:
+            rows = con.execute("select test_outcome, count(*) from work_results group by test_outcome").fetchall()
+        except sqlite3.Error:
+            return {}
+    out = {}
+    for k, v in rows:
+        out[_outcome(k)] = out.get(_outcome(k), 0) + v
+    return out
+
+
+def run_module(module, tree, timeout):
+    env = dict(os.environ)
+    env.pop("CI", None)
+    env.pop("CHAINSHEAR_REQUIRE_REFERENCES", None)
+    env["PYTHONPATH"] = os.path.join(tree, "_pkg") + os.pathsep + tree
+    env["NUMBA_CACHE_DIR"] = os.path.join(tree, "_numba")
+    cfg = os.path.join(tree, f"cr-{module}.toml")
+    db = os.path.join(tree, f"cr-{module}.sqlite")
+    with open(cfg, "w") as f:
+        f.write(CONFIG.format(module=module, timeout=timeout, python=sys.executable, tests=" ".join(MODULES[module])))
+    t0 = time.perf_counter()
+    cr = [sys.executable, "-m", "cosmic_ray.cli"]
+    subprocess.run(cr + ["init", cfg, db], cwd=tree, env=env, check=True, capture_output=True)
+    base = subprocess.run(cr + ["baseline", cfg], cwd=tree, env=env, capture_output=True, text=True)
+    if base.returncode != 0:
+        raise RuntimeError(f"{module}: the tests fail on the unmutated module:\n{base.stdout[-2000:]}{base.stderr[-2000:]}")
+    subprocess.run(cr + ["exec", cfg, db], cwd=tree, env=env, check=True, capture_output=True)
+    return _counts(db), _survivors(db), time.perf_counter() - t0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("modules", nargs="*", default=list(MODULES))
+    ap.add_argument("--timeout", type=float, default=300.0, help="seconds per mutant's test run")
+    ap.add_argument("--list", action="store_true")
+    args = ap.parse_args(argv)
+    if args.list:
+        for m, tests in MODULES.items():
+            print(f"{m}: {' '.join(tests)}")
+        return 0
+    with tempfile.TemporaryDirectory(prefix="mutants-") as tree:
+        _copy_tree(tree)
+        total = {"killed": 0, "survived": 0}
+        for module in args.modules:
+            counts, survivors, secs = run_module(module, tree, args.timeout)
+            killed, survived = counts.get("killed", 0), counts.get("survived", 0)
+            total["killed"] += killed
+            total["survived"] += survived
+            n = sum(counts.values())
+            print(f"\n## pipeline/{module}.py: {killed} of {n} mutants killed ({100 * killed / max(n, 1):.0f} %), "
+                  f"{survived} survived, {secs / 60:.1f} min\n", flush=True)
+            print(f"outcomes: {counts}")
+            for job, op, occ, diff in survivors:
+                print(f"\n### survivor {job[:8]}: {op} #{occ}\n```diff\n{diff.strip()}\n```")
+        n = total["killed"] + total["survived"]
+        print(f"\nscore: {total['killed']} of {n} killed ({100 * total['killed'] / max(n, 1):.0f} %)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
