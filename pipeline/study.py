@@ -134,7 +134,7 @@ def _axis_path(kind, name, where):
 
 #: the integers a dataset coordinate can hold: CF-1.8 has no 64-bit integers, so the store writes
 #: integer coordinates (sweep values such as seeds) as 32-bit
-COORD_INT_RANGE = (-2**31, 2**31 - 1)
+COORD_INT_RANGE = (-(2**31 - 1), 2**31 - 1)  # symmetric, as pipeline.cf checks |value| < 2**31
 #: what a study or figure name may be: it becomes a file name in the store (``<name>.nc``,
 #: ``figures/<study>-<name>.png``), so no path separators, no leading dot, nothing a shell or
 #: another file system would read otherwise

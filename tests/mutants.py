@@ -96,12 +96,52 @@ def run_module(module, tree, timeout):
     return _counts(db), _survivors(db), time.perf_counter() - t0
 
 
+def recheck(db, module, tree):
+    """Run the module's tests (as they are now) against each mutant that survived in an earlier
+    session ``db``: [(job id, operator, occurrence, killed now)].  For killing survivors with new
+    tests without rerunning every mutant."""
+    env = dict(os.environ)
+    env.pop("CI", None)
+    env.pop("CHAINSHEAR_REQUIRE_REFERENCES", None)
+    env["PYTHONPATH"] = os.path.join(tree, "_pkg") + os.pathsep + tree
+    env["NUMBA_CACHE_DIR"] = os.path.join(tree, "_numba")
+    path = os.path.join(tree, "pipeline", f"{module}.py")
+    with open(path) as f:
+        original = f.read()
+    out = []
+    for job, op, occ, _ in _survivors(db):
+        subprocess.run([sys.executable, "-m", "cosmic_ray.cli", "apply", f"pipeline/{module}.py", op, str(occ)],
+                       cwd=tree, env=env, check=True, capture_output=True)
+        try:
+            proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *MODULES[module]],
+                                  cwd=tree, env=env, capture_output=True, text=True, timeout=600)
+            killed = proc.returncode != 0
+        except subprocess.TimeoutExpired:
+            killed = True
+        finally:
+            with open(path, "w") as f:
+                f.write(original)
+        out.append((job, op, occ, killed))
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("modules", nargs="*", default=list(MODULES))
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per mutant's test run")
     ap.add_argument("--list", action="store_true")
+    ap.add_argument("--recheck", metavar="DB", help="a cosmic-ray session of one module (give that module): rerun "
+                    "the tests as they are now against its survivors only")
     args = ap.parse_args(argv)
+    if args.recheck:
+        (module,) = args.modules
+        with tempfile.TemporaryDirectory(prefix="mutants-") as tree:
+            _copy_tree(tree)
+            rows = recheck(os.path.abspath(args.recheck), module, tree)
+        for job, op, occ, killed in rows:
+            print(f"{job[:8]} {op} #{occ}: {'killed now' if killed else 'survives'}")
+        print(f"{sum(r[3] for r in rows)} of {len(rows)} survivors killed by the tests as they are now")
+        return 0
     if args.list:
         for m, tests in MODULES.items():
             print(f"{m}: {' '.join(tests)}")

@@ -140,3 +140,29 @@ def test_the_checker_flags_what_the_pipeline_avoids(store, tmp_path):
     path = str(tmp_path / "bad_time.nc")
     renamed.to_netcdf(path)
     assert any("time" in m for m in _errors(path, tmp_path))
+
+
+def test_to_cf_appends_history_and_guards_the_32_bit_integers():
+    """Unit checks of pipeline/cf.py that the datasets above never exercise (mutation testing
+    found them unguarded): a history line is appended to an existing history, on a new line; a
+    64-bit integer variable is written as int32 when it fits, from 2**30 to 2**31 - 1 included,
+    and refused beyond; the caller's dataset keeps its own attributes."""
+    import numpy as np
+    import xarray as xr
+
+    from chainshear.pipeline.cf import to_cf
+
+    ds = xr.Dataset({"n": ("k", np.array([1, 2**30, 2**31 - 1], dtype=np.int64))},
+                    attrs={"history": "2026-01-01T00:00:00Z: made by hand"})
+    ds.n.attrs["units"] = "length"
+    out, enc = to_cf(ds, history="checked")
+    first, second = out.attrs["history"].split("\n")
+    assert first == "2026-01-01T00:00:00Z: made by hand" and second.endswith(": checked")
+    assert enc["n"]["dtype"] == "int32"
+    assert out.n.attrs == {"units": "1", "reduced_units": "length"} and ds.n.attrs == {"units": "length"}
+    assert ds.attrs["history"] == "2026-01-01T00:00:00Z: made by hand"
+    fresh, _ = to_cf(xr.Dataset(), history="new")
+    assert fresh.attrs["history"].endswith(": new") and "\n" not in fresh.attrs["history"]
+    for big in (2**31, 2**31 + 5, -(2**31) - 1, 3**31):
+        with pytest.raises(ValueError, match="32-bit"):
+            to_cf(xr.Dataset({"n": ("k", np.array([0, big], dtype=np.int64))}))

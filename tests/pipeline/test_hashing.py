@@ -44,3 +44,24 @@ def test_a_new_preparation_gives_new_packings_and_new_task_hashes(tmp_path, monk
     new = load_study(write_study(tmp_path, text, "b"))
     assert [t.scene for t in old.tasks] == [t.scene for t in new.tasks]
     assert all(a.packing_hash != b.packing_hash and a.hash != b.hash for a, b in zip(old.tasks, new.tasks))
+
+
+def test_distinct_values_keep_distinct_hashes():
+    """Normalising must not merge what differs (mutation testing found negatives hashed as 0):
+    signs, small differences beyond 12 digits' rounding, infinities, types that mean different
+    scenes (a string "1" is not the number 1)."""
+    values = [-1.5, -1e-9, 0.0, 1e-9, 1.5, 2.0, 1.000000001, float("inf"), float("-inf"), "1", 1, None, True, [1.5]]
+    hashes = [digest({"a": v}) for v in values]
+    assert len(set(hashes)) == len(values)
+    assert normalise(-1.5) == -1.5 and normalise(-1e-300) == -1e-300
+
+
+def test_numpy_scalars_hash_as_their_python_values_and_other_objects_are_refused():
+    import numpy as np
+    import pytest
+
+    assert normalise(np.float64(0.1) + np.float64(0.2)) == 0.3
+    assert normalise(np.int64(3)) == 3 and isinstance(normalise(np.int64(3)), int)
+    assert digest({"a": np.float32(2.0)}) == digest({"a": 2.0})
+    with pytest.raises(TypeError, match="cannot hash a object"):
+        normalise(object())

@@ -111,3 +111,48 @@ def test_a_checkpoint_of_another_task_is_ignored(done):
     with xr.open_dataset(store.task_path(b.hash)) as ds:
         assert int(ds.attrs["resumed_from_step"]) == 0
     assert np.array_equal(_sigma(out), good)
+
+
+def test_a_second_lock_is_refused_naming_the_holder_and_is_locked_says_so(tmp_path):
+    """flock locks belong to an open file: a second Store on the same directory, even in this
+    process, is refused while the first holds it, with the holder's pid in the message; the
+    lock is released on exit; a store that never had a run is not locked."""
+    from chainshear.pipeline.store import StoreBusy
+
+    root = str(tmp_path / "s")
+    assert not Store(root).is_locked()
+    with Store(root).lock():
+        assert Store(root).is_locked()
+        with pytest.raises(StoreBusy) as err:
+            with Store(root).lock():
+                pass
+        assert f"pid {os.getpid()} since" in str(err.value) and "--out DIR" in str(err.value)
+    assert not Store(root).is_locked()
+    with Store(root).lock():  # free again
+        pass
+
+
+def test_the_trajectory_index_is_read_back_and_a_damaged_one_is_moved_aside(tmp_path):
+    store = Store(str(tmp_path / "s"))
+    assert store.runs_of("k") == {}
+    store.note_run("k", "a" * 16, 2.0)
+    store.note_run("k", "b" * 16, 1.0)
+    store.note_run("k", "a" * 16, 2.0)  # again: unchanged
+    assert store.runs_of("k") == {"a" * 16: 2.0, "b" * 16: 1.0}
+    for bad in ("{not json", '{"tasks": 3}', '{"other": {}}', '{"tasks": {"x": "far"}}'):
+        with open(store.trajectory_path("k"), "w") as fh:
+            fh.write(bad)
+        assert store.runs_of("k") == {}, bad
+        assert not os.path.exists(store.trajectory_path("k"))
+    assert len(os.listdir(os.path.join(store.root, "corrupt"))) == 4
+
+
+def test_a_failure_record_round_trips_and_a_damaged_one_reads_as_none(tmp_path):
+    store = Store(str(tmp_path / "s"))
+    assert store.failure("c" * 16) is None
+    store.record_failure("c" * 16, "InstabilityError: boom", {"seed": 1})
+    rec = store.failure("c" * 16)
+    assert rec["error"] == "InstabilityError: boom" and rec["coords"] == {"seed": 1}
+    with open(store.failed_path("c" * 16), "w") as fh:
+        fh.write("{truncated")
+    assert store.failure("c" * 16) is None
