@@ -16,6 +16,7 @@ engine is not mutated).  Needs ``pip install cosmic-ray``.
 import argparse
 import json
 import os
+import shutil
 import sqlite3
 import subprocess
 import sys
@@ -130,6 +131,7 @@ def main(argv=None):
     ap.add_argument("modules", nargs="*", default=list(MODULES))
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per mutant's test run")
     ap.add_argument("--list", action="store_true")
+    ap.add_argument("--keep", metavar="DIR", help="copy each module's cosmic-ray session database here (for --recheck)")
     ap.add_argument("--recheck", metavar="DB", help="a cosmic-ray session of one module (give that module): rerun "
                     "the tests as they are now against its survivors only")
     args = ap.parse_args(argv)
@@ -151,6 +153,9 @@ def main(argv=None):
         total = {"killed": 0, "survived": 0}
         for module in args.modules:
             counts, survivors, secs = run_module(module, tree, args.timeout)
+            if args.keep:
+                os.makedirs(args.keep, exist_ok=True)
+                shutil.copy2(os.path.join(tree, f"cr-{module}.sqlite"), args.keep)
             killed, survived = counts.get("killed", 0), counts.get("survived", 0)
             total["killed"] += killed
             total["survived"] += survived

@@ -159,6 +159,8 @@ def test_to_cf_appends_history_and_guards_the_32_bit_integers():
     first, second = out.attrs["history"].split("\n")
     assert first == "2026-01-01T00:00:00Z: made by hand" and second.endswith(": checked")
     assert enc["n"]["dtype"] == "int32"
+    assert enc["n"]["zlib"] is True and enc["n"]["complevel"] == 1   # data variables compressed, lightly
+    assert out.attrs["title"] == "chainshear dataset" and out.attrs["Conventions"] == "CF-1.8"
     assert out.n.attrs == {"units": "1", "reduced_units": "length"} and ds.n.attrs == {"units": "length"}
     assert ds.attrs["history"] == "2026-01-01T00:00:00Z: made by hand"
     fresh, _ = to_cf(xr.Dataset(), history="new")
