@@ -155,7 +155,8 @@ EQUIVALENT = [
 ]
 
 
-def _copy_tree(dest):
+def copy_tree(dest):
+    """The repository's tracked files in ``dest``, importable as ``chainshear`` (see :func:`tree_env`)."""
     files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
     for f in files:
         src = os.path.join(ROOT, f)
@@ -171,10 +172,17 @@ def _copy_tree(dest):
         os.symlink(os.path.join(dest, name), os.path.join(pkg, name))
 
 
-def _run_tests(tree, tests):
+def tree_env(tree):
+    """The environment that imports the copy ``tree`` as ``chainshear`` (and its ``tests``), with
+    a numba cache of its own; references are not required (a developer's run)."""
     env = {k: v for k, v in os.environ.items() if k not in ("CI", "CHAINSHEAR_REQUIRE_REFERENCES")}
     env["PYTHONPATH"] = os.path.join(tree, "_pkg") + os.pathsep + tree
     env["NUMBA_CACHE_DIR"] = os.path.join(tree, "_numba")
+    return env
+
+
+def _run_tests(tree, tests):
+    env = tree_env(tree)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-rf", *tests],
                           cwd=tree, env=env, capture_output=True, text=True)
@@ -187,7 +195,7 @@ def check(entry, keep=False):
     """(id, caught, the catching test or why not, seconds) for one breakage."""
     bid, area, path, old, new, tests, what = entry
     with tempfile.TemporaryDirectory(prefix=f"breakage-{bid}-") as tree:
-        _copy_tree(tree)
+        copy_tree(tree)
         target = os.path.join(tree, path)
         with open(target) as f:
             text = f.read()
@@ -206,7 +214,7 @@ def check(entry, keep=False):
 def control(tests):
     """The same tests on the unbroken copy: they must pass, or a 'catch' means nothing."""
     with tempfile.TemporaryDirectory(prefix="breakage-control-") as tree:
-        _copy_tree(tree)
+        copy_tree(tree)
         return _run_tests(tree, sorted(set(tests)))
 
 

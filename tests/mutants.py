@@ -23,7 +23,7 @@ import sys
 import tempfile
 import time
 
-from tests.breakages import _copy_tree
+from tests.breakages import copy_tree, tree_env
 
 #: module of pipeline/ -> the tests that cover it (short, so that a mutant's run is short)
 MODULES = {
@@ -78,11 +78,7 @@ def _counts(db):
 
 
 def run_module(module, tree, timeout):
-    env = dict(os.environ)
-    env.pop("CI", None)
-    env.pop("CHAINSHEAR_REQUIRE_REFERENCES", None)
-    env["PYTHONPATH"] = os.path.join(tree, "_pkg") + os.pathsep + tree
-    env["NUMBA_CACHE_DIR"] = os.path.join(tree, "_numba")
+    env = tree_env(tree)
     cfg = os.path.join(tree, f"cr-{module}.toml")
     db = os.path.join(tree, f"cr-{module}.sqlite")
     with open(cfg, "w") as f:
@@ -101,11 +97,7 @@ def recheck(db, module, tree):
     """Run the module's tests (as they are now) against each mutant that survived in an earlier
     session ``db``: [(job id, operator, occurrence, killed now)].  For killing survivors with new
     tests without rerunning every mutant."""
-    env = dict(os.environ)
-    env.pop("CI", None)
-    env.pop("CHAINSHEAR_REQUIRE_REFERENCES", None)
-    env["PYTHONPATH"] = os.path.join(tree, "_pkg") + os.pathsep + tree
-    env["NUMBA_CACHE_DIR"] = os.path.join(tree, "_numba")
+    env = tree_env(tree)
     path = os.path.join(tree, "pipeline", f"{module}.py")
     with open(path) as f:
         original = f.read()
@@ -138,7 +130,7 @@ def main(argv=None):
     if args.recheck:
         (module,) = args.modules
         with tempfile.TemporaryDirectory(prefix="mutants-") as tree:
-            _copy_tree(tree)
+            copy_tree(tree)
             rows = recheck(os.path.abspath(args.recheck), module, tree)
         for job, op, occ, killed in rows:
             print(f"{job[:8]} {op} #{occ}: {'killed now' if killed else 'survives'}")
@@ -149,7 +141,7 @@ def main(argv=None):
             print(f"{m}: {' '.join(tests)}")
         return 0
     with tempfile.TemporaryDirectory(prefix="mutants-") as tree:
-        _copy_tree(tree)
+        copy_tree(tree)
         total = {"killed": 0, "survived": 0}
         for module in args.modules:
             counts, survivors, secs = run_module(module, tree, args.timeout)
