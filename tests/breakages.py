@@ -147,11 +147,6 @@ EQUIVALENT = [
      "first step where the exact slack is negative whatever the margins were. A resumed run without them tests "
      "once more at its first step and is otherwise the same (checked: nine checkpoints, the same bits and the "
      "same 83 rebuilds)"),
-    ("prefix_longer_allowed", "engine/simulate.py", "prefix_samples without its extent check",
-     "equivalent whenever the scenes observe something (a longer run has more samples, which the sample check "
-     "refuses); not equivalent with nothing observed, and "
-     "test_prefix_samples_refuses_runs_that_are_not_the_first_part now covers that case (it is also in the "
-     "table above)"),
 ]
 
 
