@@ -156,3 +156,50 @@ def test_a_failure_record_round_trips_and_a_damaged_one_reads_as_none(tmp_path):
     with open(store.failed_path("c" * 16), "w") as fh:
         fh.write("{truncated")
     assert store.failure("c" * 16) is None
+
+
+def _tiny(h=None):
+    ds = xr.Dataset({"sigma_xy": ("strain", np.array([0.0, 1.0]))}, coords={"strain": [0.0, 0.1]})
+    if h is not None:
+        ds.attrs.update({"task_hash": h, "complete": 1})
+    return ds
+
+
+@pytest.mark.parametrize("attrs", [{"task_hash": "c" * 16}, {"task_hash": "c" * 16, "complete": 0},
+                                   {"task_hash": "0" * 16, "complete": 1}, {"task_hash": "f" * 16, "complete": 1}])
+def test_only_a_complete_file_of_this_very_task_is_loaded(tmp_path, attrs):
+    """From store.py's mutation survivors: a file without ``complete`` is not complete, and a file
+    of another task is refused whether its hash sorts before or after this one's."""
+    from chainshear.pipeline.store import write_netcdf
+
+    store = Store(str(tmp_path / "s"))
+    h = "c" * 16
+    ds = _tiny()
+    ds.attrs.update(attrs)
+    os.makedirs(os.path.dirname(store.task_path(h)), exist_ok=True)
+    write_netcdf(ds, store.task_path(h))
+    assert store.load_task(h) is None and not os.path.exists(store.task_path(h))
+    assert len(os.listdir(os.path.join(store.root, "corrupt"))) == 1
+
+
+def test_saving_a_task_clears_its_checkpoint_and_failure_and_the_file_loads(tmp_path):
+    store = Store(str(tmp_path / "s"))
+    h = "d" * 16
+    os.makedirs(os.path.dirname(store.checkpoint_path(h)), exist_ok=True)
+    open(store.checkpoint_path(h), "w").close()
+    store.record_failure(h, "boom", {})
+    store.save_task(h, _tiny())
+    assert not os.path.exists(store.checkpoint_path(h)) and store.failure(h) is None
+    back = store.load_done(h)
+    assert back is not None and back.attrs["task_hash"] == h and float(back.sigma_xy[1]) == 1.0
+
+
+@pytest.mark.parametrize("stored", ["0" * 16, "f" * 16])
+def test_a_packing_file_of_another_packing_is_refused(tmp_path, stored):
+    store = Store(str(tmp_path / "s"))
+    h = "8" * 16
+    store.save_packing(stored, {"pos": np.zeros((2, 2))})
+    os.replace(store.packing_path(stored), store.packing_path(h))  # the right name, another packing inside
+    assert store.load_packing(h) is None and not os.path.exists(store.packing_path(h))
+    store.save_packing(h, {"pos": np.ones((2, 2))})
+    assert (store.load_packing(h)["pos"] == 1).all()
