@@ -2,8 +2,8 @@
 
 numba compiles each kernel for the argument types it is called with and caches the machine code
 beside the source (``cache=True``).  A *kernel set* is what one combination of declared force
-terms (and drive) compiles: the time loop, FIRE and the neighbour-list kernels are typed by the
-terms' params, so a chain-free scene and a scene with a chain are two sets, while scenes that
+terms compiles: the time loop and FIRE are typed by the terms' params (the drive and the
+neighbour list have one type for every scene), so a chain-free scene and a scene with a chain are two sets, while scenes that
 differ only in numbers share one.  Observables add small kernels of their own.
 
     cache_is_cold()              True when numba's cache holds no compiled engine yet (first
@@ -51,20 +51,16 @@ def cache_is_cold():
 
 
 def kernel_sets(scenes):
-    """The distinct kernel sets ``scenes`` (engine scene objects) need: (kind, force terms,
-    drive) for each."""
-    out = set()
-    for s in scenes:
-        features = tuple(sorted(s.features())) if hasattr(s, "features") else ()
-        out.add((s.kind, features, getattr(s, "drive", None)))
-    return out
+    """The distinct kernel sets ``scenes`` (engine scene objects) need: (kind, force terms) for
+    each."""
+    return {(s.kind, tuple(sorted(s.features())) if hasattr(s, "features") else ()) for s in scenes}
 
 
 def compile_seconds(sets):
     """Estimated core-seconds to compile ``sets`` (from :func:`kernel_sets`) from an empty cache:
     the first set of a kind brings the kernels every set of that kind shares."""
     total, seen = 0.0, set()
-    for kind, _, _ in sorted(sets, key=repr):
+    for kind, _ in sorted(sets, key=repr):
         table = SECONDS_FURTHER_SET if kind in seen else SECONDS_FIRST_SET
         total += table.get(kind, 20.0)
         seen.add(kind)

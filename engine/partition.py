@@ -36,12 +36,11 @@ from .space import displacement
 #: separate specialisation of ``refresh`` for every literal mode a caller passes (three per kernel
 #: set, ~1.6 s of a first run's compilation each); an ``int64`` constant shares one.
 CHECK, CROSS, FULL = np.int64(0), np.int64(1), np.int64(2)
-#: Kernels that only other kernels call are compiled without numba's CPython wrapper
-#: (``no_cpython_wrapper=True``): the wrapper unboxes every array of the ``NList`` argument from
-#: Python objects, and for a structure of ~30 arrays that code roughly doubled each kernel's
-#: compile time.  Calling one of them from Python raises a TypeError; call :func:`refresh` or
-#: :func:`build_all` instead.
-CALLED_FROM_JIT = ("fill_cells", "build", "build_cross", "set_reference", "slack", "zone_fast")
+# Kernels that only other kernels call (fill_cells, build, build_cross, set_reference, slack,
+# zone_fast) are compiled without numba's CPython wrapper (``no_cpython_wrapper=True``): the
+# wrapper unboxes every array of the ``NList`` argument from Python objects, and for a structure
+# of ~30 arrays that code roughly doubled each kernel's compile time.  Calling one of them from
+# Python raises a TypeError; call :func:`refresh` or :func:`build_all` instead.
 #: :func:`slack`'s ``use_skip``, as numpy booleans for the same reason
 SKIP_MARKED, SKIP_NONE = np.bool_(True), np.bool_(False)
 
@@ -181,7 +180,7 @@ class NeighborList:
         self.t.pc[:n] = st["nl_pc"]
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # see CALLED_FROM_JIT
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def fill_cells(nl, pos, rad, Lx, Ly):
     """Sort the particles by cell (:class:`Cells`): stable, so each cell lists its particles in
     increasing index order -- the order the pair search, and so the pair list, depends on."""
@@ -231,7 +230,7 @@ def _exclusions(excl_prev, excl_next, i):
     return -1, -1
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # see CALLED_FROM_JIT
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
     """Write, from index ``start`` of ``pi``/``pj``, every pair closer than r_i + r_j + skin
     between particles not marked in ``skip`` (None: all), each pair once; cells must be sorted
@@ -328,7 +327,7 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
     return count - start
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # see CALLED_FROM_JIT
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
     """Every pair with at least one particle in ``nl.zone`` (full 3 x 3 stencil around each zone
     particle, the sliding plane included), each pair once, written from ``start``."""
@@ -418,7 +417,7 @@ def brute_force_pairs(pos, rad, Lx, Ly, offset, skin, excl_prev, excl_next):
     return out
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # see CALLED_FROM_JIT
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def set_reference(ref, pos, Ly, ncy, strain):
     """Record positions, rows and strain at a build (the origin of the skin check)."""
     ch = Ly / ncy
@@ -432,7 +431,7 @@ def set_reference(ref, pos, Ly, ncy, strain):
     ref.strain[0] = strain
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # see CALLED_FROM_JIT
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def slack(nl, ref, pos, Lx, Ly, offset, strain, skip, use_skip):
     """How much further (length) any unlisted pair's separation may still change before it could
     reach contact, for the list built at ``ref`` (local-frame skin check) and the particles not
@@ -529,7 +528,7 @@ def slack(nl, ref, pos, Lx, Ly, offset, strain, skip, use_skip):
 ZONE_EXTRA = 0.125
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # see CALLED_FROM_JIT
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def zone_fast(nl, pos, Lx, Ly, offset, strain):
     """The bulk part went stale (:func:`slack` < 0, whose scratch holds the displacements and the
     row means): instead of rebuilding everything, move the bulk particles that deviate from

@@ -61,7 +61,7 @@ def cmd_run(args):
         elif todo:
             print(f"{st.name}: {len(todo)} of {len(st.tasks)} task(s) to compute, estimated "
                   f"{describe_cost(st, workers, todo)}")
-    _announce_compile(studies, store, workers)
+    _announce_compile(studies, store)
     failed = 0
     # with several studies, each one's figures are drawn in a background thread while the next
     # one computes (the driver would otherwise draw them while the workers wait)
@@ -125,7 +125,7 @@ class _Figures:
         return failed
 
 
-def _announce_compile(studies, store, workers):
+def _announce_compile(studies, store):
     """On a cold numba cache (the first run after an install), say before anything runs that the
     engine is compiled first and about how long that takes: part of the estimate."""
     from chainshear.engine import compiled, scene_from_dict
