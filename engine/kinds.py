@@ -26,6 +26,9 @@ driver (:mod:`engine.simulate`) and the pipeline need to know about it:
                   ``per_step`` one step in sample units, ``features`` what observables may
                   need (see :func:`engine.simulate.prefix_samples`).  None (the default): runs
                   are never cut from longer ones.
+    deterministic True when a run draws no random number (its seed is unused): one run is
+                  the exact value of anything it measures, with no seed-to-seed spread
+                  (claims read its single run as exact, :mod:`pipeline.claims`).
 """
 
 from dataclasses import dataclass
@@ -49,6 +52,7 @@ class SceneKind:
     cost: Optional[Callable] = None
     extent: Optional[Callable] = None
     trajectory: Optional[Callable] = None
+    deterministic: bool = False
 
 
 KINDS = {}

@@ -355,4 +355,5 @@ kinds.register(kinds.SceneKind(
         "dt": ("dt", "time", "time step"),
     },
     warm_up=_warm_up, checkpoint_every=500.0, cost=_cost,
-    extent=lambda scene: scene.duration))
+    extent=lambda scene: scene.duration,
+    deterministic=True))  # the chain starts straight and nothing is random: the seed is unused

@@ -178,7 +178,7 @@ def accuracy(ds, spec, ax=None):
     _convergence_panel(axes[2], ds)
     fig.suptitle("What accuracy costs (N = 4096, L = W, rate 5e-2); " +
                  (f"measured order {order:.2f} for γ ≤ {g_w:g}" if g_w > 0 else
-                  "no window where every dt is deterministic (the order: studies/accuracy_order.toml)"))
+                  "no window where every dt is deterministic: measure the order on a smaller, shorter scene"))
     fig.tight_layout()
     return fig
 
@@ -215,7 +215,7 @@ def write_table(ds, path, default=0.005):
     else:
         window = ("No window of at least 4 coarse steps where every dt is deterministic: some seed meets a "
                   "dt-dependent event (a contact forming or opening within a step in one run only) first, so no "
-                  "order can be measured here; studies/accuracy_order.toml measures it where one exists.")
+                  "order can be measured here; a smaller, shorter scene (fewer contacts to meet) can give one.")
         col = f"σ error, γ ≤ {g_d / 4:.3f} (not deterministic)"
     lines = [f"Reference: the finest dt ({rows[-1]['dt']:g}). Trajectories decorrelate at γ_d ≈ {g_d:.3f} "
              f"(the two finest steps differ by 1% of the stress). " + window, "",
@@ -310,11 +310,11 @@ def seed_spread(ds, spec, ax=None):
 def ways_to_pay(cost_ds, size_ds, errors=(0.10, 0.05, 0.02, 0.01), max_seeds=1000):
     """What a relative standard error of the peak stress costs in core time, paid three ways:
 
-      * dt (one run per answer, N = 4096, studies/accuracy_cost.toml): one run's error is at least
+      * dt (one run per answer, N = 4096, the dt ladder ``cost_ds``): one run's error is at least
         the seed spread s at N = 4096, whatever dt; where s is small enough, the coarsest dt whose
         peak differs from the finest-dt run of the same seed by at most the error (mean over seeds);
       * seeds at N = 4096: n = ceil((s / error)^2) runs (at least 2), s the relative seed spread
-        of the peak measured in studies/accuracy_size.toml;
+        of the peak measured in the seed-spread study ``size_ds``;
       * size: the same at N = 1024 ... 65536 (L = W = sqrt(N) at every size, so each is the
         paper's L = W scene at another size; its own spread and time per run).
     Returns (header, rows) of a Markdown table; cells are "n x t = core-time".  The spreads come

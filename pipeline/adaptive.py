@@ -51,7 +51,6 @@ import numpy as np
 
 from chainshear.engine import kinds
 
-from . import analysis as an
 from .errors import StudyError
 
 #: quantity -> (needs, takes the variable's units?, long-name pattern)
@@ -62,7 +61,7 @@ QUANTITIES = {
     "crossing": (("level",), False, "first crossing of {} below the level"),
 }
 TARGET_KEYS = ("quantity", "variable", "relative_error", "absolute_error", "window", "level")
-ACCURACY_KEYS = ("min_seeds", "max_seeds", "target")
+ACCURACY_KEYS = ("min_seeds", "max_seeds", "target", "resolve_claims")
 MAX_SEEDS = 1000
 
 
@@ -95,19 +94,10 @@ class Target:
 
     def measure(self, ds):
         """This quantity on one task's dataset (a float; NaN where it does not exist)."""
-        da = ds[self.variable]
-        dim = an.sample_dim(da)
-        rest = [d for d in da.dims if d != dim]
-        if rest:
-            da = da.mean(rest)
-        if self.quantity in ("peak", "peak_strain"):
-            if self.window is not None:
-                da = da.sel({dim: slice(*self.window)})
-            p = an.peak(da, dim)
-            return float(p["value"] if self.quantity == "peak" else p["at"])
-        if self.quantity == "plateau":
-            return float(an.plateau(da, self.window, dim))
-        return float(an.first_crossing(da, self.level, dim))
+        from . import quantities
+
+        params = {k: v for k, v in (("window", self.window), ("level", self.level)) if v is not None}
+        return float(quantities.measure(ds, self.quantity, self.variable, params))
 
     def to_dict(self):
         return {k: v for k, v in dataclasses.asdict(self).items() if v is not None and k != "units"}
@@ -118,10 +108,12 @@ class Accuracy:
     targets: tuple
     min_seeds: int
     max_seeds: int
+    resolve_claims: bool = False  # unresolved claims get seeds in rounds too (pipeline/claims.py)
 
     def to_json(self):
         return json.dumps({"min_seeds": self.min_seeds, "max_seeds": self.max_seeds,
-                           "targets": [t.to_dict() for t in self.targets]}, sort_keys=True)
+                           "targets": [t.to_dict() for t in self.targets],
+                           "resolve_claims": self.resolve_claims}, sort_keys=True)
 
 
 def _fail(where, field, value, problem, fix):
@@ -163,24 +155,32 @@ def check_seed_axis(data, where, kind, sweep):
     return hi
 
 
-def parse(data, where, kind, variables, scenes, sweep):
+def parse(data, where, kind, variables, scenes, sweep, claims=()):
     """The validated :class:`Accuracy` of a study's ``[accuracy]`` table.
 
     ``variables``: {name: (layout, units)} of what the tasks record; ``scenes``: the
     built scenes of the sweep points (for the sample range a window must fall in); ``sweep``:
-    the raw ``[sweep]`` table (which must not fix the seeds itself)."""
+    the raw ``[sweep]`` table (which must not fix the seeds itself); ``claims``: the study's
+    parsed claims (``resolve_claims = true`` needs at least one)."""
     for key in data:
         if key not in ACCURACY_KEYS:
             close = difflib.get_close_matches(str(key), ACCURACY_KEYS, n=1, cutoff=0.5)
             _fail(where, f"accuracy.{key}", data[key], "unknown key",
                   f"did you mean '{close[0]}'?" if close else f"valid keys are {', '.join(ACCURACY_KEYS)}")
     lo, hi = data.get("min_seeds", 3), data.get("max_seeds", 30)
-    raw = data.get("target")
+    resolve = data.get("resolve_claims", False)
+    if not isinstance(resolve, bool):
+        _fail(where, "accuracy.resolve_claims", resolve, "expected true or false", "write resolve_claims = true")
+    if resolve and not claims:
+        _fail(where, "accuracy.resolve_claims", resolve, "the study has no [[claim]] to resolve",
+              "add a [[claim]] table, or remove resolve_claims")
+    raw = data.get("target", [] if resolve else None)
     if isinstance(raw, dict):
         raw = [raw]
-    if not isinstance(raw, list) or not raw:
-        _fail(where, "accuracy.target", raw, "no target: an accuracy table needs at least one",
-              'add [[accuracy.target]] with quantity = "peak", variable = "sigma_xy", relative_error = 0.03')
+    if not isinstance(raw, list) or not (raw or resolve):
+        _fail(where, "accuracy.target", raw, "no target: an accuracy table needs at least one (or "
+              "resolve_claims = true)", 'add [[accuracy.target]] with quantity = "peak", variable = "sigma_xy", '
+              'relative_error = 0.03')
     from .convert import SAMPLE_UNITS
 
     extent = min(kinds.get(kind).extent(sc) for sc in scenes)
@@ -192,7 +192,7 @@ def parse(data, where, kind, variables, scenes, sweep):
     for n in names:
         if names.count(n) > 1:
             _fail(where, "accuracy.target", n, "the same quantity is targeted twice", "keep one target per quantity")
-    return Accuracy(targets=tuple(targets), min_seeds=lo, max_seeds=hi)
+    return Accuracy(targets=tuple(targets), min_seeds=lo, max_seeds=hi, resolve_claims=resolve)
 
 
 def _target(where, at, spec, variables, extent, sample_units):
@@ -268,6 +268,7 @@ class Point:
     mean: dict = dataclasses.field(default_factory=dict)
     error: dict = dataclasses.field(default_factory=dict)
     state: str = "pending"    # "met", "max_seeds" (stopped without meeting), "running", "failed"
+    claim_rounds: int = 0     # rounds in which an unresolved claim raised its seeds
 
     @property
     def label(self):
@@ -313,9 +314,22 @@ def replay(study, results, failed=(), cache=None):
     ``results``: {task hash: task dataset} (any tasks, more than needed is harmless);
     ``failed``: hashes of failed tasks.  Returns (points, tasks to run next): the tasks of each
     point's current round that are not in ``results``.  ``cache``: a dict kept across calls
-    (the runner's rounds) in which each task's measured quantities are kept by task hash."""
+    (the runner's rounds) in which each task's measured quantities are kept by task hash.
+
+    With ``resolve_claims``, once every point's targets are settled, the claims are decided on
+    the seeds at hand and each unresolved one gives the points it reads more seeds, by the
+    same rule, with (z error / distance to the decision) for (error / target)
+    (:attr:`pipeline.claims.Verdict.seeds_factor`): a claim's points keep equal seed counts,
+    so paired comparisons stay paired.  Like the targets' rounds, these depend only on results
+    of earlier rounds."""
+    points, todo = _target_rounds(study, results, failed, {} if cache is None else cache)
+    if todo or not study.accuracy.resolve_claims:
+        return points, todo
+    return points, _claim_rounds(study, points, results, failed)
+
+
+def _target_rounds(study, results, failed, cache):
     acc = study.accuracy
-    cache = {} if cache is None else cache
     todo = []
     points = points_of(study)
     for p in points:
@@ -357,6 +371,56 @@ def replay(study, results, failed=(), cache=None):
             n = next_count(n, ratio, acc.max_seeds)
             p.rounds += 1
     return points, todo
+
+
+def _claim_rounds(study, points, results, failed):
+    from . import claims
+
+    acc = study.accuracy
+    at = {_key(p.coords): p for p in points}
+    while True:
+        ds = partial_dataset(study, points, results, failed)
+        grew = False
+        for v in claims.evaluate(study.claims, ds, deterministic=study.deterministic):
+            factor = v.seeds_factor
+            if factor == 0.0:
+                continue  # decided, or more seeds cannot decide it (a failed task, a value that does not exist)
+            pts = [at[_key({d: x for d, x in side.select})] for side in v.claim.sides]
+            n = v.n_seeds  # the seeds it was decided on (another claim may have raised them already)
+            if n >= acc.max_seeds:
+                continue
+            want = next_count(n, factor, acc.max_seeds)
+            for p in pts:
+                if p.planned < want:
+                    p.planned, p.claim_rounds, grew = want, p.claim_rounds + 1, True
+        todo = [t for p in points for t in p.pool[:p.planned] if t.hash not in results and t.hash not in failed]
+        if todo or not grew:
+            return todo
+
+
+def _key(coords):
+    return tuple(sorted((k, str(v)) for k, v in coords.items() if k != "seed"))
+
+
+def view(study, points):
+    """The study as its dataset shows it: the seed dimension cut to the seeds some point used."""
+    n = max([p.planned for p in points] or [0])
+    dims = [(d, (v[:n] if d == "seed" else v)) for d, v in study.dims]
+    kept = set(dict(dims)["seed"])
+    return dataclasses.replace(study, dims=dims, tasks=[t for t in study.tasks if t.coords["seed"] in kept])
+
+
+def partial_dataset(study, points, results, failed=()):
+    """The study's dataset from the results at hand, as the rounds have planned it: task_status
+    1 done, -1 failed, 0 planned but not done, 2 not planned."""
+    from .convert import assemble
+
+    v = view(study, points)
+    planned = {t.hash for t in planned_tasks(points)}
+    status = {t.hash: (1 if t.hash in results else -1 if t.hash in failed else 0) if t.hash in planned else 2
+              for t in v.tasks}
+    used = {h: results[h] for h, st in status.items() if st == 1}
+    return assemble(v, used, status, {})
 
 
 def planned_tasks(points):
@@ -414,6 +478,9 @@ def describe(points, targets):
     its rounds asked for, and each target's current value, error and goal."""
     lines = []
     for p in points:
+        if not targets:  # seeds for the claims only
+            lines.append(f"  {p.label}: {p.planned} seed(s) after {p.claim_rounds + 1} round(s) (for the claims)")
+            continue
         parts = []
         for tg in targets:
             m, e = p.mean.get(tg.name, np.nan), p.error.get(tg.name, np.nan)

@@ -3,9 +3,9 @@ objects (any extra dimensions -- chain length, seed, rate -- are carried through
 xarray objects, so the same calls work in a notebook on any chainshear dataset.
 
     import xarray as xr
-    from pipeline import analysis as an
-    ds = xr.open_dataset("results/fig1.nc")
-    peak = an.peak(ds.sigma_xy)                      # .value and .strain, per chain_length, seed
+    from chainshear.pipeline import analysis as an
+    ds = xr.open_dataset("results/demo.nc")
+    peak = an.peak(ds.sigma_xy)                      # .value and .at (its strain), per chain_length, seed
     an.plateau(ds.sigma_xy, window=(3.0, 4.0))
 """
 

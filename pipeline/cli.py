@@ -2,10 +2,12 @@
 
     chainshear run STUDY.toml [...]     compute what is missing, write <out>/<study>.nc and figures
     chainshear status STUDY.toml        done / partial / failed / pending, with the errors; for a
-                                        study with an accuracy target, each point's seeds and error
+                                        study with an accuracy target, each point's seeds and error;
+                                        each claim's verdict on what the store holds
     chainshear validate STUDY.toml      check a study file (every task's scene) and stop
     chainshear plot STUDY.toml          (re)draw the study's figures from its dataset
-    chainshear report [STUDY.toml ...]  the reproduction report (Markdown with figures)
+    chainshear report [STUDY.toml ...]  every claim decided, with the figures (Markdown); no file:
+                                        every study in the store
     chainshear bench                    engine speed figures (particle-steps per second)
     chainshear bench --pipeline         parallel efficiency and per-task overhead of the pipeline
     chainshear export STUDY.toml        snapshots of one task as extended XYZ (OVITO)
@@ -29,17 +31,17 @@ def _err(msg):
     print(textwrap.fill(msg, width=100, break_long_words=False, break_on_hyphens=False), file=sys.stderr)
 
 
-def _load(paths):
+def _load(paths, seed_offset=0, resolve_claims=0):
     from .study import load_study
 
-    return [load_study(p) for p in paths]
+    return [load_study(p, seed_offset=seed_offset, resolve_claims=resolve_claims) for p in paths]
 
 
 def cmd_run(args):
     from .runner import Cluster
     from .study import check_cost, describe_cost
 
-    studies = _load(args.study)  # every study is validated before anything runs
+    studies = _load(args.study, args.seed_offset, args.resolve_claims)  # every study is validated before anything runs
     for st in studies:
         check_cost(st, allow_expensive=args.allow_expensive)
     from .store import Store
@@ -156,6 +158,8 @@ def _run_one(st, args, cluster, figures=None):
               f"-> {os.path.relpath(summary['dataset'])}")
     if summary.get("accuracy") is not None:
         _print_accuracy(st, summary["accuracy"])
+    if summary.get("claims"):
+        _print_claims(st, summary["claims"])
     for fig in summary.get("figures", []):
         print(f"  figure {os.path.relpath(fig)}")
     failed = 0
@@ -169,11 +173,46 @@ def _run_one(st, args, cluster, figures=None):
     return failed
 
 
+def _print_claims(study, verdicts):
+    from .claims import describe
+
+    n = {s: sum(v.state == s for v in verdicts) for s in ("supported", "contradicted", "unresolved")}
+    print(f"{study.name}: claims: {n['supported']} supported, {n['contradicted']} contradicted, "
+          f"{n['unresolved']} unresolved")
+    for line in describe(verdicts):
+        print(line)
+
+
+def _status_claims(study, store, status):
+    """Each claim decided on what the store holds now (an accuracy study: as its rounds stand)."""
+    from . import claims
+    from .adaptive import partial_dataset, replay
+    from .convert import assemble
+
+    results = _store_results(study, store)
+    failed = {h for h, v in status.items() if v == "failed"}
+    if study.accuracy is not None:
+        points, _ = replay(study, results, failed)
+        ds = partial_dataset(study, points, results, failed)
+    else:
+        codes = {t.hash: (1 if t.hash in results else -1 if t.hash in failed else 0) for t in study.tasks}
+        ds = assemble(study, results, codes, {})
+    particles = None
+    path = store.study_path(study.name, particles=True)
+    if os.path.exists(path):  # the per-particle data as last assembled (fraction_near claims)
+        import xarray as xr
+
+        with xr.open_dataset(path) as p:
+            particles = p.load()
+    _print_claims(study, claims.evaluate(study.claims, ds, particles, study.deterministic))
+
+
 def _print_accuracy(study, points):
     from .adaptive import describe
 
     met = sum(1 for p in points if p.state == "met")
-    print(f"{study.name}: accuracy targets met at {met} of {len(points)} point(s)")
+    if study.accuracy.targets:
+        print(f"{study.name}: accuracy targets met at {met} of {len(points)} point(s)")
     for line in describe(points, study.accuracy.targets):
         print(line)
 
@@ -183,7 +222,7 @@ def cmd_status(args):
     from .store import Store
 
     rc = 0
-    for st in _load(args.study):
+    for st in _load(args.study, args.seed_offset, args.resolve_claims):
         store = Store(args.out)
         status = study_status(st, store)
         counts = {k: sum(1 for v in status.values() if v == k) for k in ("done", "partial", "failed", "pending")}
@@ -192,6 +231,8 @@ def cmd_status(args):
               f"{counts['failed']} failed, {counts['pending']} pending of {len(st.tasks)}{busy}")
         if st.accuracy is not None:
             _status_accuracy(st, store, status)
+        if st.claims:
+            _status_claims(st, store, status)
         for t in st.tasks:
             if status[t.hash] == "failed":
                 rec = store.failure(t.hash) or {}
@@ -230,7 +271,7 @@ def _status_accuracy(study, store, status):
 def cmd_validate(args):
     from .study import check_cost, describe_cost
 
-    studies = _load(args.study)
+    studies = _load(args.study, args.seed_offset, args.resolve_claims)
     for st in studies:
         check_cost(st, allow_expensive=args.allow_expensive)
     for st in studies:
@@ -238,12 +279,15 @@ def cmd_validate(args):
         workers = os.cpu_count() or 1
         if st.accuracy is not None:
             a = st.accuracy
-            first = [t for t in st.tasks if t.coords["seed"] < a.min_seeds]
+            first = [t for t in st.tasks if t.coords["seed"] in set(dict(st.dims)["seed"][:a.min_seeds])]
+            until = [f"{t.name}: {t.goal}" for t in a.targets] + (["every claim is resolved"] if a.resolve_claims else [])
             print(f"{st.name}: OK, {len(first)} to {len(st.tasks)} task(s) over {dims} ({a.min_seeds} to {a.max_seeds} "
-                  f"seeds per point, added in rounds until {', '.join(f'{t.name}: {t.goal}' for t in a.targets)}); "
+                  f"seeds per point, added in rounds until {', '.join(until)}); "
                   f"estimated {describe_cost(st, workers, first)} at the least, {describe_cost(st, workers)} at most")
         else:
             print(f"{st.name}: OK, {len(st.tasks)} task(s) over {dims}; estimated {describe_cost(st, workers)}")
+        if st.claims:
+            print(f"  {len(st.claims)} claim(s): " + "; ".join(c.id for c in st.claims))
     return 0
 
 
@@ -266,7 +310,7 @@ def cmd_plot(args):
 def cmd_report(args):
     from .report import write_report
 
-    path = write_report(args.study or None, args.out)
+    path = write_report(args.study or None, args.out, against=args.against)
     print(os.path.relpath(path))
     return 0
 
@@ -354,8 +398,13 @@ def main(argv=None):
     sub = p.add_subparsers(dest="cmd", required=True)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--out", default=DEFAULT_STORE, help="results store directory (default: ./results)")
+    seeds = argparse.ArgumentParser(add_help=False)
+    seeds.add_argument("--seed-offset", type=int, default=0, metavar="K",
+                       help="add K to every seed the studies name (repeat them on unused seeds; use its own --out)")
+    seeds.add_argument("--resolve-claims", type=int, default=0, metavar="MAX",
+                       help="give unresolved claims more seeds in rounds, from the studies' own seeds up to MAX")
 
-    r = sub.add_parser("run", parents=[common], help="run studies (computes only what is missing)")
+    r = sub.add_parser("run", parents=[common, seeds], help="run studies (computes only what is missing)")
     r.add_argument("study", nargs="+")
     r.add_argument("--scheduler", default="local",
                    help='"local" (default: a process per core), "threads", "sync", or a dask scheduler address')
@@ -367,11 +416,11 @@ def main(argv=None):
                    help="run a study even when its estimated cost exceeds 30 core-days (or 7 for one task)")
     r.set_defaults(func=cmd_run)
 
-    s = sub.add_parser("status", parents=[common], help="what a store holds of a study")
+    s = sub.add_parser("status", parents=[common, seeds], help="what a store holds of a study")
     s.add_argument("study", nargs="+")
     s.set_defaults(func=cmd_status)
 
-    v = sub.add_parser("validate", help="check study files without running anything, and estimate their cost")
+    v = sub.add_parser("validate", parents=[seeds], help="check study files without running anything, and estimate their cost")
     v.add_argument("study", nargs="+")
     v.add_argument("--allow-expensive", action="store_true", help="do not refuse a study for its estimated cost")
     v.set_defaults(func=cmd_validate)
@@ -380,8 +429,11 @@ def main(argv=None):
     pl.add_argument("study", nargs="+")
     pl.set_defaults(func=cmd_plot)
 
-    rep = sub.add_parser("report", parents=[common], help="write the reproduction report")
+    rep = sub.add_parser("report", parents=[common],
+                         help="decide the studies' claims from the store and write <out>/report.md")
     rep.add_argument("study", nargs="*")
+    rep.add_argument("--against", default=None, metavar="STORE",
+                     help="decide the same claims on another store too (other seeds: --seed-offset) and count flips")
     rep.set_defaults(func=cmd_report)
 
     e = sub.add_parser("export", parents=[common], help="snapshots of one task as extended XYZ (for OVITO)")

@@ -194,10 +194,12 @@ def assemble(study, task_datasets, status, provenance):
     steps = np.full(shape, np.nan)
     box = np.full(shape + (2,), np.nan)
     hashes = np.empty(shape, dtype=object)
+    packings = np.full(shape, "", dtype=object)
     sources = np.full(shape, "", dtype=object)
     for t in study.tasks:
         st[t.index] = status.get(t.hash, 0)
         hashes[t.index] = t.hash
+        packings[t.index] = t.packing_hash or ""
         ds = task_datasets.get(t.hash)
         if ds is not None:
             sources[t.index] = str(ds.attrs.get("cut_from_task", ""))
@@ -213,6 +215,8 @@ def assemble(study, task_datasets, status, provenance):
     merged["box_x"] = xr.Variable(sweep_dims, box[..., 0], {"units": "length", "long_name": "box width L_x"})
     merged["box_y"] = xr.Variable(sweep_dims, box[..., 1], {"units": "length", "long_name": "box height L_y"})
     merged["task_hash"] = xr.Variable(sweep_dims, hashes.astype(str), {"long_name": "task identifier (scene hash)"})
+    merged["packing_hash"] = xr.Variable(sweep_dims, packings.astype(str), {
+        "long_name": "identifier of the packing the task started from (equal: the same packing; empty: none)"})
     merged["cut_from_task"] = xr.Variable(sweep_dims, sources.astype(str), {
         "long_name": "the stored longer run this task was cut from (empty: computed); its wall_time is the cut's"})
     for name, (dim, values) in study.extra_coords.items():

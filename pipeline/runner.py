@@ -20,6 +20,7 @@ import traceback
 
 import numpy as np
 
+from . import adaptive, claims
 from .convert import assemble
 from .store import Store, write_netcdf, write_text
 
@@ -193,7 +194,7 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
             cluster.close()
     view = study
     if study.accuracy is not None:
-        view = _accuracy_view(study, points)
+        view = adaptive.view(study, points)
         planned = {t.hash for t in tasks}
         status = {h: (v if h in planned else 2) for h, v in status.items()}
         status.update({t.hash: 2 for t in view.tasks if t.hash not in planned})
@@ -211,13 +212,15 @@ def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot
     used = {t.hash: datasets[t.hash] for t in view.tasks if status.get(t.hash) == 1}
     ds = assemble(view, used, status, prov)
     if study.accuracy is not None:
-        from . import adaptive
-
         for name, var in adaptive.dataset_variables(view, points).items():
             ds[name] = var
         ds.attrs["accuracy_targets"] = study.accuracy.to_json()
         ds.attrs["accuracy_rule"] = adaptive.RULE
     particles = _assemble_particles(view, store, status)
+    if study.claims:
+        summary["claims"] = claims.evaluate(study.claims, ds, particles, study.deterministic)
+        ds = ds.assign({k: v for k, v in claims.dataset_variables(summary["claims"]).items() if k != "claim"})
+        ds = ds.assign_coords(claim=claims.dataset_variables(summary["claims"])["claim"])
     hist = f"chainshear {prov.get('chainshear_version', '?')}: study {study.name} assembled from its task files"
     write_netcdf(ds, store.study_path(study.name), history=hist)  # titled by provenance / particles
     if particles is not None:
@@ -251,8 +254,6 @@ def _announce(study, log, todo, tasks, status, prefix=""):
 def _rounds(study, compute, datasets, status, log):
     """Run an accuracy study's rounds (pipeline/adaptive.py) until every point is met, at its
     maximum or failed; returns (every task the rounds asked for, the points as they ended)."""
-    from . import adaptive
-
     cache = {}  # each task's measured quantities, kept across the passes
     k = 0
     while True:
@@ -266,15 +267,6 @@ def _rounds(study, compute, datasets, status, log):
             return tasks, points
         compute(todo, desc=f"{study.name} pass {k + 1}")
         k += 1
-
-
-def _accuracy_view(study, points):
-    """The study as its dataset shows it: the seed dimension cut to the seeds some point used."""
-    import dataclasses
-
-    n = max([p.planned for p in points] or [0])
-    dims = [(d, (v[:n] if d == "seed" else v)) for d, v in study.dims]
-    return dataclasses.replace(study, dims=dims, tasks=[t for t in study.tasks if t.coords["seed"] < n])
 
 
 class _Compute:

@@ -2,7 +2,7 @@
 
 A study file (TOML)::
 
-    name = "fig1"                         # optional, defaults to the file name
+    name = "stiffness"                    # optional, defaults to the file name
     description = "..."
     kind = "sheared_packing"              # or "pulled_chain"
     checkpoint_every = 0.5                # strain (time for pulled chains) between checkpoints
@@ -55,7 +55,16 @@ def axes_of(kind):
 
 #: dimension names the datasets use for samples and per-sample axes; no sweep axis may take them
 RESERVED = ("strain", "strain_path", "time", "pull_time", "y", "chain", "particle", "bead")
-TOP_KEYS = ("name", "description", "kind", "checkpoint_every", "scene", "sweep", "plot", "report", "accuracy")
+TOP_KEYS = ("name", "description", "kind", "checkpoint_every", "scene", "sweep", "plot", "report", "accuracy",
+            "claim")
+#: what a [report] table may say: how ``chainshear report`` shows the study
+REPORT_KEYS = {
+    "section": "the heading of the study's section (default: its description)",
+    "figures": "the names of its [[plot]] figures to embed (default: all of them)",
+    "fixed_seeds_study": "an accuracy study: the study of the same scenes on fixed seeds, to set beside it",
+    "seed_spread_study": "a time-step ladder (an 'accuracy' plot): the study of the seed spread against N "
+                         "that completes its table of what an error costs",
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,6 +99,8 @@ class Study:
     report: dict
     checkpoint_every: float
     accuracy: object = None   # an adaptive.Accuracy: seeds added in rounds (the last dimension is seed)
+    claims: tuple = ()        # its claims.Claim: what it expects, decided from its seeds
+    deterministic: bool = False  # its kind draws no random number (one run is exact)
 
     @property
     def hash(self):
@@ -297,8 +308,12 @@ def check_cost(study, allow_expensive=False):
                          "--allow-expensive if it is meant")
 
 
-def load_study(path):
-    """Read and validate a study file; returns a :class:`Study` or raises :class:`StudyError`."""
+def load_study(path, seed_offset=0, resolve_claims=0):
+    """Read and validate a study file; returns a :class:`Study` or raises :class:`StudyError`.
+    ``seed_offset``: added to every seed the study names (its seed axis, its cases, its base
+    scene's seed, an accuracy target's pool), to repeat a study on unused seeds.
+    ``resolve_claims``: a study with claims and fixed seeds becomes one whose unresolved claims
+    get more seeds, from its own seeds up to this many (see :func:`_resolving`)."""
     try:
         with open(path, "rb") as fh:
             raw = fh.read()
@@ -309,10 +324,88 @@ def load_study(path):
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise StudyError(f"{path}: not valid TOML ({err}). Fix: check the syntax near that line") from None
     default_name = os.path.splitext(os.path.basename(path))[0]
-    return parse_study(data, where=str(path), text=raw.decode(), default_name=default_name, path=str(path))
+    return parse_study(data, where=str(path), text=raw.decode(), default_name=default_name, path=str(path),
+                       seed_offset=seed_offset, resolve_claims=resolve_claims)
 
 
-def parse_study(data, where="<study>", text="", default_name="study", path=None):
+def _offset_seeds(data, kind, offset, where):
+    """A copy of a study's table with every seed it names moved by ``offset``."""
+    if not offset or kinds.get(kind).deterministic:  # a deterministic kind's seed is unused
+        return data
+    if "seed" not in axes_of(kind):
+        _fail(where, "seed_offset", offset, f"a '{kind}' scene has no seed", "run it without a seed offset")
+    data = copy.deepcopy(data)
+    path = axes_of(kind)["seed"]
+    scene = data.setdefault("scene", {})
+    if isinstance(scene, dict):
+        scene[path] = (scene.get(path, 0) if isinstance(scene.get(path, 0), int) else 0) + offset
+    sweep = data.get("sweep")
+    if isinstance(sweep, dict):
+        if isinstance(sweep.get("seed"), list):
+            sweep["seed"] = [s + offset if isinstance(s, int) and not isinstance(s, bool) else s for s in sweep["seed"]]
+        for c in sweep.get("cases", []) if isinstance(sweep.get("cases"), list) else []:
+            if isinstance(c, dict) and isinstance(c.get("seed"), int):
+                c["seed"] += offset
+    plots = data.get("plot", [])
+    for spec in [plots] if isinstance(plots, dict) else plots if isinstance(plots, list) else []:
+        sel = spec.get("sel") if isinstance(spec, dict) else None
+        if isinstance(sel, dict) and isinstance(sel.get("seed"), int):  # "the first seed" stays the first
+            sel["seed"] += offset
+    return data
+
+
+def _resolving(data, kind, max_seeds, where):
+    """(data, first seed of the pool): a study with claims and fixed seeds turned into one whose
+    unresolved claims get seeds in rounds (``[accuracy] resolve_claims``), from its own seeds (the
+    first round: the same tasks, the same hashes, so a store reuses them) up to ``max_seeds``.
+    Studies without claims, and deterministic kinds, are left as they are."""
+    if not max_seeds or "claim" not in data or kinds.get(kind).deterministic:
+        return data, None
+    data = copy.deepcopy(data)
+    if isinstance(data.get("accuracy"), dict):
+        data["accuracy"]["resolve_claims"] = True
+        return data, None
+    sweep = data.get("sweep", {})
+    seeds = sweep.get("seed") if isinstance(sweep, dict) else None
+    in_groups = isinstance(sweep, dict) and ("seed" in str(sweep.get("zip", "")) or "seed" in str(sweep.get("cases", "")))
+    if in_groups or (seeds is not None and (not isinstance(seeds, list) or not seeds or not all(
+            isinstance(x, int) and not isinstance(x, bool) for x in seeds) or seeds != list(range(seeds[0], seeds[0] + len(seeds))))):
+        _fail(where, "sweep.seed", seeds, "--resolve-claims adds seeds after a plain run of consecutive seeds",
+              "list the seeds as seed = [0, 1, 2] in [sweep] (not in zip or cases), or run without --resolve-claims")
+    if seeds is None:
+        base = data.get("scene", {}).get(axes_of(kind)["seed"], 0) if isinstance(data.get("scene"), dict) else 0
+        seeds = [base]
+    else:
+        del sweep["seed"]
+    if max_seeds < max(2, len(seeds)):
+        _fail(where, "--resolve-claims", max_seeds, f"fewer than the study's {len(seeds)} seeds (at least 2)",
+              f"give at least {max(2, len(seeds))}")
+    data["accuracy"] = {"min_seeds": max(2, len(seeds)), "max_seeds": max_seeds, "resolve_claims": True}
+    return data, seeds[0]
+
+
+def _parse_report(where, raw, plots):
+    if not isinstance(raw, dict):
+        _fail(where, "report", raw, "must be a table", "write [report] with " + ", ".join(REPORT_KEYS))
+    for key, v in raw.items():
+        if key not in REPORT_KEYS:
+            close = difflib.get_close_matches(str(key), list(REPORT_KEYS), n=1, cutoff=0.5)
+            _fail(where, f"report.{key}", v, "unknown key", f"did you mean '{close[0]}'?" if close else
+                  "valid keys are " + "; ".join(f"{k} ({d})" for k, d in REPORT_KEYS.items()))
+        if key == "figures":
+            names = [p.get("name", f"plot{k}") for k, p in enumerate(plots) if isinstance(p, dict)]
+            if not isinstance(v, list) or any(f not in names for f in v):
+                _fail(where, "report.figures", v, "not a list of this study's figure names",
+                      f"list some of {', '.join(names) or '(no [[plot]] here)'}")
+        elif key == "section":
+            if not isinstance(v, str) or not v.strip():
+                _fail(where, "report.section", v, "expected a non-empty string", 'write section = "Fig. 1"')
+        else:
+            _check_name(where, f"report.{key}", v)
+    return dict(raw)
+
+
+def parse_study(data, where="<study>", text="", default_name="study", path=None, seed_offset=0, resolve_claims=0):
     for key in data:
         if key not in TOP_KEYS:
             close = difflib.get_close_matches(key, TOP_KEYS, n=1, cutoff=0.5)
@@ -321,6 +414,9 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
     kind = data.get("kind", kinds.DEFAULT)
     if kind not in kinds.KINDS:
         _fail(where, "kind", kind, "unknown study kind", f"use one of {', '.join(kinds.KINDS)}")
+    data = _offset_seeds(data, kind, seed_offset, where)
+    data, first_seed = _resolving(data, kind, resolve_claims, where)
+    first_seed = seed_offset if first_seed is None else first_seed
     name = data.get("name", default_name)
     _check_name(where, "name", name)
     if "scene" not in data and "sweep" not in data:
@@ -393,8 +489,9 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
                 extra[n.replace(".", "_")] = (dim, list(sweep[n]))
         done.update(group)
     if max_seeds is not None:  # the pool of seeds an accuracy target may draw on, in order
-        dims.append(("seed", list(range(max_seeds))))
-        points.append([{_axis_path(kind, "seed", where): s} for s in range(max_seeds)])
+        pool = list(range(first_seed, first_seed + max_seeds))
+        dims.append(("seed", pool))
+        points.append([{_axis_path(kind, "seed", where): s} for s in pool])
 
     tasks = []
     seen = {}
@@ -457,12 +554,27 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None)
                 _fail(where, f"plot[{k}].{key}", spec[key], "is not a dimension of this study",
                       f"use one of {', '.join(d for d, _ in dims)}")
         _check_plot_values(where, k, spec, dims, extra, variables)
-    report = data.get("report", {})
+    report = _parse_report(where, data.get("report", {}), plots)
+    claims = ()
+    if "claim" in data:
+        claims = _parse_claims(where, data["claim"], kind, dims, variables, built, tasks)
     accuracy = None
     if max_seeds is not None:
         from .adaptive import parse as parse_accuracy
 
-        accuracy = parse_accuracy(data["accuracy"], where, kind, variables, built, data.get("sweep", {}))
+        accuracy = parse_accuracy(data["accuracy"], where, kind, variables, built, data.get("sweep", {}), claims)
     return Study(name=name, path=path, text=text, kind=kind, description=str(data.get("description", "")),
                  base=base, dims=dims, extra_coords=extra, tasks=tasks, plots=plots, report=report,
-                 checkpoint_every=float(ck), accuracy=accuracy)
+                 checkpoint_every=float(ck), accuracy=accuracy, claims=claims,
+                 deterministic=kinds.get(kind).deterministic)
+
+
+def _parse_claims(where, raw, kind, dims, variables, scenes, tasks):
+    from . import claims
+    from .convert import SAMPLE_UNITS
+
+    k = kinds.get(kind)
+    ctx = claims.Context(where=where, dims=tuple((d, tuple(v)) for d, v in dims), variables=variables,
+                         sample_units=SAMPLE_UNITS[k.sample_dim(scenes[0])][0],
+                         extents=tuple((t.coords, k.extent(sc)) for t, sc in zip(tasks, scenes)))
+    return claims.parse(raw, ctx)

@@ -34,6 +34,8 @@ MODULES = {
     "study": ["tests/pipeline/test_study.py"],
     "adaptive": ["tests/pipeline/test_adaptive.py"],
     "runner": ["tests/pipeline/test_runner.py"],
+    # the synthetic-dataset tests decide in milliseconds; the whole runs (kill, CLI) are left out
+    "claims": ["tests/pipeline/test_claims.py", "-k", "'not sigkill and not exits_2 and not runs_and_reports'"],
 }
 
 CONFIG = """[cosmic-ray]

@@ -1,14 +1,15 @@
 """Reference tables generated from chainshear's own registries at build time.
 
-The scene fields, sweep axes, observables (with every recorded variable), force terms and plot
-kinds are read from the code (``engine.kinds``, the observable catalogues, ``engine.terms``,
-``pipeline.plotkinds``), so the user guide lists exactly what this version accepts.  Directives:
+The scene fields, sweep axes, observables (with every recorded variable), force terms, plot
+kinds, the quantities of targets and claims and the keys of a claim are read from the code
+(``engine.kinds``, the observable catalogues, ``engine.terms``, ``pipeline.plotkinds``,
+``pipeline.quantities``, ``pipeline.claims``), so the user guide lists exactly what this version accepts.  Directives:
 
     ```{chainshear-table} axes sheared_packing
     ```
 
 with the table name one of ``axes``, ``observables``, ``variables``, ``terms``, ``plot-kinds``,
-``fields`` and, where it applies, a scene kind (``sheared_packing``, ``pulled_chain``).
+``fields``, ``quantities``, ``claim-keys`` and, where it applies, a scene kind (``sheared_packing``, ``pulled_chain``).
 """
 
 import dataclasses
@@ -112,7 +113,28 @@ def fields(kind):
     return _table(["field", "type", "default"], rows)
 
 
-TABLES = {"axes": axes, "observables": observables, "variables": variables, "terms": terms,
+def quantities(_kind_name=None):
+    from chainshear.pipeline.quantities import QUANTITIES
+
+    units = {"variable": "the variable's", "sample": "the sample coordinate's"}
+    return _table(["quantity", "parameters it needs", "may take", "what", "units", "reads a"],
+                  [(f"`{q.name}`", ", ".join(f"`{k}`" for k in q.needs) or "-",
+                    ", ".join(f"`{k}`" for k in q.optional) or "-", q.long_name.format("the variable"),
+                    units.get(q.units, q.units), q.layout.replace("_", "-") + " variable")
+                   for q in QUANTITIES.values()])
+
+
+def claim_keys(_kind_name=None):
+    from chainshear.pipeline import claims
+
+    return ["A `[[claim]]` table may hold " + ", ".join(f"`{k}`" for k in claims.CLAIM_KEYS) + "; a selection "
+            "(`of`, `than`, `baseline`) the study's sweep dimensions (not `seed`) and "
+            + ", ".join(f"`{k}`" for k in claims.QUANTITY_KEYS) + ". Relations: "
+            + ", ".join(f"`{r}`" for r in claims.RELATIONS) + f". Default confidence: {claims.CONFIDENCE:g} "
+            "standard errors."]
+
+
+TABLES = {"quantities": quantities, "claim-keys": claim_keys, "axes": axes, "observables": observables, "variables": variables, "terms": terms,
           "plot-kinds": plot_kinds, "fields": fields}
 
 

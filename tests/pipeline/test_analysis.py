@@ -58,9 +58,13 @@ def test_demo_study_plots_and_report(tmp_path):
     import os
 
     assert os.path.getsize(summary["figures"][0]) > 10_000
-    path = write_report(None, str(tmp_path))
-    text = open(path).read()
-    assert "not run" in text  # the paper's studies were not run here: said so, not guessed
+    text = open(write_report(None, str(tmp_path))).read()
+    row = [line for line in text.splitlines() if line.startswith("| chain_raises_peak |")]
+    assert len(row) == 1 and row[0].rstrip().endswith(("**supported**", "**contradicted**", "unresolved |"))
+    assert "![demo-lines0.png](figures/demo-lines0.png)" in text
+    # the paper's studies named but not run: said so, not guessed
+    text = open(write_report(["studies/demo.toml", "studies/fig1_chain_length.toml"], str(tmp_path))).read()
+    assert "| fig1_chain_length | | | study fig1_chain_length not run | | not run |" in text
 
 
 def test_band_distance_is_the_distance_from_the_sliding_plane():
@@ -69,34 +73,39 @@ def test_band_distance_is_the_distance_from_the_sliding_plane():
 
 
 def test_pulled_chain_studies_reproduce_the_papers_claims_in_the_report(tmp_path):
-    """The real study files of Figs. 3d, 4c, 4d and the drag-law comparison, run and reported."""
+    """The real study files of Figs. 3d, 4c, 4d and the drag-law comparison, run and reported: a
+    deterministic model, so every claim is decided (its single run is exact)."""
     from chainshear.pipeline import load_study, run_study
     from chainshear.pipeline.report import write_report
 
-    for name in ("fig3d_4cd_pulled", "claims_pulled_drag_law"):
+    names = ("fig3d_4cd_pulled", "claims_pulled_drag_law")
+    for name in names:
         run_study(load_study(f"studies/{name}.toml"), str(tmp_path), scheduler="sync", quiet=True, plot=False,
                   log=lambda *a: None)
-    rows = [line for line in open(write_report(None, str(tmp_path))).read().splitlines()
-            if line.startswith("| Pulled chain")]
-    assert len(rows) == 5
-    assert "| fig3d_4cd_pulled | 9 | 0.05 |" in open(os.path.join(tmp_path, "report.md")).read()
-    for row in rows:
-        verdict = row.split("|")[4].strip()
-        assert verdict in ("**reproduced**", "**information**"), row
-    assert "softer-higher with: projected;" in [r for r in rows if "which drag law" in r][0]
+    text = open(write_report([f"studies/{n}.toml" for n in names], str(tmp_path))).read()
+    verdict = {line.split("|")[1].strip(): line.split("|")[6].strip() for line in text.splitlines()
+               if line.startswith("| ") and line.count("|") == 7 and not line.startswith("| claim ")}
+    pulled = [c.id for c in load_study("studies/fig3d_4cd_pulled.toml").claims]
+    assert len(pulled) == 9 and all(verdict[c] == "**supported**" for c in pulled), verdict
+    assert verdict["softer_higher_projected"] == "**supported**"
+    assert verdict["softer_higher_horizontal"] == "**contradicted**"  # the paper's formula read literally
+    assert "| fig3d_4cd_pulled | 9 | 0.05 |" in text
 
 
 def test_the_cost_table_states_the_time_steps_each_study_ran_at():
-    """Read from the study file as the runner reads it: [scene.numerics], a (zipped) dt axis,
-    the kind's default; a dataset without its file gets "?", not a guess."""
-    from chainshear.pipeline.report import _time_steps
+    """Read from the tasks' resolved scenes: [scene.numerics], a (zipped) dt axis, the kind's
+    default; no study (a dataset this version cannot read) gives "?", not a guess."""
+    import tomllib
+
+    from chainshear.pipeline.report import time_steps
+    from chainshear.pipeline.study import parse_study
 
     def steps(text):
-        return _time_steps(xr.Dataset(attrs={"study_text": text}))
+        return time_steps(parse_study(tomllib.loads(text)))
 
     assert steps('[scene]\nn_particles = 128\n[scene.numerics]\ndt = 0.01\n[sweep]\nseed = [0, 1]') == "0.01"
     assert steps('[scene]\nn_particles = 128\n[sweep]\nrate = [0.01, 0.02, 0.05]\ndt = [0.01, 0.01, 0.005]\n'
                  'zip = [["rate", "dt"]]') == "0.005, 0.01"
     assert steps('[scene]\nn_particles = 128') == "0.005"
     assert steps('kind = "pulled_chain"\n[scene]\nlength = 10') == "0.05"
-    assert _time_steps(xr.Dataset()) == "?"
+    assert time_steps(None) == "?"
