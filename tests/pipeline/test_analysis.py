@@ -60,7 +60,7 @@ def test_demo_study_plots_and_report(tmp_path):
     assert os.path.getsize(summary["figures"][0]) > 10_000
     text = open(write_report(None, str(tmp_path))).read()
     row = [line for line in text.splitlines() if line.startswith("| chain_raises_peak |")]
-    assert len(row) == 1 and row[0].rstrip().endswith(("**supported**", "**contradicted**", "unresolved |"))
+    assert len(row) == 1 and row[0].rstrip().endswith(("| **supported** |", "| **contradicted** |", "| unresolved |"))
     assert "![demo-lines0.png](figures/demo-lines0.png)" in text
     # the paper's studies named but not run: said so, not guessed
     text = open(write_report(["studies/demo.toml", "studies/fig1_chain_length.toml"], str(tmp_path))).read()
