@@ -21,6 +21,12 @@ Pieces, by plain names:
     interop     LAMMPS and extended-XYZ files; ``bench`` speed figures
 """
 
+if __name__ != "chainshear.engine":  # the source tree imported as top-level "engine" (python started in the repository)
+    raise ImportError(f"the chainshear source folder 'engine/' was imported as '{__name__}'; install the package "
+                      "(pip install -e .) and import chainshear.engine (a top-level 'engine' would compile and cache "
+                      "its own copy of every kernel under the wrong name)")
+
+
 from . import pulled, sheared  # noqa: F401  (each scene kind registers itself)
 from .errors import InstabilityError, PlacementError, SceneError
 from .kinds import scene_from_dict

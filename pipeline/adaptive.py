@@ -44,6 +44,7 @@ reproducible: a rerun, or a resume after a kill, asks for the same seeds in the 
 
 import dataclasses
 import difflib
+import enum
 import json
 import math
 
@@ -52,6 +53,7 @@ import numpy as np
 from chainshear.engine import kinds
 
 from .errors import StudyError
+from .states import TaskState
 
 #: quantity -> (needs, takes the variable's units?, long-name pattern)
 QUANTITIES = {
@@ -255,6 +257,21 @@ def _target(where, at, spec, variables, extent, sample_units):
 # --- rounds --------------------------------------------------------------------------------
 
 
+class PointState(str, enum.Enum):
+    """Where a sweep point's rounds stand (written to the dataset as ``target_met``)."""
+
+    PENDING = "pending"
+    RUNNING = "running"      # its current round has seeds to run
+    MET = "met"              # every target met
+    MAX_SEEDS = "max_seeds"  # stopped at max_seeds without meeting a target
+    FAILED = "failed"        # a seed's task failed: the point stops
+
+
+#: PointState -> target_met flag in the dataset
+MET_FLAGS = {PointState.MET: 1, PointState.MAX_SEEDS: 0, PointState.RUNNING: -1, PointState.PENDING: -1,
+             PointState.FAILED: -2}
+
+
 @dataclasses.dataclass
 class Point:
     """One sweep point of an accuracy study, as far as its rounds have gone."""
@@ -267,7 +284,7 @@ class Point:
     values: dict = dataclasses.field(default_factory=dict)  # target name -> [per-seed value]
     mean: dict = dataclasses.field(default_factory=dict)
     error: dict = dataclasses.field(default_factory=dict)
-    state: str = "pending"    # "met", "max_seeds" (stopped without meeting), "running", "failed"
+    state: PointState = PointState.PENDING
     claim_rounds: int = 0     # rounds in which an unresolved claim raised its seeds
 
     @property
@@ -339,7 +356,7 @@ def _target_rounds(study, results, failed, cache):
             p.planned = n
             seeds = p.pool[:n]
             if any(t.hash in failed for t in seeds):
-                p.state = "failed"
+                p.state = PointState.FAILED
                 break
             missing = [t for t in seeds if t.hash not in results]
             done = [t for t in seeds if t.hash in results]
@@ -353,7 +370,7 @@ def _target_rounds(study, results, failed, cache):
                 p.values[tg.name] = vals
                 p.mean[tg.name], p.error[tg.name] = _stats(vals)
             if missing:
-                p.state = "running"
+                p.state = PointState.RUNNING
                 todo.extend(missing)
                 break
             ratio = 0.0
@@ -363,10 +380,10 @@ def _target_rounds(study, results, failed, cache):
                 r = err / allowed if allowed and np.isfinite(allowed) and allowed > 0 else (0.0 if err == 0 else np.inf)
                 ratio = max(ratio, r)
             if ratio <= 1.0:
-                p.state = "met"
+                p.state = PointState.MET
                 break
             if n >= acc.max_seeds:
-                p.state = "max_seeds"
+                p.state = PointState.MAX_SEEDS
                 break
             n = next_count(n, ratio, acc.max_seeds)
             p.rounds += 1
@@ -411,16 +428,16 @@ def view(study, points):
 
 
 def partial_dataset(study, points, results, failed=()):
-    """The study's dataset from the results at hand, as the rounds have planned it: task_status
-    1 done, -1 failed, 0 planned but not done, 2 not planned."""
+    """The study's dataset from the results at hand, as the rounds have planned it: tasks done,
+    failed, planned but not done (missing), not planned (not needed)."""
     from .convert import assemble
 
     v = view(study, points)
     planned = {t.hash for t in planned_tasks(points)}
-    status = {t.hash: (1 if t.hash in results else -1 if t.hash in failed else 0) if t.hash in planned else 2
-              for t in v.tasks}
-    used = {h: results[h] for h, st in status.items() if st == 1}
-    return assemble(v, used, status, {})
+    state = {t.hash: (TaskState.NOT_NEEDED if t.hash not in planned else TaskState.DONE if t.hash in results
+                      else TaskState.FAILED if t.hash in failed else TaskState.MISSING) for t in v.tasks}
+    used = {h: results[h] for h, st in state.items() if st == TaskState.DONE}
+    return assemble(v, used, state, {})
 
 
 def planned_tasks(points):
@@ -439,10 +456,9 @@ def dataset_variables(study, points):
     n = np.zeros(shape, dtype=np.int32)
     met = np.zeros(shape, dtype=np.int8)
     out = {}
-    codes = {"met": 1, "max_seeds": 0, "running": -1, "pending": -1, "failed": -2}
     for p in points:
         n[p.index] = p.planned
-        met[p.index] = codes[p.state]
+        met[p.index] = MET_FLAGS[p.state]
     out["n_seeds"] = xr.Variable(dims, n, {"units": "1", "long_name": "number of seeds run at the sweep point"})
     out["target_met"] = xr.Variable(dims, met, {
         "units": "1", "long_name": "whether every accuracy target is met at the sweep point",
@@ -469,8 +485,9 @@ def dataset_variables(study, points):
     return out
 
 
-STATES = {"met": "target met", "max_seeds": "NOT MET, stopped at max_seeds", "running": "in progress",
-          "failed": "failed (a seed's task failed: see the failures)", "pending": "pending"}
+STATES = {PointState.MET: "target met", PointState.MAX_SEEDS: "NOT MET, stopped at max_seeds",
+          PointState.RUNNING: "in progress", PointState.FAILED: "failed (a seed's task failed: see the failures)",
+          PointState.PENDING: "pending"}
 
 
 def describe(points, targets):

@@ -65,6 +65,7 @@ import numpy as np
 
 from . import quantities as qty
 from .errors import StudyError
+from .states import TaskState
 
 SUPPORTED, CONTRADICTED, UNRESOLVED = "supported", "contradicted", "unresolved"
 #: the confidence, in standard errors, a claim is decided at unless it states its own
@@ -715,8 +716,8 @@ def _sample(ds, measured, side, deterministic):
         status, values = status.expand_dims(seed=[0]), values.expand_dims(seed=[0])
     else:
         values = values.sel(seed=status.seed)
-    used = status.values != 2
-    vals = np.where(status.values == 1, values.values, np.nan)[used].astype(float)
+    used = status.values != TaskState.NOT_NEEDED
+    vals = np.where(status.values == TaskState.DONE, values.values, np.nan)[used].astype(float)
     pk = None
     if "packing_hash" in ds:
         p = ds["packing_hash"].sel(side.coords)

@@ -51,11 +51,11 @@ def cmd_run(args):
     for st in studies:  # what each study will compute, before any of them runs
         todo = [t for t in st.tasks if store is None or not os.path.exists(store.task_path(t.hash))]
         if todo and st.accuracy is not None:
-            from .adaptive import replay
+            from .adaptive import PointState, replay
 
             done = _store_results(st, store) if store is not None else {}
             points, first = replay(st, done)
-            last = [t for p in points if p.state == "running" for t in p.pool if t.hash not in done]
+            last = [t for p in points if p.state == PointState.RUNNING for t in p.pool if t.hash not in done]
             if last:
                 print(f"{st.name}: {len(first)} to {len(last)} task(s) to compute (seeds are added in rounds where "
                       f"a target is not met), estimated {describe_cost(st, workers, first)} at the least, "
@@ -188,15 +188,17 @@ def _status_claims(study, store, status):
     from . import claims
     from .adaptive import partial_dataset, replay
     from .convert import assemble
+    from .states import Stored, TaskState
 
     results = _store_results(study, store)
-    failed = {h for h, v in status.items() if v == "failed"}
+    failed = {h for h, v in status.items() if v == Stored.FAILED}
     if study.accuracy is not None:
         points, _ = replay(study, results, failed)
         ds = partial_dataset(study, points, results, failed)
     else:
-        codes = {t.hash: (1 if t.hash in results else -1 if t.hash in failed else 0) for t in study.tasks}
-        ds = assemble(study, results, codes, {})
+        state = {t.hash: TaskState.DONE if t.hash in results else TaskState.FAILED if t.hash in failed
+                 else TaskState.MISSING for t in study.tasks}
+        ds = assemble(study, results, state, {})
     particles = None
     path = store.study_path(study.name, particles=True)
     if os.path.exists(path):  # the per-particle data as last assembled (fraction_near claims)
@@ -208,9 +210,9 @@ def _status_claims(study, store, status):
 
 
 def _print_accuracy(study, points):
-    from .adaptive import describe
+    from .adaptive import PointState, describe
 
-    met = sum(1 for p in points if p.state == "met")
+    met = sum(1 for p in points if p.state == PointState.MET)
     if study.accuracy.targets:
         print(f"{study.name}: accuracy targets met at {met} of {len(points)} point(s)")
     for line in describe(points, study.accuracy.targets):
@@ -219,13 +221,14 @@ def _print_accuracy(study, points):
 
 def cmd_status(args):
     from .runner import study_status
+    from .states import Stored
     from .store import Store
 
     rc = 0
     for st in _load(args.study, args.seed_offset, args.resolve_claims):
         store = Store(args.out)
         status = study_status(st, store)
-        counts = {k: sum(1 for v in status.values() if v == k) for k in ("done", "partial", "failed", "pending")}
+        counts = {k.value: sum(1 for v in status.values() if v == k) for k in Stored}
         busy = " (a run is in progress on this store)" if store.is_locked() else ""
         print(f"{st.name}: {counts['done']} done, {counts['partial']} partial (checkpointed), "
               f"{counts['failed']} failed, {counts['pending']} pending of {len(st.tasks)}{busy}")
@@ -234,7 +237,7 @@ def cmd_status(args):
         if st.claims:
             _status_claims(st, store, status)
         for t in st.tasks:
-            if status[t.hash] == "failed":
+            if status[t.hash] == Stored.FAILED:
                 rec = store.failure(t.hash) or {}
                 where = ", ".join(f"{k}={v}" for k, v in t.coords.items())
                 print(f"  failed {t.hash} ({where}): {rec.get('error', '?')}")
@@ -256,12 +259,13 @@ def _store_results(study, store):
 
 def _status_accuracy(study, store, status):
     """Per point: seeds done, current error and target, replayed from what the store holds."""
-    from .adaptive import describe, planned_tasks, replay
+    from .adaptive import PointState, describe, planned_tasks, replay
+    from .states import Stored
 
-    failed = {h for h, v in status.items() if v == "failed"}
+    failed = {h for h, v in status.items() if v == Stored.FAILED}
     points, todo = replay(study, _store_results(study, store), failed)
     planned = planned_tasks(points)
-    met = sum(p.state == "met" for p in points)
+    met = sum(p.state == PointState.MET for p in points)
     print(f"  accuracy targets: met at {met} of {len(points)} point(s); the rounds so far asked for {len(planned)} "
           f"of the {len(study.tasks)} seed tasks up to max_seeds, {len(todo)} of them still to run")
     for line in describe(points, study.accuracy.targets):
@@ -393,7 +397,8 @@ def cmd_bench(args):
     return bench_main(quick=args.quick, sizes=args.sizes, vs_lammps=args.vs_lammps, repeat=args.repeat)
 
 
-def main(argv=None):
+def _parser():
+    """The argument parser of every subcommand (the tools' in :func:`_tool_parsers`)."""
     p = argparse.ArgumentParser(prog="chainshear", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     common = argparse.ArgumentParser(add_help=False)
@@ -435,7 +440,12 @@ def main(argv=None):
     rep.add_argument("--against", default=None, metavar="STORE",
                      help="decide the same claims on another store too (other seeds: --seed-offset) and count flips")
     rep.set_defaults(func=cmd_report)
+    _tool_parsers(sub, common)
+    return p
 
+
+def _tool_parsers(sub, common):
+    """export, bench and crosscheck."""
     e = sub.add_parser("export", parents=[common], help="snapshots of one task as extended XYZ (for OVITO)")
     e.add_argument("study")
     e.add_argument("--sel", nargs="*", default=[], help="DIM=VALUE for each sweep dimension, e.g. seed=0")
@@ -463,7 +473,9 @@ def main(argv=None):
                    help="also compare seed-averaged peak and plateau over seeds 0..N-1 (seed need not be selected)")
     c.set_defaults(func=cmd_crosscheck)
 
-    args = p.parse_args(argv)
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
     from chainshear.engine import InstabilityError, SceneError
 
     from .store import StoreBusy

@@ -19,6 +19,8 @@ import xarray as xr
 from chainshear.engine import kinds
 from chainshear.engine.catalogue import PER_PARTICLE, PROFILE
 
+from .states import FLAG_MEANINGS, FLAG_VALUES, TaskState
+
 #: version of the task-file layout; part of every task's identity, so a layout change recomputes
 RESULT_FORMAT = 4  # 4: a task's identity includes its packing's (which now names the preparation
 #   algorithm, engine.packing.PREPARATION, and every field FIRE reads), so a new preparation
@@ -163,13 +165,30 @@ def cut(long_ds, scene, plan):
 def assemble(study, task_datasets, status, provenance):
     """One dataset for a study: sweep dimensions first, NaN where a task is missing.
 
-    ``task_datasets``: {task hash: dataset}; ``status``: {task hash: 1 done, 0 missing,
-    -1 failed, 2 not needed (an accuracy study met its target without it)}.  Returns the dataset (never mixing in anything silently: the ``task_status``
-    variable says which points hold data)."""
+    ``task_datasets``: {task hash: dataset}; ``status``: {task hash: :class:`TaskState`} (a task
+    not in it is missing).  Returns the dataset (never mixing in anything silently: the
+    ``task_status`` variable says which points hold data)."""
+    merged = _merge_tasks(study, task_datasets)
+    st = np.full(study.shape, TaskState.MISSING, dtype=np.int8)
+    for t in study.tasks:
+        st[t.index] = status.get(t.hash, TaskState.MISSING)
+    merged = merged.assign(_task_variables(study, task_datasets, st))
+    for name, (dim, values) in study.extra_coords.items():
+        merged = merged.assign_coords({name: (dim, values)})
+    _label_axes(study, merged)
+    merged.attrs = dict(provenance)
+    merged.attrs["Conventions"] = "CF-1.8"
+    merged.attrs["n_tasks"] = len(study.tasks)
+    merged.attrs["n_done"] = int((st == TaskState.DONE).sum())
+    merged.attrs["n_failed"] = int((st == TaskState.FAILED).sum())
+    merged.attrs["complete"] = int(np.isin(st, (TaskState.DONE, TaskState.NOT_NEEDED)).all())
+    return merged
+
+
+def _merge_tasks(study, task_datasets):
+    """The tasks' variables along the sweep dimensions (NaN where a task has no data)."""
     dims = study.dims
-    shape = study.shape
-    parts = []
-    aux = set()
+    parts, aux = [], set()
     for t in study.tasks:
         ds = task_datasets.get(t.hash)
         if ds is None:
@@ -187,17 +206,16 @@ def assemble(study, task_datasets, status, provenance):
         merged = merged.reindex({d: values for d, values in dims}).set_coords(sorted(aux))
     else:
         merged = xr.Dataset(coords={d: values for d, values in dims})
-    if dims:
-        merged = merged.transpose(*[d for d, _ in dims], ...)
-    st = np.zeros(shape, dtype=np.int8)
-    wall = np.full(shape, np.nan)
-    steps = np.full(shape, np.nan)
-    box = np.full(shape + (2,), np.nan)
-    hashes = np.empty(shape, dtype=object)
-    packings = np.full(shape, "", dtype=object)
-    sources = np.full(shape, "", dtype=object)
+    return merged.transpose(*[d for d, _ in dims], ...) if dims else merged
+
+
+def _task_variables(study, task_datasets, st):
+    """{name: Variable} of what the pipeline knows of each task: status, wall time, steps, box,
+    its hash, its packing's and where it was cut from."""
+    shape = study.shape
+    wall, steps, box = np.full(shape, np.nan), np.full(shape, np.nan), np.full(shape + (2,), np.nan)
+    hashes, packings, sources = (np.full(shape, "", dtype=object) for _ in range(3))
     for t in study.tasks:
-        st[t.index] = status.get(t.hash, 0)
         hashes[t.index] = t.hash
         packings[t.index] = t.packing_hash or ""
         ds = task_datasets.get(t.hash)
@@ -206,32 +224,28 @@ def assemble(study, task_datasets, status, provenance):
             wall[t.index] = ds.attrs.get("wall_time", np.nan)
             steps[t.index] = ds.attrs.get("n_steps", np.nan)
             box[t.index] = (ds.attrs.get("box_x", np.nan), ds.attrs.get("box_y", np.nan))
-    sweep_dims = [d for d, _ in dims]
-    merged["task_status"] = xr.Variable(sweep_dims, st, {
-        "units": "1", "long_name": "task status", "flag_values": np.array([-1, 0, 1, 2], dtype=np.int8),
-        "flag_meanings": "failed missing done not_needed"})  # not_needed: an accuracy target was met without it
-    merged["wall_time"] = xr.Variable(sweep_dims, wall, {"units": "s", "long_name": "wall-clock time of the task"})
-    merged["n_steps"] = xr.Variable(sweep_dims, steps, {"units": "1", "long_name": "integration steps of the task"})
-    merged["box_x"] = xr.Variable(sweep_dims, box[..., 0], {"units": "length", "long_name": "box width L_x"})
-    merged["box_y"] = xr.Variable(sweep_dims, box[..., 1], {"units": "length", "long_name": "box height L_y"})
-    merged["task_hash"] = xr.Variable(sweep_dims, hashes.astype(str), {"long_name": "task identifier (scene hash)"})
-    merged["packing_hash"] = xr.Variable(sweep_dims, packings.astype(str), {
-        "long_name": "identifier of the packing the task started from (equal: the same packing; empty: none)"})
-    merged["cut_from_task"] = xr.Variable(sweep_dims, sources.astype(str), {
-        "long_name": "the stored longer run this task was cut from (empty: computed); its wall_time is the cut's"})
-    for name, (dim, values) in study.extra_coords.items():
-        merged = merged.assign_coords({name: (dim, values)})
+    dims = [d for d, _ in study.dims]
+    return {
+        "task_status": xr.Variable(dims, st, {"units": "1", "long_name": "task status", "flag_values": FLAG_VALUES,
+                                              "flag_meanings": FLAG_MEANINGS}),
+        "wall_time": xr.Variable(dims, wall, {"units": "s", "long_name": "wall-clock time of the task"}),
+        "n_steps": xr.Variable(dims, steps, {"units": "1", "long_name": "integration steps of the task"}),
+        "box_x": xr.Variable(dims, box[..., 0], {"units": "length", "long_name": "box width L_x"}),
+        "box_y": xr.Variable(dims, box[..., 1], {"units": "length", "long_name": "box height L_y"}),
+        "task_hash": xr.Variable(dims, hashes.astype(str), {"long_name": "task identifier (scene hash)"}),
+        "packing_hash": xr.Variable(dims, packings.astype(str), {
+            "long_name": "identifier of the packing the task started from (equal: the same packing; empty: none)"}),
+        "cut_from_task": xr.Variable(dims, sources.astype(str), {
+            "long_name": "the stored longer run this task was cut from (empty: computed); its wall_time is the cut's"}),
+    }
+
+
+def _label_axes(study, merged):
+    """``units`` and ``long_name`` of the sweep coordinates, from the kind's axis declarations."""
     axis_units = {name: (units, long_name) for name, (_, units, long_name) in kinds.get(study.kind).axes.items()}
     axis_units["case"] = ("1", "case index")
-    for d in list(sweep_dims) + list(study.extra_coords):
+    for d in [d for d, _ in study.dims] + list(study.extra_coords):
         if d in merged.coords:
             u, ln = axis_units.get(d, ("1", d.replace("_", " ")))
             merged[d].attrs.setdefault("units", u)
             merged[d].attrs.setdefault("long_name", ln)
-    merged.attrs = dict(provenance)
-    merged.attrs["Conventions"] = "CF-1.8"
-    merged.attrs["n_tasks"] = len(study.tasks)
-    merged.attrs["n_done"] = int((st == 1).sum())
-    merged.attrs["n_failed"] = int((st == -1).sum())
-    merged.attrs["complete"] = int(np.isin(st, (1, 2)).all())
-    return merged

@@ -23,15 +23,11 @@ Figures go to ``<store>/figures/<study>-<name>.png`` and ``.pdf``.
 
 import os
 
-import matplotlib
+import numpy as np
+import xarray as xr
 
-matplotlib.use("Agg")
-import numpy as np  # noqa: E402
-import xarray as xr  # noqa: E402
-
-from . import analysis as an  # noqa: E402
-
-from .plotkinds import (CHOICES, COMMON_KEYS, KEYS, KINDS, REQUIRED, SIDE_OUTPUTS,  # noqa: E402,F401
+from . import analysis as an
+from .plotkinds import (CHOICES, COMMON_KEYS, KEYS, KINDS, REQUIRED, SIDE_OUTPUTS,  # noqa: F401
                         cmap_colors, kind, subplots)
 
 

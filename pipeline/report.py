@@ -29,6 +29,7 @@ import xarray as xr
 from . import analysis as an
 from . import claims as cl
 from .errors import StudyError
+from .states import TaskState
 
 
 def _open(store, name):
@@ -109,7 +110,7 @@ def _flips(pairs):
 
 
 def _cost_row(name, st, ds):
-    used = ds.task_status == 1  # an accuracy study's unneeded seeds are not its cost
+    used = ds.task_status == TaskState.DONE  # an accuracy study's unneeded seeds are not its cost
     wall = float(np.nansum(ds.wall_time.where(used).values))
     n_cut = int(((ds.cut_from_task != "") & used).sum()) if "cut_from_task" in ds else 0
     tasks = f"{int(used.sum())}" + (f" ({n_cut} cut from longer runs)" if n_cut else "")
@@ -258,12 +259,12 @@ def accuracy_on_demand(store, name, fixed, target):
             row.append(cell(float(target[tname].sel(sel)), e))
         row.append({1: "yes", 0: "no (max_seeds)"}.get(int(target.target_met.sel(sel)), "incomplete"))
         lines.append("| " + " | ".join(row) + " |")
-    used = target.task_status == 1
+    used = target.task_status == TaskState.DONE
     t_target = float(np.nansum(target.wall_time.where(used).values))
     n_target = int(used.sum())
     n_uniform = int(target.n_seeds.max())
     lines += ["", f"Core time (sum of task wall times, packing preparation excluded): fixed seeds "
-              f"{fixed.sizes.get('seed', 1)} per point, {int((fixed.task_status == 1).sum())} runs, "
+              f"{fixed.sizes.get('seed', 1)} per point, {int((fixed.task_status == TaskState.DONE).sum())} runs, "
               f"{float(np.nansum(fixed.wall_time.values)):.0f} s; to the target {n_target} runs, {t_target:.0f} s. "
               f"Fixed seeds that meet the target at every point would need the most any point needed, {n_uniform} "
               f"per point: {n_uniform * len(labels)} runs, ~{n_uniform * len(labels) * t_target / max(n_target, 1):.0f} s."]

@@ -10,6 +10,7 @@ Results are identical bit for bit whichever is used: every task is a pure functi
 scene and its prepared packing.
 """
 
+import dataclasses
 import json
 import os
 import platform
@@ -22,6 +23,7 @@ import numpy as np
 
 from . import adaptive, claims
 from .convert import assemble
+from .states import Stored, TaskState
 from .store import Store, write_netcdf, write_text
 
 
@@ -109,17 +111,17 @@ QUIET_CLUSTER = {
 
 
 def study_status(study, store):
-    """{task hash: "done" | "failed" | "partial" | "pending"} without changing anything."""
+    """{task hash: :class:`~pipeline.states.Stored`} without changing anything."""
     out = {}
     for t in study.tasks:
         if os.path.exists(store.task_path(t.hash)):
-            out[t.hash] = "done"
+            out[t.hash] = Stored.DONE
         elif store.failure(t.hash) is not None:
-            out[t.hash] = "failed"
+            out[t.hash] = Stored.FAILED
         elif store.has_checkpoint(t.hash):
-            out[t.hash] = "partial"
+            out[t.hash] = Stored.PARTIAL
         else:
-            out[t.hash] = "pending"
+            out[t.hash] = Stored.PENDING
     return out
 
 
@@ -156,93 +158,161 @@ class Cluster:
         self.close()
 
 
+@dataclasses.dataclass
+class Run:
+    """One study's run, in the order its data take: the study (parsed) -> :func:`plan` (what
+    the store holds) -> :func:`compute` (what is cut from longer runs, what runs, in rounds for
+    an accuracy study) -> :func:`assemble_dataset` (the study's dataset, its claims decided) ->
+    :func:`write` -> :func:`draw`.  Each step reads and fills this object;
+    :meth:`summary` is what :func:`run_study` returns."""
+
+    study: object
+    store: object
+    cluster: object
+    quiet: bool = False
+    log: object = print
+    datasets: dict = dataclasses.field(default_factory=dict)  # task hash -> its dataset
+    state: dict = dataclasses.field(default_factory=dict)     # task hash -> TaskState
+    computed: int = 0
+    cut: int = 0
+    failures: list = dataclasses.field(default_factory=list)  # {"hash", "coords", "error"[, "earlier"]}
+    tasks: list = None       # the tasks of the dataset (an accuracy study: those its rounds asked for)
+    view: object = None      # the study as its dataset shows it (an accuracy study: seeds cut)
+    points: list = None      # an accuracy study's sweep points as its rounds ended
+    verdicts: list = None    # its claims, decided
+    dataset: object = None
+    particles: object = None
+    figures: list = None
+    figure_error: str = None
+    started: float = dataclasses.field(default_factory=time.perf_counter)
+
+    def done(self, t):
+        return self.state.get(t.hash) == TaskState.DONE
+
+    def summary(self):
+        tasks = self.tasks if self.tasks is not None else self.study.tasks
+        out = {"computed": self.computed, "cut": self.cut, "failed": self.failures, "tasks": len(tasks),
+               "skipped": sum(1 for t in tasks if self.done(t)) - self.computed - self.cut,
+               "dataset": self.store.study_path(self.study.name), "elapsed": time.perf_counter() - self.started}
+        if self.points is not None:
+            out["accuracy"] = self.points
+        if self.verdicts:
+            out["claims"] = self.verdicts
+        if self.figures is not None:
+            out["figures"] = self.figures
+        if self.figure_error:
+            out["figure_error"] = self.figure_error
+        return out
+
+
 def run_study(study, store_dir, scheduler="local", workers=None, quiet=False, retry_failed=False,
               log=print, plot=True, cluster=None):
     """Compute what is missing, assemble ``<store>/<study>.nc``; returns a summary dict.
     ``cluster``: a :class:`Cluster` to run on (its scheduler is used); else one for this study."""
     store = Store(store_dir)
-    with store.lock():
-        return _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot, cluster)
-
-
-def _run_locked(study, store, scheduler, workers, quiet, retry_failed, log, plot, cluster=None):
-    t0 = time.perf_counter()
-    datasets, status = {}, {}
-    for t in study.tasks:
-        ds = store.load_done(t.hash)  # corrupt or truncated files are moved aside here
-        if ds is not None:
-            datasets[t.hash] = ds
-            status[t.hash] = 1
-            _note_run(store, t)  # a store written before the index existed learns its tasks here
-        elif store.failure(t.hash) is not None and not retry_failed:
-            status[t.hash] = -1
-    summary = {"computed": 0, "cut": 0, "failed": [], "skipped": 0, "tasks": len(study.tasks)}
     own = cluster is None
     cluster = cluster or Cluster(scheduler, workers)
-    scheduler = cluster.scheduler
-    compute = _Compute(study, store, cluster, quiet, datasets, status, summary, log)
-    try:
-        if study.accuracy is None:
-            tasks = study.tasks
-            todo = [t for t in tasks if t.hash not in status]
-            _announce(study, log, todo, tasks, status)
-            compute(todo)
-        else:
-            tasks, points = _rounds(study, compute, datasets, status, log)
-    finally:
-        if own:
-            cluster.close()
-    view = study
+    with store.lock():
+        run = Run(study, store, cluster, quiet, log)
+        plan(run, retry_failed)
+        try:
+            compute(run)
+        finally:
+            if own:
+                cluster.close()
+        assemble_dataset(run)
+        write(run)
+        if plot:
+            draw(run)
+        return run.summary()
+
+
+def plan(run, retry_failed=False):
+    """What the store holds of the study: each task's dataset (corrupt or truncated files are
+    moved aside), and its failures (rerun with ``retry_failed``)."""
+    for t in run.study.tasks:
+        ds = run.store.load_done(t.hash)
+        if ds is not None:
+            run.datasets[t.hash] = ds
+            run.state[t.hash] = TaskState.DONE
+            _note_run(run.store, t)  # a store written before the index existed learns its tasks here
+        elif run.store.failure(t.hash) is not None and not retry_failed:
+            run.state[t.hash] = TaskState.FAILED
+
+
+def compute(run):
+    """Compute what is not stored (cut from longer runs where possible); an accuracy study in
+    rounds.  Fills ``run.tasks``, ``run.view`` (and ``run.points``); failures are recorded."""
+    study, go = run.study, _Compute(run)
+    if study.accuracy is None:
+        run.tasks, run.view = study.tasks, study
+        todo = [t for t in study.tasks if t.hash not in run.state]
+        _announce(study, run.log, todo, study.tasks, run.state)
+        go(todo)
+    else:
+        run.tasks, run.points = _rounds(study, go, run.datasets, run.state, run.log)
+        run.view = adaptive.view(study, run.points)
+        planned = {t.hash for t in run.tasks}
+        for t in run.view.tasks:
+            if t.hash not in planned:
+                run.state[t.hash] = TaskState.NOT_NEEDED
+    reported = {f["hash"] for f in run.failures}
+    for t in run.tasks:
+        if run.state.get(t.hash) == TaskState.FAILED and t.hash not in reported:
+            rec = run.store.failure(t.hash) or {}
+            run.failures.append({"hash": t.hash, "coords": t.coords, "error": rec.get("error", "?"), "earlier": True})
+
+
+def assemble_dataset(run):
+    """The study's dataset (and its per-particle one) from the tasks done, with the accuracy
+    rounds' variables and the claims decided on it."""
+    study, view = run.study, run.view
+    prov = provenance(study, run.cluster.scheduler)
+    worked = run.computed or run.cut or run.failures
+    prov["run_elapsed_s"] = time.perf_counter() - run.started if worked else _previous_elapsed(run.store, study)
+    used = {t.hash: run.datasets[t.hash] for t in view.tasks if run.done(t)}
+    ds = assemble(view, used, run.state, prov)
     if study.accuracy is not None:
-        view = adaptive.view(study, points)
-        planned = {t.hash for t in tasks}
-        status = {h: (v if h in planned else 2) for h, v in status.items()}
-        status.update({t.hash: 2 for t in view.tasks if t.hash not in planned})
-        summary["accuracy"] = points
-    summary["tasks"] = len(tasks)
-    summary["skipped"] = sum(1 for t in tasks if status.get(t.hash) == 1) - summary["computed"] - summary["cut"]
-    for t in tasks:
-        if status.get(t.hash) == -1 and t.hash not in [f["hash"] for f in summary["failed"]]:
-            rec = store.failure(t.hash) or {}
-            summary["failed"].append({"hash": t.hash, "coords": t.coords, "error": rec.get("error", "?"),
-                                      "earlier": True})
-    prov = provenance(study, scheduler)
-    worked = summary["computed"] or summary["cut"] or summary["failed"]
-    prov["run_elapsed_s"] = time.perf_counter() - t0 if worked else _previous_elapsed(store, study)
-    used = {t.hash: datasets[t.hash] for t in view.tasks if status.get(t.hash) == 1}
-    ds = assemble(view, used, status, prov)
-    if study.accuracy is not None:
-        for name, var in adaptive.dataset_variables(view, points).items():
+        for name, var in adaptive.dataset_variables(view, run.points).items():
             ds[name] = var
         ds.attrs["accuracy_targets"] = study.accuracy.to_json()
         ds.attrs["accuracy_rule"] = adaptive.RULE
-    particles = _assemble_particles(view, store, status)
+    run.particles = _assemble_particles(view, run.store, run.state)
     if study.claims:
-        summary["claims"] = claims.evaluate(study.claims, ds, particles, study.deterministic)
-        ds = ds.assign({k: v for k, v in claims.dataset_variables(summary["claims"]).items() if k != "claim"})
-        ds = ds.assign_coords(claim=claims.dataset_variables(summary["claims"])["claim"])
-    hist = f"chainshear {prov.get('chainshear_version', '?')}: study {study.name} assembled from its task files"
-    write_netcdf(ds, store.study_path(study.name), history=hist)  # titled by provenance / particles
-    if particles is not None:
-        write_netcdf(particles, store.study_path(study.name, particles=True), history=hist)
+        run.verdicts = claims.evaluate(study.claims, ds, run.particles, study.deterministic)
+        variables = claims.dataset_variables(run.verdicts)
+        ds = ds.assign_coords(claim=variables.pop("claim")).assign(variables)
+    run.dataset = ds
+
+
+def write(run):
+    """The datasets and the study file into the store (atomically: see :mod:`pipeline.store`)."""
+    study = run.study
+    hist = f"chainshear {run.dataset.attrs.get('chainshear_version', '?')}: study {study.name} assembled from its task files"
+    write_netcdf(run.dataset, run.store.study_path(study.name), history=hist)
+    if run.particles is not None:
+        write_netcdf(run.particles, run.store.study_path(study.name, particles=True), history=hist)
     if study.text:
-        write_text(study.text, os.path.join(store.root, f"{study.name}.toml"))
-    summary["dataset"] = store.study_path(study.name)
-    summary["elapsed"] = time.perf_counter() - t0
-    if plot and study.plots and used:
-        from .plots import FigureError, plot_study
-
-        try:
-            summary["figures"] = plot_study(study, store.root, log=log)
-        except FigureError as err:  # the data are written already; the figures are reported, not lost
-            summary["figures"] = err.written
-            summary["figure_error"] = str(err)
-    return summary
+        write_text(study.text, os.path.join(run.store.root, f"{study.name}.toml"))
 
 
-def _announce(study, log, todo, tasks, status, prefix=""):
-    n_done = sum(1 for t in tasks if status.get(t.hash) == 1)
-    n_failed = sum(1 for t in tasks if status.get(t.hash) == -1)
+def draw(run):
+    """The study's figures from its dataset, when it has figures and data; a figure that fails
+    is reported (the data are written already)."""
+    if not run.study.plots or not any(run.done(t) for t in run.view.tasks):
+        return
+    from .plots import FigureError, plot_study
+
+    try:
+        run.figures = plot_study(run.study, run.store.root, log=run.log)
+    except FigureError as err:
+        run.figures = err.written
+        run.figure_error = str(err)
+
+
+def _announce(study, log, todo, tasks, state, prefix=""):
+    n_done = sum(1 for t in tasks if state.get(t.hash) == TaskState.DONE)
+    n_failed = sum(1 for t in tasks if state.get(t.hash) == TaskState.FAILED)
     if not todo:
         log(f"{study.name}: {prefix}nothing to compute, {n_done} of {len(tasks)} tasks already in the store"
             + (f" ({n_failed} failed; --retry-failed reruns them)" if n_failed else ""))
@@ -251,18 +321,18 @@ def _announce(study, log, todo, tasks, status, prefix=""):
             + (f", {n_failed} failed earlier (skipped; --retry-failed reruns them)" if n_failed else ""))
 
 
-def _rounds(study, compute, datasets, status, log):
+def _rounds(study, compute, datasets, state, log):
     """Run an accuracy study's rounds (pipeline/adaptive.py) until every point is met, at its
     maximum or failed; returns (every task the rounds asked for, the points as they ended)."""
     cache = {}  # each task's measured quantities, kept across the passes
     k = 0
     while True:
-        failed = {h for h, v in status.items() if v == -1}
+        failed = {h for h, v in state.items() if v == TaskState.FAILED}
         points, todo = adaptive.replay(study, datasets, failed, cache)  # a failed seed stops its point
         tasks = adaptive.planned_tasks(points)
         if todo or k == 0:
             at = len({t.index[:-1] for t in todo})
-            _announce(study, log, todo, tasks, status, prefix=f"pass {k + 1}, seeds for {at} of {len(points)} point(s): ")
+            _announce(study, log, todo, tasks, state, prefix=f"pass {k + 1}, seeds for {at} of {len(points)} point(s): ")
         if not todo:
             return tasks, points
         compute(todo, desc=f"{study.name} pass {k + 1}")
@@ -270,29 +340,30 @@ def _rounds(study, compute, datasets, status, log):
 
 
 class _Compute:
-    """Computes lists of tasks into the store: warm-up, packings, then sync or dask on the
-    :class:`Cluster` (one client for every call: the rounds of an accuracy study, the studies of
-    one invocation)."""
+    """Computes lists of tasks of a :class:`Run` into its store: warm-up, packings, then sync
+    or dask on its :class:`Cluster` (one client for every call: the rounds of an accuracy study,
+    the studies of one invocation)."""
 
-    def __init__(self, study, store, cluster, quiet, datasets, status, summary, log=print):
-        self.study, self.store, self.cluster, self.quiet, self.log = study, store, cluster, quiet, log
-        self.datasets, self.status, self.summary = datasets, status, summary
+    def __init__(self, run):
+        self.run = run
 
     def __call__(self, todo, desc=None):
-        todo = [t for t in todo if not _cut_from_longer(self.store, t, self.datasets, self.status, self.summary)]
+        run = self.run
+        todo = [t for t in todo if not _cut_from_longer(run, t)]
         # a task that is the first part of another one in this batch waits for it, then is cut
         # from it (computed after all only if that run failed)
         todo, later = _defer_prefixes(todo)
         self._compute(todo, desc)
-        later = [t for t in later if not _cut_from_longer(self.store, t, self.datasets, self.status, self.summary)]
+        later = [t for t in later if not _cut_from_longer(run, t)]
         self._compute(later, desc)
 
     def _compute(self, todo, desc):
         from . import tasks as T
 
+        run = self.run
         if not todo:
             return
-        T.warm_up([t.scene for t in todo], log=None if self.quiet else self.log)
+        T.warm_up([t.scene for t in todo], log=None if run.quiet else run.log)
         # the costliest first (by the cost estimate), so that no long task starts last while the
         # other workers wait; the order changes no result
         todo = sorted(todo, key=lambda t: -(t.cost[1] + t.cost[2]))
@@ -303,14 +374,13 @@ class _Compute:
                 needed[t.packing_hash] = t
         packings = {}
         for h in needed:
-            arrays = self.store.load_packing(h)
+            arrays = run.store.load_packing(h)
             if arrays is not None:
                 packings[h] = arrays
-        args = (self.study, self.store, todo, needed, packings, self.datasets, self.status, self.summary, self.quiet)
-        if self.cluster.scheduler == "sync":
-            _run_sync(*args, desc=desc)
+        if run.cluster.scheduler == "sync":
+            _run_sync(run, todo, needed, packings, desc=desc)
         else:
-            _run_dask(*args, self.cluster.client(), desc=desc)
+            _run_dask(run, todo, needed, packings, run.cluster.client(), desc=desc)
 
 
 def _previous_elapsed(store, study):
@@ -324,25 +394,25 @@ def _previous_elapsed(store, study):
         return np.nan
 
 
-def _assemble_particles(study, store, status):
+def _assemble_particles(study, store, state):
     parts = {}
     for t in study.tasks:
-        if status.get(t.hash) == 1:
+        if state.get(t.hash) == TaskState.DONE:
             p = store.load_particles(t.hash)
             if p is not None:
                 parts[t.hash] = p
     if not parts:
         return None
-    ds = assemble(study, parts, status, {"title": f"chainshear study {study.name}: per-particle data"})
+    ds = assemble(study, parts, state, {"title": f"chainshear study {study.name}: per-particle data"})
     return ds
 
 
-def _record(store, t, ds, pds, datasets, status, summary, how="computed"):
-    store.save_task(t.hash, ds, pds)
-    datasets[t.hash] = ds
-    status[t.hash] = 1
-    summary[how] += 1
-    _note_run(store, t)
+def _record(run, t, ds, pds, how="computed"):
+    run.store.save_task(t.hash, ds, pds)
+    run.datasets[t.hash] = ds
+    run.state[t.hash] = TaskState.DONE
+    setattr(run, how, getattr(run, how) + 1)
+    _note_run(run.store, t)
 
 
 def _note_run(store, t):
@@ -378,7 +448,7 @@ def _defer_prefixes(todo):
     return [t for t in todo if t.hash not in deferred], [t for t in todo if t.hash in deferred]
 
 
-def _cut_from_longer(store, t, datasets, status, summary):
+def _cut_from_longer(run, t):
     """Record task ``t`` cut from a stored longer run of its trajectory, when there is one whose
     first samples are exactly ``t``'s (:func:`engine.prefix_samples`); returns whether it was.
     The shortest such run is used (the least to read).  Cutting is exact -- the variables are
@@ -393,13 +463,13 @@ def _cut_from_longer(store, t, datasets, status, summary):
     if key is None:
         return False
     scene = None
-    for h, end in sorted(store.runs_of(key).items(), key=lambda kv: (kv[1], kv[0])):
+    for h, end in sorted(run.store.runs_of(key).items(), key=lambda kv: (kv[1], kv[0])):
         if h == t.hash or end < extent:
             continue
         scene = scene or scene_from_dict(t.scene)
-        src = datasets.get(h)
+        src = run.datasets.get(h)
         if src is None:
-            src = store.load_done(h)  # None for a task file deleted since it was indexed
+            src = run.store.load_done(h)  # None for a task file deleted since it was indexed
         try:
             long = scene_from_dict(json.loads(src.attrs["scene_json"])) if src is not None else None
         except Exception:  # a scene this version cannot read: not a source
@@ -409,22 +479,23 @@ def _cut_from_longer(store, t, datasets, status, summary):
         if ds is None:
             continue
         ds.attrs["wall_time"] = time.perf_counter() - t0
-        _record(store, t, ds, None, datasets, status, summary, how="cut")
+        _record(run, t, ds, None, how="cut")
         return True
     return False
 
 
-def _fail(store, t, err, status, summary):
+def _fail(run, t, err):
     text = "".join(traceback.format_exception_only(type(err), err)).strip()
-    store.record_failure(t.hash, text, t.coords)
-    status[t.hash] = -1
-    summary["failed"].append({"hash": t.hash, "coords": t.coords, "error": text})
+    run.store.record_failure(t.hash, text, t.coords)
+    run.state[t.hash] = TaskState.FAILED
+    run.failures.append({"hash": t.hash, "coords": t.coords, "error": text})
 
 
-def _run_sync(study, store, todo, needed, packings, datasets, status, summary, quiet, desc=None):
+def _run_sync(run, todo, needed, packings, desc=None):
     from . import tasks as T
 
-    prog = _Progress(len(todo), quiet, desc or study.name)
+    study, store = run.study, run.store
+    prog = _Progress(len(todo), run.quiet, desc or study.name)
     try:
         for t in todo:
             prog.update(running=1)
@@ -436,21 +507,22 @@ def _run_sync(study, store, todo, needed, packings, datasets, status, summary, q
                         store.save_packing(t.packing_hash, packings[t.packing_hash])
                     arrays = packings[t.packing_hash]
                 ds, pds, _ = T.run_task(t.scene, t.hash, arrays, store.checkpoint_path(t.hash), study.checkpoint_every)
-                _record(store, t, ds, pds, datasets, status, summary)
+                _record(run, t, ds, pds)
                 prog.update(done=1, running=0)
             except Exception as err:  # recorded, the others go on
-                _fail(store, t, err, status, summary)
+                _fail(run, t, err)
                 prog.update(done=1, running=0, failed=1)
     finally:
         prog.close()
 
 
-def _run_dask(study, store, todo, needed, packings, datasets, status, summary, quiet, client, desc=None):
+def _run_dask(run, todo, needed, packings, client, desc=None):
     from dask.distributed import as_completed
 
     from . import tasks as T
 
-    prog = _Progress(len(todo), quiet, desc or study.name)
+    study, store = run.study, run.store
+    prog = _Progress(len(todo), run.quiet, desc or study.name)
     try:
         pk_futures = {}
         for h, t in needed.items():
@@ -483,10 +555,10 @@ def _run_dask(study, store, todo, needed, packings, datasets, status, summary, q
             remaining -= 1
             try:
                 ds, pds, _ = fut.result()
-                _record(store, t, ds, pds, datasets, status, summary)
+                _record(run, t, ds, pds)
                 prog.update(done=1, running=min(remaining, len(client.nthreads())))
             except Exception as err:
-                _fail(store, t, err, status, summary)
+                _fail(run, t, err)
                 prog.update(done=1, running=min(remaining, len(client.nthreads())), failed=1)
             fut.release()
     finally:

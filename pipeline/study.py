@@ -406,6 +406,41 @@ def _parse_report(where, raw, plots):
 
 
 def parse_study(data, where="<study>", text="", default_name="study", path=None, seed_offset=0, resolve_claims=0):
+    """A validated :class:`Study` from a study file's table ``data`` (``where`` names it in errors);
+    ``seed_offset`` and ``resolve_claims`` as for :func:`load_study`."""
+    kind, data, first_seed = _header(data, where, seed_offset, resolve_claims)
+    name = data.get("name", default_name)
+    _check_name(where, "name", name)
+    base, ck, sweep = _scene_table(data, where, kind)
+    max_seeds = None
+    if "accuracy" in data:  # the seeds are the study's to choose: refused in [sweep] before anything else
+        from .adaptive import check_seed_axis
+
+        max_seeds = check_seed_axis(data["accuracy"], where, kind, sweep)
+    dims, extra, points = _dimensions(where, kind, sweep)
+    if max_seeds is not None:  # the pool of seeds an accuracy target may draw on, in order
+        pool = list(range(first_seed, first_seed + max_seeds))
+        dims.append(("seed", pool))
+        points.append([{_axis_path(kind, "seed", where): s} for s in pool])
+    tasks, variables, built = _tasks(where, kind, base, dims, points)
+    plots = data.get("plot", [])
+    plots = [plots] if isinstance(plots, dict) else plots
+    _check_plots(where, plots, dims, extra, variables)
+    report = _parse_report(where, data.get("report", {}), plots)
+    claims = _parse_claims(where, data["claim"], kind, dims, variables, built, tasks) if "claim" in data else ()
+    accuracy = None
+    if max_seeds is not None:
+        from .adaptive import parse as parse_accuracy
+
+        accuracy = parse_accuracy(data["accuracy"], where, kind, variables, built, data.get("sweep", {}), claims)
+    return Study(name=name, path=path, text=text, kind=kind, description=str(data.get("description", "")),
+                 base=base, dims=dims, extra_coords=extra, tasks=tasks, plots=plots, report=report,
+                 checkpoint_every=float(ck), accuracy=accuracy, claims=claims,
+                 deterministic=kinds.get(kind).deterministic)
+
+
+def _header(data, where, seed_offset, resolve_claims):
+    """(kind, the table with its seeds moved and claims to resolve, the first seed of a pool)."""
     for key in data:
         if key not in TOP_KEYS:
             close = difflib.get_close_matches(key, TOP_KEYS, n=1, cutoff=0.5)
@@ -416,9 +451,11 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None,
         _fail(where, "kind", kind, "unknown study kind", f"use one of {', '.join(kinds.KINDS)}")
     data = _offset_seeds(data, kind, seed_offset, where)
     data, first_seed = _resolving(data, kind, resolve_claims, where)
-    first_seed = seed_offset if first_seed is None else first_seed
-    name = data.get("name", default_name)
-    _check_name(where, "name", name)
+    return kind, data, seed_offset if first_seed is None else first_seed
+
+
+def _scene_table(data, where, kind):
+    """(base scene dict with its kind, checkpoint interval, a copy of the [sweep] table)."""
     if "scene" not in data and "sweep" not in data:
         _fail(where, "scene", None, "the study declares nothing to run (no [scene] table and no [sweep])",
               "add a [scene] table with the fields to set (e.g. n_particles = 1024) and, for a sweep, a [sweep] "
@@ -426,40 +463,25 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None,
     base = data.get("scene", {})
     if not isinstance(base, dict):
         _fail(where, "scene", base, "must be a table", "write [scene] with scene fields below it")
-    base = dict(base)
-    base["kind"] = kind
+    base = dict(base, kind=kind)
     ck = data.get("checkpoint_every", kinds.get(kind).checkpoint_every)
     if isinstance(ck, bool) or not isinstance(ck, (int, float)) or not ck > 0:
         _fail(where, "checkpoint_every", ck, "must be a positive number", "e.g. 0.5 (strain units)")
-    sweep = dict(data.get("sweep", {}))
+    sweep = data.get("sweep", {})
     if not isinstance(sweep, dict):
         _fail(where, "sweep", sweep, "must be a table", "write [sweep] with one list per axis")
-    max_seeds = None
-    if "accuracy" in data:  # the seeds are the study's to choose: refused in [sweep] before anything else
-        from .adaptive import check_seed_axis
+    return base, ck, dict(sweep)
 
-        max_seeds = check_seed_axis(data["accuracy"], where, kind, sweep)
+
+def _dimensions(where, kind, sweep):
+    """(dims, extra coordinates, points) of a [sweep] table: ``points`` holds, per dimension,
+    the {scene path: value} each of its values sets."""
+    sweep = dict(sweep)
     zips = sweep.pop("zip", [])
     cases = sweep.pop("cases", None)
-    dims, extra, points = [], {}, []  # points: list per dimension of [{path: value}]
-
+    dims, extra, points = [], {}, []
     if cases is not None:
-        if not isinstance(cases, list) or not cases or not all(isinstance(c, dict) for c in cases):
-            _fail(where, "sweep.cases", cases, "must be a non-empty list of tables",
-                  "write cases = [{rate = 0.01, chain_length = 0}, ...]")
-        names = sorted({k for c in cases for k in c})
-        for n in names:
-            _axis_path(kind, n, where)
-            for c in cases:
-                if n not in c:
-                    _fail(where, f"sweep.cases[...].{n}", None, "every case must set the same axes",
-                          f"add {n} to every case")
-                _check_int(where, f"sweep.cases[...].{n}", c[n])
-        dims.append(("case", list(range(len(cases)))))
-        points.append([{_axis_path(kind, n, where): c[n] for n in names} for c in cases])
-        for n in names:
-            extra[n.replace(".", "_")] = ("case", [c[n] for c in cases])
-
+        _cases(where, kind, cases, dims, extra, points)
     if not isinstance(zips, list) or not all(isinstance(g, list) and g for g in zips):
         _fail(where, "sweep.zip", zips, "must be a list of lists of axis names", 'write zip = [["rate", "final_strain"]]')
     zipped = {n for g in zips for n in g}
@@ -477,8 +499,7 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None,
         if axis in done:
             continue
         group = next((g for g in zips if axis in g), [axis])
-        lengths = {len(sweep[n]) for n in group}
-        if len(lengths) != 1:
+        if len({len(sweep[n]) for n in group}) != 1:
             _fail(where, "sweep.zip", group, "zipped axes must have lists of equal length",
                   "give every axis of the group the same number of values")
         dim = axis.replace(".", "_")
@@ -488,15 +509,32 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None,
             if n != axis:
                 extra[n.replace(".", "_")] = (dim, list(sweep[n]))
         done.update(group)
-    if max_seeds is not None:  # the pool of seeds an accuracy target may draw on, in order
-        pool = list(range(first_seed, first_seed + max_seeds))
-        dims.append(("seed", pool))
-        points.append([{_axis_path(kind, "seed", where): s} for s in pool])
+    return dims, extra, points
 
-    tasks = []
-    seen = {}
-    variables = {}  # every variable some task records (what figures may draw): name -> (layout, units)
-    built = []
+
+def _cases(where, kind, cases, dims, extra, points):
+    """The ``case`` dimension of an explicit list of cases (into dims, extra, points)."""
+    if not isinstance(cases, list) or not cases or not all(isinstance(c, dict) for c in cases):
+        _fail(where, "sweep.cases", cases, "must be a non-empty list of tables",
+              "write cases = [{rate = 0.01, chain_length = 0}, ...]")
+    names = sorted({k for c in cases for k in c})
+    for n in names:
+        _axis_path(kind, n, where)
+        for c in cases:
+            if n not in c:
+                _fail(where, f"sweep.cases[...].{n}", None, "every case must set the same axes",
+                      f"add {n} to every case")
+            _check_int(where, f"sweep.cases[...].{n}", c[n])
+    dims.append(("case", list(range(len(cases)))))
+    points.append([{_axis_path(kind, n, where): c[n] for n in names} for c in cases])
+    for n in names:
+        extra[n.replace(".", "_")] = ("case", [c[n] for c in cases])
+
+
+def _tasks(where, kind, base, dims, points):
+    """(tasks, {variable: (layout, units)} some task records, the built scenes): every point of
+    the sweep built and validated as a scene, hashed with its packing's identity."""
+    tasks, seen, variables, built = [], {}, {}, []
     for index in itertools.product(*[range(len(p)) for p in points]) if points else [()]:
         scene = copy.deepcopy(base)
         for d, k in enumerate(index):
@@ -523,10 +561,13 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None,
         seen[h] = label
         tasks.append(Task(scene=resolved, coords=coords, index=tuple(index), hash=h,
                           packing_hash=pk_hash, cost=kinds.of(sc).cost(sc), trajectory=trajectory_key(sc, pk_hash)))
-    plots = data.get("plot", [])
-    if isinstance(plots, dict):
-        plots = [plots]
-    from .plots import CHOICES, KEYS, KINDS, REQUIRED
+    return tasks, variables, built
+
+
+def _check_plots(where, plots, dims, extra, variables):
+    """Each [[plot]] table against its kind's declaration (pipeline.plotkinds) and the study."""
+    from . import plots as _kinds  # noqa: F401  (registers the plot kinds; imports no matplotlib)
+    from .plotkinds import CHOICES, KEYS, KINDS, REQUIRED
 
     for k, spec in enumerate(plots):
         if not isinstance(spec, dict):
@@ -554,19 +595,6 @@ def parse_study(data, where="<study>", text="", default_name="study", path=None,
                 _fail(where, f"plot[{k}].{key}", spec[key], "is not a dimension of this study",
                       f"use one of {', '.join(d for d, _ in dims)}")
         _check_plot_values(where, k, spec, dims, extra, variables)
-    report = _parse_report(where, data.get("report", {}), plots)
-    claims = ()
-    if "claim" in data:
-        claims = _parse_claims(where, data["claim"], kind, dims, variables, built, tasks)
-    accuracy = None
-    if max_seeds is not None:
-        from .adaptive import parse as parse_accuracy
-
-        accuracy = parse_accuracy(data["accuracy"], where, kind, variables, built, data.get("sweep", {}), claims)
-    return Study(name=name, path=path, text=text, kind=kind, description=str(data.get("description", "")),
-                 base=base, dims=dims, extra_coords=extra, tasks=tasks, plots=plots, report=report,
-                 checkpoint_every=float(ck), accuracy=accuracy, claims=claims,
-                 deterministic=kinds.get(kind).deterministic)
 
 
 def _parse_claims(where, raw, kind, dims, variables, scenes, tasks):

@@ -131,3 +131,36 @@ def test_installed_names_do_not_claim_engine_or_pipeline(tmp_path):
 def test_packages_import_on_their_own(name):
     out = subprocess.run([sys.executable, "-c", f"import {name}"], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
+
+
+@pytest.mark.parametrize("package", sorted(PACKAGES))
+def test_the_source_tree_imported_as_a_top_level_package_is_refused(package):
+    """Python started in the repository finds engine/ and pipeline/ as top-level packages; that
+    import would compile and cache kernels under the wrong module names, which later fail to
+    load.  It raises an ImportError that says to install the package instead."""
+    r = subprocess.run([sys.executable, "-c", f"import {package}"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode != 0 and "ImportError" in r.stderr
+    assert "pip install -e ." in r.stderr and f"chainshear.{package}" in r.stderr
+
+
+def test_parsing_a_study_imports_no_plotting_library():
+    """Validating a study (every scene built, every [[plot]] table checked) needs the plot kinds'
+    declarations, not matplotlib: it is imported when a figure is drawn."""
+    code = ("import sys\nfrom chainshear.pipeline import load_study\n"
+            "load_study('studies/fig1_chain_length.toml')\nload_study('studies/accuracy_cost.toml')\n"
+            "print('matplotlib' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "False"
+
+
+def test_no_pipeline_function_is_longer_than_sixty_lines():
+    """The pipeline reads like its data's path: small steps (issue 26)."""
+    long = []
+    for mod, path in _modules().items():
+        if not mod.startswith("chainshear.pipeline"):
+            continue
+        for node in ast.walk(ast.parse(open(path).read())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno >= 60:
+                long.append(f"{mod}.{node.name}: {node.end_lineno - node.lineno + 1} lines")
+    assert not long, long
