@@ -40,7 +40,7 @@ import time
 import numpy as np
 
 from .errors import SceneError
-from .terms import bending
+from . import terms as _terms
 
 
 class NotExpressible(SceneError):
@@ -118,10 +118,29 @@ def check_expressible(scene):
     if scene.protocol.kind != "steady":
         raise NotExpressible("protocol.kind", scene.protocol.kind, "fix deform has no triangular strain wave",
                              'use protocol.kind = "steady" for a LAMMPS cross-check')
-    if scene.chains.active and scene.chains.break_strain is not None:
-        raise NotExpressible("chains.break_strain", scene.chains.break_strain,
-                             "fix bond/break breaks on distance every N steps, after the forces, which is not "
-                             "chainshear's rule", "leave chains.break_strain unset for a LAMMPS cross-check")
+    probe = Types(np.ones(1), np.ones(1))
+    for term in _terms.declared(scene):
+        if term.lammps_refusal is not None or term.lammps(scene, probe) is None:
+            problem, fix = term.lammps_refusal or (
+                f"the force term '{term.name}' declares no LAMMPS form, so LAMMPS would run another model",
+                f"give {type(term).__name__} a lammps() method, or cross-check a scene without it")
+            raise NotExpressible(term.switch or f"term {term.name}", _switch_value(scene, term),
+                                 f"force term '{term.name}': {problem}", fix)
+
+
+def _switch_value(scene, term):
+    obj = scene
+    for part in (term.switch or "").split("."):
+        obj = getattr(obj, part, None) if part else None
+    return obj if term.switch else term.name
+
+
+class Types:
+    """What a term's LAMMPS form needs of the data file: the distinct radii (one atom type
+    each) and the distinct bond rest lengths (one bond type each), in type order."""
+
+    def __init__(self, radii, rests):
+        self.radii, self.rests = radii, rests
 
 
 def _types(values):
@@ -150,7 +169,7 @@ def data_file(packing, topology, offset, scene):
     for c, (s, L) in enumerate(zip(topology.chain_start, topology.chain_len)):
         mol[s:s + L] = c + 1
     rests, btype = _types(topology.rest) if topology.n_bonds else (np.zeros(0), np.zeros(0, dtype=int))
-    angles = topology.angles if (scene.chains.active and scene.chains.bending > 0) else np.zeros((0, 5), int)
+    angles = topology.angles if _lists_angles(scene) else np.zeros((0, 5), int)
     x = packing.pos[:, 0] - Lx * np.floor((packing.pos[:, 0] - packing.pos[:, 1] * offset / Ly) / Lx)
     out = ["LAMMPS data file: chainshear scene", "",
            f"{packing.n} atoms", f"{topology.n_bonds} bonds", f"{len(angles)} angles",
@@ -170,35 +189,30 @@ def data_file(packing, topology, offset, scene):
 
 
 def lammps_input(scene, packing, data_path, radii, rests, offset=0.0):
-    """The LAMMPS commands that set up ``scene`` on the packing in ``data_path`` (no run)."""
+    """The LAMMPS commands that set up ``scene`` on the packing in ``data_path`` (no run): each
+    declared force term writes its own styles and coefficients (:meth:`engine.terms.Term.lammps`);
+    bonds and angles no term claims are switched off (``zero`` styles)."""
     check_expressible(scene)
-    kg = scene.contact_stiffness
-    ch = scene.chains
-    has_bonds = ch.active and len(rests) > 0
-    has_angles = ch.active and ch.bending > 0
+    forms = [t.lammps(scene, Types(radii, rests)) for t in _terms.declared(scene)]
+    styles = [c for f in forms for c in f["styles"]]
+    coeffs = [c for f in forms for c in f["coeffs"]]
     cmds = ["units lj", "dimension 2", "boundary p p p", "atom_style molecular", "atom_modify map array sort 0 0"]
-    cmds += [f"bond_style {'harmonic' if has_bonds else 'zero'}", f"angle_style {'harmonic' if has_angles else 'zero'}"]
-    cmds += [f"read_data {data_path}"]
-    cmds += ["pair_style harmonic/cut"]
-    for a, ra in enumerate(radii):
-        for b, rb in enumerate(radii):
-            if b >= a:
-                cmds.append(f"pair_coeff {a + 1} {b + 1} {kg / 2.0!r} {float(ra + rb)!r}")
-    if has_bonds:
-        kb = ch.stiffness * kg
-        cmds += [f"bond_coeff {t + 1} {kb / 2.0!r} {float(r0)!r}" for t, r0 in enumerate(rests)]
-        cmds.append("special_bonds lj 1.0 1.0 1.0" if ch.bonded_contacts else "special_bonds lj 0.0 1.0 1.0")
-        cmds.append(f"comm_modify cutoff {max(3.0 * float(max(rests)), 2.0 * float(max(radii)) + scene.numerics.skin)!r}")
-    else:
+    bond = next((c for c in styles if c.startswith("bond_style")), "bond_style zero")
+    angle = next((c for c in styles if c.startswith("angle_style")), "angle_style zero")
+    cmds += [bond, angle, f"read_data {data_path}"] + coeffs
+    if bond == "bond_style zero":
         cmds.append("bond_coeff *")
-    if has_angles:
-        cmds.append(f"angle_coeff 1 {bending.kappa(scene) / 2.0!r} 180.0")
-    else:
+    if angle == "angle_style zero":
         cmds.append("angle_coeff *")
     cmds += [f"neighbor {scene.numerics.skin!r} bin", "neigh_modify every 1 delay 0 check yes",
              "compute p all pressure NULL virial", "variable sxy equal -c_p[4]", "variable pvir equal 0.5*(c_p[1]+c_p[2])",
              "thermo_style custom step c_p[4]", "thermo_modify norm no", f"timestep {scene.numerics.dt!r}"]
     return cmds
+
+
+def _lists_angles(scene):
+    """Whether a declared term's LAMMPS form reads the data file's angles."""
+    return any(t.lammps(scene, Types(np.ones(1), np.ones(1))).get("angles") for t in _terms.declared(scene))
 
 
 class LammpsRun:
@@ -283,13 +297,6 @@ class LammpsRun:
         rows = np.loadtxt(out, comments="#").reshape(-1, 2)
         steps, sxy = rows[:, 0], rows[:, 1]
         return steps * p.rate * dt, sxy
-
-
-def relative_difference(a, b):
-    """max |a - b| / max |b| (the scale of the reference)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    scale = max(float(np.abs(b).max()), 1e-300)
-    return float(np.abs(a - b).max()) / scale
 
 
 def agreement_window(strain, a, b, tol):

@@ -11,6 +11,7 @@ engine is not mutated).  Needs ``pip install cosmic-ray``.
 
     python -m tests.mutants hashing cf store      # these modules; a markdown summary
     python -m tests.mutants --list                 # the modules and their tests
+    python -m tests.mutants claims --sample 120    # a seeded random sample of its mutants
 """
 
 import argparse
@@ -79,7 +80,22 @@ def _counts(db):
     return out
 
 
-def run_module(module, tree, timeout):
+def _sample(db, n, seed):
+    """Keep a random sample of ``n`` of the session's mutants (seeded: the same sample each time);
+    the score is then an estimate, with the binomial spread sqrt(p (1 - p) / n)."""
+    import random
+
+    with sqlite3.connect(db) as con:
+        jobs = sorted(j for (j,) in con.execute("select job_id from work_items"))
+        if n >= len(jobs):
+            return len(jobs)
+        drop = sorted(set(jobs) - set(random.Random(seed).sample(jobs, n)))
+        con.executemany("delete from mutation_specs where job_id = ?", [(j,) for j in drop])
+        con.executemany("delete from work_items where job_id = ?", [(j,) for j in drop])
+    return len(jobs)
+
+
+def run_module(module, tree, timeout, sample=None, seed=0):
     env = tree_env(tree)
     cfg = os.path.join(tree, f"cr-{module}.toml")
     db = os.path.join(tree, f"cr-{module}.sqlite")
@@ -88,6 +104,8 @@ def run_module(module, tree, timeout):
     t0 = time.perf_counter()
     cr = [sys.executable, "-m", "cosmic_ray.cli"]
     subprocess.run(cr + ["init", cfg, db], cwd=tree, env=env, check=True, capture_output=True)
+    if sample:
+        print(f"{module}: a sample of {sample} of its {_sample(db, sample, seed)} mutants (seed {seed})", flush=True)
     base = subprocess.run(cr + ["baseline", cfg], cwd=tree, env=env, capture_output=True, text=True)
     if base.returncode != 0:
         raise RuntimeError(f"{module}: the tests fail on the unmutated module:\n{base.stdout[-2000:]}{base.stderr[-2000:]}")
@@ -125,6 +143,9 @@ def main(argv=None):
     ap.add_argument("modules", nargs="*", default=list(MODULES))
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per mutant's test run")
     ap.add_argument("--list", action="store_true")
+    ap.add_argument("--sample", type=int, default=None, metavar="N",
+                    help="run a seeded random sample of N of each module's mutants (an estimated score)")
+    ap.add_argument("--seed", type=int, default=0, help="the sample's seed")
     ap.add_argument("--keep", metavar="DIR", help="copy each module's cosmic-ray session database here (for --recheck)")
     ap.add_argument("--recheck", metavar="DB", help="a cosmic-ray session of one module (give that module): rerun "
                     "the tests as they are now against its survivors only")
@@ -146,7 +167,7 @@ def main(argv=None):
         copy_tree(tree)
         total = {"killed": 0, "survived": 0}
         for module in args.modules:
-            counts, survivors, secs = run_module(module, tree, args.timeout)
+            counts, survivors, secs = run_module(module, tree, args.timeout, args.sample, args.seed)
             if args.keep:
                 os.makedirs(args.keep, exist_ok=True)
                 shutil.copy2(os.path.join(tree, f"cr-{module}.sqlite"), args.keep)

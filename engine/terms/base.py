@@ -64,6 +64,9 @@ class Term:
                   the prepared packing is the same whatever the threshold).
     axes          named sweep axes the term adds to studies: {name: (dotted scene path, units,
                   long_name)}.
+    switch        the scene field that declares the term (for messages), e.g. "chains.bending".
+    lammps_refusal  for a term with no faithful LAMMPS form: (problem, fix) of the refusal;
+                  a term that neither overrides :meth:`lammps` nor says why is refused too.
     """
 
     name = ""
@@ -72,6 +75,8 @@ class Term:
     forces = energy = virial = topology = None
     in_relax = True
     axes = {}
+    switch = ""
+    lammps_refusal = None
 
     def declared(self, scene):
         """Whether ``scene`` declares this term."""
@@ -92,6 +97,15 @@ class Term:
         """{name: array} of the term's mutable state, carried by checkpoints (default: none)."""
         return {}
 
+    def lammps(self, scene, types):
+        """The term in stock LAMMPS styles: {"styles": commands before read_data, "coeffs":
+        commands after it, "angles": whether the data file lists angles}; ``types`` is a
+        :class:`engine.lammps.Types` (the atom types' radii, the bond types' rest lengths).  None:
+        no LAMMPS form, and :func:`engine.lammps.check_expressible` refuses a scene declaring it,
+        by the term's name (the default, so that a new term is never silently left out of a
+        cross-check)."""
+        return None
+
 
 REGISTRY = {}      # name -> Term, in registration order
 _BY_PARAMS = {}    # params class -> Term
@@ -103,6 +117,13 @@ def register(term):
         raise ValueError(f"a force term named {term.name!r} is registered already")
     REGISTRY[term.name] = term
     _BY_PARAMS[term.params_class] = term
+    return term
+
+
+def unregister(name):
+    """Remove a term from the registry (a test's own term, after the test); returns it."""
+    term = REGISTRY.pop(name)
+    _BY_PARAMS.pop(term.params_class, None)
     return term
 
 

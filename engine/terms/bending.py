@@ -118,6 +118,7 @@ def kappa(scene):
 class Bending(Term):
     name = "bending"
     order = 30
+    switch = "chains.bending"
     params_class = AngleParams
     forces = forces
     energy = energy
@@ -135,6 +136,11 @@ class Bending(Term):
     def stiffness(self, scene):
         b = 2.0 * scene.chains.bead_radius
         return {BEAD: 8.0 * kappa(scene) / (b * b)}
+
+    def lammps(self, scene, types):
+        # angle_style harmonic: E = K (theta - 180)^2 with K = kappa_b / 2, over the data file's angles
+        return {"styles": ["angle_style harmonic"], "coeffs": [f"angle_coeff 1 {kappa(scene) / 2.0!r} 180.0"],
+                "angles": True}
 
 
 register(Bending())

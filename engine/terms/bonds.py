@@ -80,6 +80,7 @@ def virial(bp, fr):
 class Bonds(Term):
     name = "bonds"
     order = 20
+    switch = "chains.count"
     params_class = BondParams
     forces = forces
     energy = energy
@@ -98,6 +99,19 @@ class Bonds(Term):
         ch = scene.chains
         kb = ch.stiffness * scene.contact_stiffness + (scene.contact_stiffness if ch.bonded_contacts else 0.0)
         return {BEAD: 2.0 * kb}
+
+    def lammps(self, scene, types):
+        # bond_style harmonic: E = K (r - r0)^2 with K = k_c k_g / 2, r0 = r_i + r_k; directly bonded
+        # beads feel no contact unless chains.bonded_contacts (special_bonds lj 0.0 1.0 1.0)
+        ch, kg = scene.chains, scene.contact_stiffness
+        if not len(types.rests):
+            return {"styles": [], "coeffs": []}
+        kb = ch.stiffness * kg
+        coeffs = [f"bond_coeff {t + 1} {kb / 2.0!r} {float(r0)!r}" for t, r0 in enumerate(types.rests)]
+        coeffs.append("special_bonds lj 1.0 1.0 1.0" if ch.bonded_contacts else "special_bonds lj 0.0 1.0 1.0")
+        reach = max(3.0 * float(max(types.rests)), 2.0 * float(max(types.radii)) + scene.numerics.skin)
+        coeffs.append(f"comm_modify cutoff {reach!r}")
+        return {"styles": ["bond_style harmonic"], "coeffs": coeffs}
 
 
 register(Bonds())

@@ -61,6 +61,9 @@ class BondBreaking(Term):
     topology = topology
     in_relax = False
     axes = {"break_strain": ("chains.break_strain", "1", "bond strain at which a bond breaks")}
+    switch = "chains.break_strain"
+    lammps_refusal = ("fix bond/break breaks on distance every N steps, after the forces, which is not "
+                      "chainshear's rule", "leave chains.break_strain unset for a LAMMPS cross-check")
 
     def declared(self, scene):
         return scene.chains.active and scene.chains.break_strain is not None

@@ -93,6 +93,7 @@ def virial(cp, fr):
 class Contacts(Term):
     name = "contacts"
     order = 0
+    switch = "contact_stiffness"
     params_class = ContactParams
     forces = forces
     energy = energy
@@ -110,6 +111,16 @@ class Contacts(Term):
         kg = scene.contact_stiffness
         z = scene.numerics.z_contact
         return {MONOMER: z * kg, BEAD: max(z - 2, 0) * kg}
+
+    def lammps(self, scene, types):
+        # pair_style harmonic/cut: E = K (r_c - r)^2 with K = k_g / 2, r_c = r_i + r_j
+        kg = scene.contact_stiffness
+        coeffs = ["pair_style harmonic/cut"]
+        for a, ra in enumerate(types.radii):
+            for b, rb in enumerate(types.radii):
+                if b >= a:
+                    coeffs.append(f"pair_coeff {a + 1} {b + 1} {kg / 2.0!r} {float(ra + rb)!r}")
+        return {"styles": [], "coeffs": coeffs}
 
 
 register(Contacts())
