@@ -106,10 +106,28 @@ ADDITIVE = {"omit_if_default": True}
 RUN_ONLY = {"omit_if_default": True, "prepared": False}
 
 
-def prepared_fields(obj, d):
-    """``d`` (``to_dict(obj)``) without the fields of ``obj`` marked :data:`RUN_ONLY`."""
-    drop = {f.name for f in dataclasses.fields(obj) if f.metadata.get("prepared", True) is False}
-    return {k: v for k, v in d.items() if k not in drop}
+#: field metadata: the preparation (placement, FIRE) reads this field, so it is part of the
+#: prepared packing's identity (:func:`packing_fields`); a nested table so marked contributes
+#: its own fields so marked.  ``tests/engine/test_packing.py`` records what the preparation
+#: reads and checks every such field is marked.
+PACKING = {"packing": True}
+#: PACKING and ADDITIVE
+PACKING_ADDITIVE = {"omit_if_default": True, "packing": True}
+
+
+def packing_fields(obj):
+    """The part of ``to_dict(obj)`` that determines a prepared packing: the fields marked
+    :data:`PACKING`, nested tables by their own marked fields, and None for a table whose
+    ``active`` is false (a scene without chains)."""
+    if getattr(obj, "active", True) is False:
+        return None
+    out = {}
+    for f in dataclasses.fields(obj):
+        if not f.init or not f.metadata.get("packing") or _omitted(obj, f):
+            continue
+        v = getattr(obj, f.name)
+        out[f.name] = packing_fields(v) if dataclasses.is_dataclass(v) else to_dict(v)
+    return out
 
 
 def _default(f):

@@ -310,9 +310,9 @@ def relax(scene, pos, rad, chain_start, chain_len, mobile):
     # their vibration down to the monomers' frequency, so both stages step at the monomers' bound
     # (with the beads held, the first stage has no bead to vibrate anyway)
     nb = int(chain_len.sum())
-    bound = 2.0 / omega_max(scene, classes=(MONOMER,))
+    bound = 2.0 / omega_max(scene, classes=(MONOMER,), relax=True)
     inv_mass = np.full(pos.shape[0], 1.0 / scene.mass)
-    inv_mass[:nb] *= (dt_bound(scene) / bound) ** 2
+    inv_mass[:nb] *= (2.0 / omega_max(scene, relax=True) / bound) ** 2
     settings = FireSettings(inv_mass, scene.relax.dt_max * bound, float(scene.relax.ftol),
                             int(scene.relax.max_steps), 0.1)
     while True:

@@ -84,17 +84,17 @@ class Chains:
                    paper's bonds never break.  Does not change the prepared packing.
     """
 
-    count: int = 1
-    length: int = 0
-    stiffness: float = 10.0
-    bead_radius: float = 1.0
-    orientation: float = 90.0
-    y_center: float = 0.0
-    wrap_spacing: float = 8.0
-    bonded_contacts: bool = False
-    placement: str = field(default="helix", metadata=_f.ADDITIVE)
-    zigzag_run: int = field(default=8, metadata=_f.ADDITIVE)
-    bending: float = field(default=0.0, metadata=_f.ADDITIVE)
+    count: int = field(default=1, metadata=_f.PACKING)
+    length: int = field(default=0, metadata=_f.PACKING)
+    stiffness: float = field(default=10.0, metadata=_f.PACKING)
+    bead_radius: float = field(default=1.0, metadata=_f.PACKING)
+    orientation: float = field(default=90.0, metadata=_f.PACKING)
+    y_center: float = field(default=0.0, metadata=_f.PACKING)
+    wrap_spacing: float = field(default=8.0, metadata=_f.PACKING)
+    bonded_contacts: bool = field(default=False, metadata=_f.PACKING)
+    placement: str = field(default="helix", metadata=_f.PACKING_ADDITIVE)
+    zigzag_run: int = field(default=8, metadata=_f.PACKING_ADDITIVE)
+    bending: float = field(default=0.0, metadata=_f.PACKING_ADDITIVE)
     break_strain: Optional[float] = field(default=None, metadata=_f.RUN_ONLY)
 
     def __post_init__(self):
@@ -136,9 +136,9 @@ class Relax:
     dt_max      largest FIRE step, as a fraction of the integrator's stability bound.
     """
 
-    ftol: float = 1e-3
-    max_steps: int = 200_000
-    dt_max: float = 0.5
+    ftol: float = field(default=1e-3, metadata=_f.PACKING)
+    max_steps: int = field(default=200_000, metadata=_f.PACKING)
+    dt_max: float = field(default=0.5, metadata=_f.PACKING)
 
     def __post_init__(self):
         require(self.ftol > 0, "ftol", self.ftol, "must be > 0", "use e.g. 1e-3")
@@ -243,10 +243,10 @@ class Numerics:
     dt_fraction: float = field(default=0.0, metadata=_f.ADDITIVE)
     dt_safety: float = 0.9
     allow_unstable_dt: bool = False
-    skin: float = 1.0
-    plane_rows: int = 2
+    skin: float = field(default=1.0, metadata=_f.PACKING)
+    plane_rows: int = field(default=2, metadata=_f.PACKING)
     fast_deviation: float = 0.25
-    z_contact: int = 6
+    z_contact: int = field(default=6, metadata=_f.PACKING)
     max_overlap: float = 0.9
     max_speed: float = 20.0
 
@@ -292,20 +292,20 @@ class Scene(_f.SceneDict):
                        rate * (y - Ly/2), shearing the bulk homogeneously (an alternative).
     """
 
-    n_particles: int = 1024
-    phi: float = 1.1624
-    radii: tuple[float, float] = (1.0, 1.4)
-    small_fraction: float = 0.5
-    chains: Chains = field(default_factory=Chains)
-    contact_stiffness: float = 300.0
+    n_particles: int = field(default=1024, metadata=_f.PACKING)
+    phi: float = field(default=1.1624, metadata=_f.PACKING)
+    radii: tuple[float, float] = field(default=(1.0, 1.4), metadata=_f.PACKING)
+    small_fraction: float = field(default=0.5, metadata=_f.PACKING)
+    chains: Chains = field(default_factory=Chains, metadata=_f.PACKING)
+    contact_stiffness: float = field(default=300.0, metadata=_f.PACKING)
     damping: float = 10.0
-    mass: float = 1.0
+    mass: float = field(default=1.0, metadata=_f.PACKING)
     drive: str = "boundary"
     protocol: Protocol = field(default_factory=Protocol)
     observables: Observables = field(default_factory=Observables)
-    numerics: Numerics = field(default_factory=Numerics)
-    relax: Relax = field(default_factory=Relax)
-    seed: int = 0
+    numerics: Numerics = field(default_factory=Numerics, metadata=_f.PACKING)
+    relax: Relax = field(default_factory=Relax, metadata=_f.PACKING)
+    seed: int = field(default=0, metadata=_f.PACKING)
 
     kind = "sheared_packing"
 
@@ -356,26 +356,13 @@ class Scene(_f.SceneDict):
 
     # -- what determines the prepared sample ----------------------------------------------------
     def packing_dict(self):
-        """Everything that determines the prepared packing, bit for bit: the composition and seed,
-        the FIRE settings, what sets FIRE's step (the stiffnesses, the mass, ``z_contact``), the
-        neighbour list's layout (its summation order), and the preparation algorithm's version
-        (:data:`engine.packing.PREPARATION`).  Runs that differ only in anything else (rate,
-        protocol, drive, damping, observables, dt, the blow-up alarms) start from the same sample."""
-        d = self.to_dict()
-        return {
-            "kind": "packing",
-            "preparation": PREPARATION,
-            "n_particles": d["n_particles"],
-            "phi": d["phi"],
-            "radii": d["radii"],
-            "small_fraction": d["small_fraction"],
-            "chains": _f.prepared_fields(self.chains, d["chains"]) if self.chains.active else None,
-            "contact_stiffness": d["contact_stiffness"],
-            "mass": d["mass"],
-            "numerics": {k: d["numerics"][k] for k in ("skin", "plane_rows", "z_contact")},
-            "relax": d["relax"],
-            "seed": d["seed"],
-        }
+        """Everything that determines the prepared packing, bit for bit: the fields the
+        preparation reads, as their declarations say (metadata :data:`engine.fields.PACKING`:
+        the composition and seed, the FIRE settings, what sets FIRE's step, the neighbour list's
+        layout), and the preparation algorithm's version (:data:`engine.packing.PREPARATION`).
+        Runs that differ only in anything else (rate, protocol, drive, damping, observables, dt,
+        the blow-up alarms, rules applied only while shearing) start from the same sample."""
+        return {"kind": "packing", "preparation": PREPARATION, **_f.packing_fields(self)}
 
     # -- derived quantities ---------------------------------------------------------------------
     @property

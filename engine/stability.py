@@ -24,13 +24,14 @@ from .errors import SceneError
 from .terms import declared
 
 
-def omega_max(scene, classes=None):
+def omega_max(scene, classes=None, relax=False):
     """Upper bound of the highest vibration frequency (1/time) of a sheared packing scene: the
     Gershgorin bound over the particle classes, summing each declared force term's
     :meth:`~engine.terms.base.Term.stiffness`.  ``classes`` (default: all) limits it to those
-    particle classes (FIRE steps at the monomers' bound and slows the beads by their inertia)."""
+    particle classes (FIRE steps at the monomers' bound and slows the beads by their inertia);
+    ``relax``: only the terms FIRE uses (a rule applied while shearing adds no stiffness anyway)."""
     rows = {}
-    for term in declared(scene):
+    for term in declared(scene, relax):
         for cls, k in term.stiffness(scene).items():
             if classes is None or cls in classes:
                 rows[cls] = rows[cls] + k if cls in rows else k

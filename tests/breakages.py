@@ -46,6 +46,10 @@ BREAKAGES = [
      "            pos[i, 1] += 0.5 * dt * vy\n", [T_INTEGRATE, T_REGRESSION], "positions drift at half the speed in y"),
     ("speed_alarm_off", "integration", "engine/integrate.py", "        if max(vz2, vb2) > vmax2:\n",
      "        if False:\n", [T_INTEGRATE], "the speed alarm never fires"),
+    # -- the packing's identity
+    ("packing_field_undeclared", "packing identity", "engine/scene.py",
+     "    ftol: float = field(default=1e-3, metadata=_f.PACKING)\n", "    ftol: float = 1e-3\n",
+     ["tests/engine/test_packing.py"], "a field FIRE reads (relax.ftol) is left out of the packing's identity"),
     # -- Lees-Edwards geometry and the drive
     ("le_offset_sign", "Lees-Edwards", "engine/space.py", "        dy -= Ly\n        dx -= offset\n",
      "        dy -= Ly\n        dx += offset\n", ["tests/engine/test_minimum_image.py"],

@@ -129,7 +129,8 @@ def unregister(name):
 
 def declared(scene, relax=False):
     """The terms ``scene`` declares, in summation order (``relax``: those FIRE uses)."""
-    out = [t for t in REGISTRY.values() if t.declared(scene) and (t.in_relax or not relax)]
+    # a term FIRE leaves out is not asked (its fields are not the preparation's: see fields.PACKING)
+    out = [t for t in REGISTRY.values() if (t.in_relax or not relax) and t.declared(scene)]
     return sorted(out, key=lambda t: t.order)
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from chainshear.engine import Chains, PlacementError, Scene, SceneError, prepare, scene_from_dict
+from chainshear.engine import Chains, PlacementError, Relax, Scene, SceneError, prepare, scene_from_dict
 from chainshear.engine.packing import _closest_nonbonded, chain_beads, composition
 
 
@@ -125,3 +125,64 @@ def test_fire_steps_at_the_monomers_bound_with_the_beads_made_heavier(monkeypatc
         assert np.allclose(settings.inv_mass[:16], 1.0 / (scene.mass * heavier))
         assert np.all(settings.inv_mass[16:] == 1.0 / scene.mass)
     assert heavier > 3.5 and pk.max_force < scene.relax.ftol
+
+
+class _Recorder:
+    """A scene that records the dotted path of every field the code it is handed reads."""
+
+    def __init__(self, obj, path, log):
+        object.__setattr__(self, "_obj", obj)
+        object.__setattr__(self, "_path", path)
+        object.__setattr__(self, "_log", log)
+
+    def __getattr__(self, name):
+        import dataclasses
+
+        v = getattr(self._obj, name)
+        path = f"{self._path}.{name}" if self._path else name
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
+            return _Recorder(v, path, self._log)
+        if name in {f.name for f in dataclasses.fields(self._obj)}:
+            self._log.add(path)
+        return v
+
+
+def _identity_paths(d, prefix=""):
+    out = set()
+    for k, v in (d or {}).items():
+        path = f"{prefix}{k}"
+        out |= _identity_paths(v, path + ".") if isinstance(v, dict) else {path}
+    return out
+
+
+@pytest.mark.parametrize("chains", [Chains(count=0), Chains(count=1, length=16, bending=0.2, break_strain=0.3),
+                                    Chains(count=1, length=24, placement="zigzag", zigzag_run=4)],
+                         ids=["no chain", "bending and breaking", "zigzag"])
+def test_every_field_the_preparation_reads_is_part_of_the_packings_identity(chains):
+    """The packing's identity (Scene.packing_dict) is derived from the fields' declarations
+    (fields.PACKING); here the preparation runs on a scene that records what it reads, and every
+    field read must be in that identity -- so a new field that FIRE or the placement reads, left
+    undeclared, fails this test instead of silently sharing packings that differ."""
+    from chainshear.engine import packing as P
+
+    scene = Scene(n_particles=256, chains=chains)
+    log = set()
+    P.prepare(_Recorder(scene, "", log))
+    identity = _identity_paths(scene.packing_dict())
+    assert log, "the recorder saw nothing"
+    def at_omitted_default(path):  # an ADDITIVE field at its default is in the identity by its absence
+        import dataclasses
+
+        *parents, name = path.split(".")
+        obj = scene
+        for part in parents:
+            obj = getattr(obj, part)
+        f = {f.name: f for f in dataclasses.fields(obj)}[name]
+        return f.metadata.get("omit_if_default") and getattr(obj, name) == f.default
+
+    missing = sorted(p for p in log if p not in identity and not at_omitted_default(p)
+                     and not (p.startswith("chains.") and not chains.active))
+    assert not missing, f"read by the preparation but not in the packing's identity: {missing}"
+    # and what is declared changes the identity: a different value, a different packing
+    moved = Scene(n_particles=256, chains=chains, relax=Relax(ftol=scene.relax.ftol / 2))
+    assert moved.packing_dict() != scene.packing_dict()
