@@ -26,6 +26,13 @@ driver (:mod:`engine.simulate`) and the pipeline need to know about it:
                   ``per_step`` one step in sample units, ``features`` what observables may
                   need (see :func:`engine.simulate.prefix_samples`).  None (the default): runs
                   are never cut from longer ones.
+    check         ``check(scene)``: the cross-field checks (and resolutions, such as a time step
+                  given as a fraction of the stability bound) that need the algorithms --
+                  stability, placement, the force terms; the scene's own ``__post_init__``
+                  calls it, so that the scene module imports none of them.
+    features      ``features(scene)``: names of the force terms the scene declares.
+    omega_max     ``omega_max(scene)``: the bound of its highest vibration frequency (1/time).
+    preparation   the version of its packings' preparation algorithm (part of their identity).
     deterministic True when a run draws no random number (its seed is unused): one run is
                   the exact value of anything it measures, with no seed-to-seed spread
                   (claims read its single run as exact, :mod:`pipeline.claims`).
@@ -52,6 +59,10 @@ class SceneKind:
     cost: Optional[Callable] = None
     extent: Optional[Callable] = None
     trajectory: Optional[Callable] = None
+    check: Optional[Callable] = None
+    features: Optional[Callable] = None
+    omega_max: Optional[Callable] = None
+    preparation: int = 0
     deterministic: bool = False
 
 

@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from .errors import PlacementError, SceneError
+from .scene import composition  # noqa: F401  (the composition is the scene's; kept importable here)
 from .partition import CHECK, FULL, NeighborList, grid_shape, refresh
 from .space import wrap_particles
 from .stability import dt_bound, omega_max
@@ -40,27 +41,6 @@ PREPARATION = 2
 #: [time], its largest step; ftol [force], the convergence tolerance on the largest force;
 #: max_steps iterations; max_move [length] per iteration
 FireSettings = namedtuple("FireSettings", ["inv_mass", "dt_max", "ftol", "max_steps", "max_move"])
-
-
-def composition(scene):
-    """Radii of all N particles: chain beads first, then the monomers (unshuffled).
-
-    Beads of the small (large) radius count against the small (large) share, so that the
-    overall composition -- and with it the box -- does not depend on the chain length."""
-    n = scene.n_particles
-    r_small, r_large = scene.radii
-    ch = scene.chains
-    nb = ch.count * ch.length if ch.active else 0
-    n_mono = n - nb
-    n_small = int(round(n * scene.small_fraction))
-    if nb and math.isclose(ch.bead_radius, r_small):
-        ns = n_small - nb
-    elif nb and math.isclose(ch.bead_radius, r_large):
-        ns = n_small
-    else:
-        ns = int(round(n_mono * scene.small_fraction))
-    ns = min(max(ns, 0), n_mono)
-    return np.concatenate([np.full(nb, ch.bead_radius), np.full(ns, r_small), np.full(n_mono - ns, r_large)])
 
 
 def chain_beads(scene, Lx, Ly):

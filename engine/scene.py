@@ -18,13 +18,13 @@ import math
 from dataclasses import dataclass, field
 from typing import Optional
 
+import numpy as np
+
 from . import fields as _f
-from . import stability
+from . import kinds
+from .errors import SceneError
 from .fields import require
 from .observe import SHEARED
-from .packing import PREPARATION, check_placement, composition
-from .errors import SceneError
-from .terms import declared
 
 #: the largest system and the longest run a scene may declare (beyond them a value is a typo, or
 #: a run that would not end: 1e11 steps of N = 4096 are ~6 core-months here)
@@ -190,6 +190,27 @@ Observables = SHEARED.table_class(
     observables are recorded only when the scene has chains.""")
 
 
+def composition(scene):
+    """Radii of all N particles: chain beads first, then the monomers (unshuffled).
+
+    Beads of the small (large) radius count against the small (large) share, so that the
+    overall composition -- and with it the box -- does not depend on the chain length."""
+    n = scene.n_particles
+    r_small, r_large = scene.radii
+    ch = scene.chains
+    nb = ch.count * ch.length if ch.active else 0
+    n_mono = n - nb
+    n_small = int(round(n * scene.small_fraction))
+    if nb and math.isclose(ch.bead_radius, r_small):
+        ns = n_small - nb
+    elif nb and math.isclose(ch.bead_radius, r_large):
+        ns = n_small
+    else:
+        ns = int(round(n_mono * scene.small_fraction))
+    ns = min(max(ns, 0), n_mono)
+    return np.concatenate([np.full(nb, ch.bead_radius), np.full(ns, r_small), np.full(n_mono - ns, r_large)])
+
+
 #: the default leap-frog step (time units); see :class:`Numerics`
 DEFAULT_DT = 0.005
 
@@ -331,28 +352,35 @@ class Scene(_f.SceneDict):
             require(self.chains.count * self.chains.length <= self.n_particles // 2, "chains.length",
                     self.chains.length, "chains would take more than half of the disks",
                     "use fewer or shorter chains, or more n_particles")
-        if self.numerics.dt_fraction:
-            dt = _round_down(self.numerics.dt_fraction * stability.dt_bound(self))
-            object.__setattr__(self, "numerics", dataclasses.replace(self.numerics, dt=dt, dt_fraction=0.0))
-        stability.check_scene(self)
+        # the checks that need the algorithms (stability bound, force terms, placement) are the
+        # kind's: this module describes a run and imports none of them
+        kinds.get(self.kind).check(self)
+
+    def check_steps(self):
+        """Refuse a run of more than MAX_STEPS steps (after the time step is resolved)."""
         steps = self.protocol.strain_path / (self.protocol.rate * self.numerics.dt)
         field_ = "protocol.strain" if self.protocol.kind == "steady" else "protocol.cycles"
         require(steps <= MAX_STEPS, field_, getattr(self.protocol, field_.split(".")[1]),
                 f"the run would take {steps:.3g} time steps (at most {MAX_STEPS:.0e})",
                 "shear to a smaller strain, at a higher rate, or with fewer cycles")
-        self.observables.check(self.protocol.strain_path, self.features(), SceneError)
-        check_placement(self)
+
+    def resolve_dt(self, bound):
+        """Set dt from ``numerics.dt_fraction`` of the stability ``bound`` (rounded down to three
+        significant digits), if a fraction is given."""
+        if self.numerics.dt_fraction:
+            dt = _round_down(self.numerics.dt_fraction * bound)
+            object.__setattr__(self, "numerics", dataclasses.replace(self.numerics, dt=dt, dt_fraction=0.0))
 
     def replace(self, **changes):
         return dataclasses.replace(self, **changes)
 
     def omega_max(self):
         """Upper bound of the highest vibration frequency (1/time); see ``engine.stability``."""
-        return stability.omega_max(self)
+        return kinds.get(self.kind).omega_max(self)
 
     def features(self):
         """Names of the force terms this scene declares (what observables may need)."""
-        return {t.name for t in declared(self)}
+        return kinds.get(self.kind).features(self)
 
     # -- what determines the prepared sample ----------------------------------------------------
     def packing_dict(self):
@@ -362,7 +390,7 @@ class Scene(_f.SceneDict):
         layout), and the preparation algorithm's version (:data:`engine.packing.PREPARATION`).
         Runs that differ only in anything else (rate, protocol, drive, damping, observables, dt,
         the blow-up alarms, rules applied only while shearing) start from the same sample."""
-        return {"kind": "packing", "preparation": PREPARATION, **_f.packing_fields(self)}
+        return {"kind": "packing", "preparation": kinds.get(self.kind).preparation, **_f.packing_fields(self)}
 
     # -- derived quantities ---------------------------------------------------------------------
     @property

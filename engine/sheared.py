@@ -12,14 +12,14 @@ import dataclasses
 import numpy as np
 
 from . import kinds, terms
-from .errors import InstabilityError
+from .errors import InstabilityError, SceneError
 from .integrate import Drive, Particles, advance
 from .observe import SHEARED
-from .packing import Packing, prepare
+from .packing import PREPARATION, Packing, check_placement, prepare
 from .partition import CROSS, FULL, NeighborList
 from .scene import Protocol, Relax, Scene
 from .space import strain_and_rate, wrapped_offset
-from .stability import dt_bound
+from .stability import check_scene, dt_bound, omega_max
 from .status import LIST_FULL, OK, TEXT, Status
 from .topology import Topology
 
@@ -202,6 +202,17 @@ def _cost(scene):
     return ps, ps / (SPEED_CHAIN if chain else SPEED_NO_CHAIN), prep
 
 
+def _check(scene):
+    """The sheared packing's checks that need the algorithms, in order: the time step resolved
+    from its fraction of the stability bound, then held against the bound; the number of steps;
+    the observables against the declared terms; the chains' placement."""
+    scene.resolve_dt(dt_bound(scene))
+    check_scene(scene)
+    scene.check_steps()
+    scene.observables.check(scene.protocol.strain_path, scene.features(), SceneError)
+    check_placement(scene)
+
+
 kinds.register(kinds.SceneKind(
     name=Scene.kind, scene_class=Scene, model=ShearedPacking, catalogue=SHEARED, sample_dim=_sample_dim,
     axes={
@@ -221,4 +232,5 @@ kinds.register(kinds.SceneKind(
         **{name: axis for term in terms.REGISTRY.values() for name, axis in term.axes.items()},
     },
     warm_up=_warm_up, prepare=prepare, packing_class=Packing, cost=_cost,
-    extent=lambda scene: scene.protocol.strain_path, trajectory=_trajectory))
+    extent=lambda scene: scene.protocol.strain_path, trajectory=_trajectory, check=_check,
+    features=lambda scene: {t.name for t in terms.declared(scene)}, omega_max=omega_max, preparation=PREPARATION))

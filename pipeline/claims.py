@@ -534,8 +534,6 @@ def _paired(a, b):
 def _covariance(a, b):
     """The covariance of two selections' means: their seeds' covariance over the seeds they share,
     where those seeds ran on the same packings (paired); 0 otherwise (independent)."""
-    if a is b:
-        return a.error ** 2
     if not _paired(a, b):
         return 0.0
     ib = {s: k for k, s in enumerate(b.seeds)}

@@ -468,3 +468,127 @@ def test_the_report_against_another_store_counts_flips_between_supported_and_con
     (c,) = load_study(path).claims
     yes, no, maybe = (cl.Verdict(c, s, [], []) for s in (cl.SUPPORTED, cl.CONTRADICTED, cl.UNRESOLVED))
     assert _flips([(yes, no), (no, yes), (yes, maybe), (yes, yes)]) == (2, 1)
+
+
+# --- from the mutation run of pipeline/claims.py (docs/measured/mutation.md) -----------------------
+
+def test_the_seeds_factor_of_an_unresolved_equivalence_is_z_error_over_the_distance_to_its_edge():
+    """What the rounds ask for: z s / m, m the distance of the estimate from the nearer edge of the
+    band (inside it) or from the band (outside it)."""
+    t = cl._equivalence(0.3, 0.2, -0.5, 0.5, 2.0, False, "Δ", "")     # inside: the nearer edge is 0.2 away
+    assert t.state == cl.UNRESOLVED and t.seeds_factor == pytest.approx(2.0 * 0.2 / 0.2)
+    t = cl._equivalence(0.7, 0.15, -0.5, 0.5, 2.0, False, "Δ", "")    # outside, straddling: 0.2 beyond hi
+    assert t.state == cl.UNRESOLVED and t.seeds_factor == pytest.approx(2.0 * 0.15 / 0.2)
+    t = cl._equivalence(-0.3, 0.2, -0.5, 0.5, 2.0, False, "Δ", "")    # inside, nearer the low edge
+    assert t.seeds_factor == pytest.approx(2.0)
+    t = cl._equivalence(-0.7, 0.15, -0.5, 0.5, 2.0, False, "Δ", "")   # outside below
+    assert t.seeds_factor == pytest.approx(2.0 * 0.15 / 0.2)
+    assert cl._equivalence(0.5, 0.1, -0.5, 0.5, 2.0, False, "Δ", "").seeds_factor == math.inf  # on the edge
+
+
+def test_a_ratio_above_its_band_is_contradicted():
+    ds = _dataset([[10.0, 10.1, 9.9], [5, 5, 5], [4.0, 4.01, 3.99]])   # ratio 2.5 against 2 +- 0.3
+    assert _verdict(_claim("ratio", extra="value = 2.0\ntolerance = 0.3\n"), ds).state == cl.CONTRADICTED
+
+
+def test_a_baseline_enters_the_ratio_error_by_the_delta_method():
+    a, c, b = np.array([6.0, 6.2, 5.8]), np.array([2.0, 2.1, 1.9]), np.array([4.0, 4.1, 3.9])
+    ds = _dataset([a, c, b])
+    (t,) = _verdict(_claim("ratio", extra="value = 2.0\ntolerance = 1.0\nbaseline = { chain_stiffness = 10.0 }\n"),
+                    ds).tests
+    A, B, C = a.mean(), b.mean(), c.mean()
+    se = [x.std(ddof=1) / math.sqrt(3) for x in (a, b, c)]
+    grad = [1 / (B - C), -(A - C) / (B - C) ** 2, (A - B) / (B - C) ** 2]
+    assert t.estimate == pytest.approx((A - C) / (B - C))
+    assert t.error == pytest.approx(math.sqrt(sum((g * e) ** 2 for g, e in zip(grad, se))))
+
+
+def test_pairing_needs_two_shared_seeds_on_the_same_packings_and_both_sides_known():
+    a = cl.Sample(np.array([0, 1]), np.array([1.0, 2.0]), ("p0", "p1"))
+    assert cl._paired(a, cl.Sample(np.array([0, 1]), np.array([1.0, 3.0]), ("p0", "p1")))
+    assert not cl._paired(a, cl.Sample(np.array([0, 1]), np.array([1.0, 3.0]), ("p0", "q1")))
+    assert not cl._paired(a, cl.Sample(np.array([1, 2]), np.array([1.0, 3.0]), ("p1", "p2")))  # one in common
+    assert not cl._paired(a, cl.Sample(np.array([0, 1]), np.array([1.0, 3.0]), None))
+    assert not cl._paired(cl.Sample(np.array([0, 1]), np.array([1.0, 3.0]), None), a)
+
+
+def test_paired_selections_with_different_seed_counts_covary_over_the_seeds_they_share():
+    """An accuracy study's points may have run different numbers of seeds: the covariance of
+    the means is n_common / (n_a n_b) times the seeds' covariance over the shared seeds."""
+    a, b = [6.0, 6.5, 5.2], [4.1, 4.9, 0.0]
+    ds = _dataset([a, [5, 5, 5], b], shared_packings=True, status=[[1, 1, 1], [1, 1, 1], [1, 1, 2]])
+    (t,) = _verdict(_claim(), ds).tests
+    xa, xb = np.array(a), np.array(b[:2])
+    cov = np.cov(xa[:2], xb, ddof=1)[0, 1] * 2 / (3 * 2)
+    var = xa.var(ddof=1) / 3 + xb.var(ddof=1) / 2 - 2 * cov
+    assert t.paired and t.error == pytest.approx(math.sqrt(var))
+
+
+def test_a_monotone_verdict_names_the_pairs_that_decide_it():
+    along = _claim("monotone", of="{}", than=None, extra='along = "chain_stiffness"\ndirection = "decreasing"\n')
+    v = _verdict(along, _dataset([[6, 6.1, 5.9], [5.5, 6.5, 4.5], [4, 4.1, 3.9]]))
+    assert v.state == cl.UNRESOLVED
+    assert v.figure.startswith("5→10: ") and "10→20" in v.figure  # both pairs unresolved, both named
+    v = _verdict(along, _dataset([[6, 6.1, 5.9], [5, 5.1, 4.9], [4.5, 5.5, 3.5]]))
+    assert v.figure.startswith("10→20: ") and "5→10" not in v.figure  # the supported pair is not the reason
+    assert [t.figure.split(":")[0] for t in v.tests] == ["5→10", "10→20"]
+
+
+def test_the_dataset_holds_the_standard_error_of_each_single_test_claim():
+    (c,) = _claims(_claim())
+    (v,) = cl.evaluate([c], _dataset([[6, 6.1, 5.9], [5, 5, 5], [4, 4.1, 3.9]]))
+    out = cl.dataset_variables([v])
+    assert out["claim_standard_error"][1][0] == pytest.approx(v.tests[0].error) and v.tests[0].error > 0
+
+
+def test_samples_are_measured_without_a_cache_too():
+    (c,) = _claims(_claim())
+    samples = cl.samples_of(c, _dataset([[6, 6.1, 5.9], [5, 5, 5], [4, 4.1, 3.9]]))
+    assert [s.n for s in samples] == [3, 3] and samples[0].mean == pytest.approx(6.0)
+
+
+def test_a_claim_states_its_relation_in_words():
+    (c,) = _claims(_claim(extra="margin = 0.5\n"))
+    assert c.statement == "peak of sigma_xy at chain_stiffness=5 > chain_stiffness=20 + 0.5"
+    assert c.of.label == "chain_stiffness=5" and c.of.coords == {"chain_stiffness": 5.0}
+    (m,) = _claims(_claim("monotone", of="{}", than=None, extra='along = "chain_stiffness"\ndirection = "increasing"\n'))
+    assert m.statement == "peak of sigma_xy increasing along chain_stiffness"
+    assert [s.label for s in m.sides] == ["chain_stiffness=5", "chain_stiffness=10", "chain_stiffness=20"]
+    ctx = _ctx(dims=(("chain_stiffness", (5.0, 10.0)), ("rate", (0.1, 0.2)), ("seed", (0, 1))))
+    (a,) = _claims(_claim("argmax", of="{ rate = 0.2 }", than=None, extra='along = "chain_stiffness"\n'
+                          'maximum_at = 10.0\n'), ctx)
+    assert a.statement == "peak of sigma_xy largest at chain_stiffness=10 (rate=0.2)"
+
+
+def test_selections_by_a_string_coordinate():
+    ctx = _ctx(dims=(("drag_law", ("projected", "horizontal")), ("seed", (0, 1))))
+    (c,) = _claims(_claim(of='{ drag_law = "projected" }', than='{ drag_law = "horizontal" }'), ctx)
+    assert c.of.coords == {"drag_law": "projected"} and c.than.coords == {"drag_law": "horizontal"}
+    with pytest.raises(StudyError, match="not a value of drag_law"):
+        _claims(_claim(of='{ drag_law = "literal" }', than='{ drag_law = "horizontal" }'), ctx)
+
+
+@pytest.mark.parametrize("edit,field,words", [
+    (lambda s: s.replace('relation = "greater"\n', ""), "claim[0].relation", "missing"),
+    (lambda s: s + "confidence = 0\n", "claim[0].confidence", "e.g. confidence = 2.0"),
+    (lambda s: s + "margin = -1\n", "claim[0].margin", "e.g. margin = 0.1"),
+    (lambda s: s.replace('"peak"', '"fraction_near"').replace('variable = "sigma_xy"\n', "") + "at = 0.3\n"
+     "distance = 0\n", "claim[0].of.distance", "positive"),
+    (lambda s: s.replace('"peak"', '"value_at"') + "at = 5.0\n", "claim[0].of.at", "outside the runs"),
+])
+def test_refusals_say_what_is_wrong_and_give_a_working_fix(edit, field, words):
+    ctx = cl.Context(where="s.toml", dims=(("chain_stiffness", (5.0, 20.0)), ("seed", (0, 1))),
+                     variables={"sigma_xy": ("scalar", "force/length"), "y": ("per_particle", "length")},
+                     sample_units="1", extents=(({}, 3.0),))
+    with pytest.raises(StudyError) as err:
+        _claims(edit(GREATER), ctx)
+    assert field in str(err.value) and words in str(err.value), str(err.value)
+    (ok,) = _claims(GREATER.replace('"peak"', '"value_at"') + "at = 0.3\n", ctx)  # inside the runs: accepted
+    assert dict(ok.of.params) == {"at": 0.3}
+
+
+def test_an_axis_of_one_value_is_not_offered_to_run_along():
+    ctx = _ctx(dims=(("chain_stiffness", (5.0, 10.0)), ("rate", (0.1,)), ("seed", (0, 1))))
+    with pytest.raises(StudyError) as err:
+        _claims(_claim("monotone", of="{}", than=None, extra='along = "rate"\ndirection = "increasing"\n'), ctx)
+    assert "use one of chain_stiffness" in str(err.value) and "rate" not in str(err.value).split("Fix:")[1]

@@ -34,13 +34,16 @@ def test_a_new_preparation_gives_new_packings_and_new_task_hashes(tmp_path, monk
     """A task's hash includes its packing's identity, which names the preparation version: the
     same scene prepared by a changed algorithm is a new task, so a store never serves a run made
     on the old sample for the new one."""
-    from chainshear.engine import scene as scene_module
+    import dataclasses
+
+    from chainshear.engine import kinds
     from chainshear.pipeline import load_study
     from tests.pipeline.conftest import write_study
 
     text = "[scene]\nn_particles = 128\n[sweep]\nchain_length = [0, 8]\n"
     old = load_study(write_study(tmp_path, text, "a"))
-    monkeypatch.setattr(scene_module, "PREPARATION", scene_module.PREPARATION + 1)
+    kind = kinds.get("sheared_packing")  # the kind names its preparation's version
+    monkeypatch.setitem(kinds.KINDS, kind.name, dataclasses.replace(kind, preparation=kind.preparation + 1))
     new = load_study(write_study(tmp_path, text, "b"))
     assert [t.scene for t in old.tasks] == [t.scene for t in new.tasks]
     assert all(a.packing_hash != b.packing_hash and a.hash != b.hash for a, b in zip(old.tasks, new.tasks))

@@ -527,17 +527,20 @@ def test_a_shorter_study_is_cut_from_stored_longer_runs_bitwise(tmp_path):
 
 def test_nothing_is_cut_across_a_change_of_the_preparation(tmp_path, monkeypatch):
     """The trajectory key names the packing: after a new preparation algorithm
-    (engine.packing.PREPARATION, read by Scene.packing_dict) the shorter runs get new packings,
+    (engine.packing.PREPARATION, the kind's preparation version in its identity) the shorter runs get new packings,
     so they must be computed, not cut from the longer runs stored on the old packings.  With the
     old preparation the same store cuts them (the control)."""
-    from chainshear.engine import scene as scene_module
+    import dataclasses
+
+    from chainshear.engine import kinds
 
     quiet = {"quiet": True, "plot": False, "log": lambda *a: None}
     run_study(load_study(write_study(tmp_path, LONG, "long")), str(tmp_path / "a"), scheduler="sync", **quiet)
     control = run_study(load_study(write_study(tmp_path, SHORT, "short")), str(tmp_path / "c"),
                         scheduler="sync", **quiet)
     assert control["cut"] == 0  # another store: nothing to cut from
-    monkeypatch.setattr(scene_module, "PREPARATION", scene_module.PREPARATION + 1)
+    kind = kinds.get("sheared_packing")  # the kind names its preparation's version
+    monkeypatch.setitem(kinds.KINDS, kind.name, dataclasses.replace(kind, preparation=kind.preparation + 1))
     short = load_study(write_study(tmp_path, SHORT, "short"))
     summary = run_study(short, str(tmp_path / "a"), scheduler="sync", **quiet)
     assert (summary["cut"], summary["computed"]) == (0, 6)
