@@ -17,6 +17,7 @@ engine is not mutated).  Needs ``pip install cosmic-ray``.
 import argparse
 import json
 import os
+import shlex
 import shutil
 import sqlite3
 import subprocess
@@ -36,7 +37,7 @@ MODULES = {
     "adaptive": ["tests/pipeline/test_adaptive.py"],
     "runner": ["tests/pipeline/test_runner.py"],
     # the synthetic-dataset tests decide in milliseconds; the whole runs (kill, CLI) are left out
-    "claims": ["tests/pipeline/test_claims.py", "-k", "'not sigkill and not exits_2 and not runs_and_reports'"],
+    "claims": ["tests/pipeline/test_claims.py", "-k", "not sigkill and not exits_2 and not runs_and_reports"],
 }
 
 CONFIG = """[cosmic-ray]
@@ -100,7 +101,7 @@ def run_module(module, tree, timeout, sample=None, seed=0):
     cfg = os.path.join(tree, f"cr-{module}.toml")
     db = os.path.join(tree, f"cr-{module}.sqlite")
     with open(cfg, "w") as f:
-        f.write(CONFIG.format(module=module, timeout=timeout, python=sys.executable, tests=" ".join(MODULES[module])))
+        f.write(CONFIG.format(module=module, timeout=timeout, python=sys.executable, tests=shlex.join(MODULES[module])))
     t0 = time.perf_counter()
     cr = [sys.executable, "-m", "cosmic_ray.cli"]
     subprocess.run(cr + ["init", cfg, db], cwd=tree, env=env, check=True, capture_output=True)

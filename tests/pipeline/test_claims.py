@@ -526,9 +526,9 @@ def test_paired_selections_with_different_seed_counts_covary_over_the_seeds_they
 
 def test_a_monotone_verdict_names_the_pairs_that_decide_it():
     along = _claim("monotone", of="{}", than=None, extra='along = "chain_stiffness"\ndirection = "decreasing"\n')
-    v = _verdict(along, _dataset([[6, 6.1, 5.9], [5.5, 6.5, 4.5], [4, 4.1, 3.9]]))
+    v = _verdict(along, _dataset([[6, 7, 5], [5.5, 6.5, 4.5], [5, 6, 4]]))
     assert v.state == cl.UNRESOLVED
-    assert v.figure.startswith("5→10: ") and "10→20" in v.figure  # both pairs unresolved, both named
+    assert v.figure.startswith("5→10: ") and "; 10→20: " in v.figure  # both pairs unresolved, both named
     v = _verdict(along, _dataset([[6, 6.1, 5.9], [5, 5.1, 4.9], [4.5, 5.5, 3.5]]))
     assert v.figure.startswith("10→20: ") and "5→10" not in v.figure  # the supported pair is not the reason
     assert [t.figure.split(":")[0] for t in v.tests] == ["5→10", "10→20"]
@@ -592,3 +592,20 @@ def test_an_axis_of_one_value_is_not_offered_to_run_along():
     with pytest.raises(StudyError) as err:
         _claims(_claim("monotone", of="{}", than=None, extra='along = "rate"\ndirection = "increasing"\n'), ctx)
     assert "use one of chain_stiffness" in str(err.value) and "rate" not in str(err.value).split("Fix:")[1]
+
+
+def test_a_ratio_of_paired_selections_with_different_seed_counts_propagates_their_covariance():
+    a, b = [8.0, 9.0, 7.4], [4.1, 4.9, 0.0]
+    ds = _dataset([a, [5, 5, 5], b], shared_packings=True, status=[[1, 1, 1], [1, 1, 1], [1, 1, 2]])
+    (t,) = _verdict(_claim("ratio", extra="value = 2.0\ntolerance = 1.0\n"), ds).tests
+    xa, xb = np.array(a), np.array(b[:2])
+    A, B = xa.mean(), xb.mean()
+    g = np.array([1 / B, -A / B ** 2])
+    cov = np.cov(xa[:2], xb, ddof=1)[0, 1] * 2 / (3 * 2)
+    var = g[0] ** 2 * xa.var(ddof=1) / 3 + g[1] ** 2 * xb.var(ddof=1) / 2 + 2 * g[0] * g[1] * cov
+    assert t.paired and t.estimate == pytest.approx(A / B) and t.error == pytest.approx(math.sqrt(var))
+
+
+def test_an_undecidable_verdict_has_a_reason_and_no_figure():
+    v = _verdict(_claim(), _dataset([[6.0], [5.0], [4.0]]))
+    assert v.tests == [] and v.figure == "" and "one seed" in v.reason
