@@ -50,7 +50,7 @@ def _observable_cost(scene, packing, name, steps):
     """Seconds per strain unit an observable adds at its cadence (measured per call)."""
     sim = ShearedPacking(scene, packing)
     sim.advance(200)
-    sim.ensure_list()
+    sim.ready()
     spec = getattr(scene.observables, name)
     reps = 200
     measure = SHEARED[name].measure
@@ -67,7 +67,7 @@ def _term_costs(scene, packing):
     """{term: seconds per step} of each declared force term's kernel alone."""
     sim = ShearedPacking(scene, packing)
     sim.advance(200)
-    sim.ensure_list()
+    sim.ready()
     frame = sim.frame()
     out = {}
     for term, p in zip(sim.terms, sim.params):

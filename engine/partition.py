@@ -40,7 +40,7 @@ CHECK, CROSS, FULL = np.int64(0), np.int64(1), np.int64(2)
 # zone_fast) are compiled without numba's CPython wrapper (``no_cpython_wrapper=True``): the
 # wrapper unboxes every array of the ``NList`` argument from Python objects, and for a structure
 # of ~30 arrays that code roughly doubled each kernel's compile time.  Calling one of them from
-# Python raises a TypeError; call :func:`refresh` or :func:`build_all` instead.
+# Python raises a TypeError; call :func:`refresh` instead (tests: tests/engine/lists.py).
 #: :func:`slack`'s ``use_skip``, as numpy booleans for the same reason
 SKIP_MARKED, SKIP_NONE = np.bool_(True), np.bool_(False)
 
@@ -391,30 +391,6 @@ def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
                     keep = (j != i) & ((not zone[j]) | (j > i)) & (j != e0) & (j != e1)
                     count += keep & (dx * dx + dy * dy < rc * rc)
     return count - start
-
-
-@njit(cache=True, nogil=True)
-def build_all(nl, pos, rad, Lx, Ly, offset):
-    """One list of all pairs, in one part (cells filled here); returns the count."""
-    fill_cells(nl, pos, rad, Lx, Ly)
-    return build(nl, pos, rad, Lx, Ly, offset, None, nl.excl_prev, nl.excl_next, 0)
-
-
-@njit(cache=True, nogil=True)
-def brute_force_pairs(pos, rad, Lx, Ly, offset, skin, excl_prev, excl_next):
-    """Reference O(N^2) search with the same criterion as :func:`build` (for tests)."""
-    n = pos.shape[0]
-    out = []
-    for i in range(n):
-        for j in range(i + 1, n):
-            if excl_prev is not None:
-                if j == excl_prev[i] or j == excl_next[i]:
-                    continue
-            dx, dy = displacement(pos[i, 0], pos[i, 1], pos[j, 0], pos[j, 1], Lx, Ly, offset)
-            rc = rad[i] + rad[j] + skin
-            if dx * dx + dy * dy < rc * rc:
-                out.append((i, j))
-    return out
 
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper

@@ -61,7 +61,7 @@ from typing import Optional
 import numpy as np
 from numba import njit
 
-from . import fields as _f
+from . import fields
 from . import kinds
 from .catalogue import Catalogue, Observable, Variable
 from .errors import InstabilityError, SceneError
@@ -116,7 +116,7 @@ PulledObservables = PULLED.table_class(
 
 
 @dataclass(frozen=True)
-class PulledChainScene(_f.SceneDict):
+class PulledChainScene(fields.SceneDict):
     """A single chain dragged by one end through a viscous medium.
 
     length       number of particles L (the paper: 10, 20, 30).
@@ -156,7 +156,7 @@ class PulledChainScene(_f.SceneDict):
     kind = "pulled_chain"
 
     def __post_init__(self):
-        _f.coerce_tables(self)
+        fields.coerce_tables(self)
         require(self.length >= 2, "length", self.length, "a chain needs at least 2 particles", "use e.g. 30")
         require(self.stiffness > 0, "stiffness", self.stiffness, "must be > 0", "the paper uses 0.1 ... 0.3")
         require(self.rest_length > 0, "rest_length", self.rest_length, "must be > 0", "use 1.0")

@@ -20,7 +20,7 @@ from typing import Optional
 
 import numpy as np
 
-from . import fields as _f
+from . import fields
 from . import kinds
 from .errors import SceneError
 from .fields import require
@@ -84,18 +84,18 @@ class Chains:
                    paper's bonds never break.  Does not change the prepared packing.
     """
 
-    count: int = field(default=1, metadata=_f.PACKING)
-    length: int = field(default=0, metadata=_f.PACKING)
-    stiffness: float = field(default=10.0, metadata=_f.PACKING)
-    bead_radius: float = field(default=1.0, metadata=_f.PACKING)
-    orientation: float = field(default=90.0, metadata=_f.PACKING)
-    y_center: float = field(default=0.0, metadata=_f.PACKING)
-    wrap_spacing: float = field(default=8.0, metadata=_f.PACKING)
-    bonded_contacts: bool = field(default=False, metadata=_f.PACKING)
-    placement: str = field(default="helix", metadata=_f.PACKING_ADDITIVE)
-    zigzag_run: int = field(default=8, metadata=_f.PACKING_ADDITIVE)
-    bending: float = field(default=0.0, metadata=_f.PACKING_ADDITIVE)
-    break_strain: Optional[float] = field(default=None, metadata=_f.RUN_ONLY)
+    count: int = field(default=1, metadata=fields.PACKING)
+    length: int = field(default=0, metadata=fields.PACKING)
+    stiffness: float = field(default=10.0, metadata=fields.PACKING)
+    bead_radius: float = field(default=1.0, metadata=fields.PACKING)
+    orientation: float = field(default=90.0, metadata=fields.PACKING)
+    y_center: float = field(default=0.0, metadata=fields.PACKING)
+    wrap_spacing: float = field(default=8.0, metadata=fields.PACKING)
+    bonded_contacts: bool = field(default=False, metadata=fields.PACKING)
+    placement: str = field(default="helix", metadata=fields.PACKING_ADDITIVE)
+    zigzag_run: int = field(default=8, metadata=fields.PACKING_ADDITIVE)
+    bending: float = field(default=0.0, metadata=fields.PACKING_ADDITIVE)
+    break_strain: Optional[float] = field(default=None, metadata=fields.RUN_ONLY)
 
     def __post_init__(self):
         require(self.count >= 0, "count", self.count, "must be >= 0", "use 0 for a chain-free packing")
@@ -136,9 +136,9 @@ class Relax:
     dt_max      largest FIRE step, as a fraction of the integrator's stability bound.
     """
 
-    ftol: float = field(default=1e-3, metadata=_f.PACKING)
-    max_steps: int = field(default=200_000, metadata=_f.PACKING)
-    dt_max: float = field(default=0.5, metadata=_f.PACKING)
+    ftol: float = field(default=1e-3, metadata=fields.PACKING)
+    max_steps: int = field(default=200_000, metadata=fields.PACKING)
+    dt_max: float = field(default=0.5, metadata=fields.PACKING)
 
     def __post_init__(self):
         require(self.ftol > 0, "ftol", self.ftol, "must be > 0", "use e.g. 1e-3")
@@ -261,13 +261,13 @@ class Numerics:
     """
 
     dt: float = DEFAULT_DT
-    dt_fraction: float = field(default=0.0, metadata=_f.ADDITIVE)
+    dt_fraction: float = field(default=0.0, metadata=fields.ADDITIVE)
     dt_safety: float = 0.9
     allow_unstable_dt: bool = False
-    skin: float = field(default=1.0, metadata=_f.PACKING)
-    plane_rows: int = field(default=2, metadata=_f.PACKING)
+    skin: float = field(default=1.0, metadata=fields.PACKING)
+    plane_rows: int = field(default=2, metadata=fields.PACKING)
     fast_deviation: float = 0.25
-    z_contact: int = field(default=6, metadata=_f.PACKING)
+    z_contact: int = field(default=6, metadata=fields.PACKING)
     max_overlap: float = 0.9
     max_speed: float = 20.0
 
@@ -296,7 +296,7 @@ class Numerics:
 
 
 @dataclass(frozen=True)
-class Scene(_f.SceneDict):
+class Scene(fields.SceneDict):
     """One sheared disk-chain packing run.
 
     n_particles        N, all disks including chain beads (the paper: N = 1024, 4096).
@@ -313,25 +313,25 @@ class Scene(_f.SceneDict):
                        rate * (y - Ly/2), shearing the bulk homogeneously (an alternative).
     """
 
-    n_particles: int = field(default=1024, metadata=_f.PACKING)
-    phi: float = field(default=1.1624, metadata=_f.PACKING)
-    radii: tuple[float, float] = field(default=(1.0, 1.4), metadata=_f.PACKING)
-    small_fraction: float = field(default=0.5, metadata=_f.PACKING)
-    chains: Chains = field(default_factory=Chains, metadata=_f.PACKING)
-    contact_stiffness: float = field(default=300.0, metadata=_f.PACKING)
+    n_particles: int = field(default=1024, metadata=fields.PACKING)
+    phi: float = field(default=1.1624, metadata=fields.PACKING)
+    radii: tuple[float, float] = field(default=(1.0, 1.4), metadata=fields.PACKING)
+    small_fraction: float = field(default=0.5, metadata=fields.PACKING)
+    chains: Chains = field(default_factory=Chains, metadata=fields.PACKING)
+    contact_stiffness: float = field(default=300.0, metadata=fields.PACKING)
     damping: float = 10.0
-    mass: float = field(default=1.0, metadata=_f.PACKING)
+    mass: float = field(default=1.0, metadata=fields.PACKING)
     drive: str = "boundary"
     protocol: Protocol = field(default_factory=Protocol)
     observables: Observables = field(default_factory=Observables)
-    numerics: Numerics = field(default_factory=Numerics, metadata=_f.PACKING)
-    relax: Relax = field(default_factory=Relax, metadata=_f.PACKING)
-    seed: int = field(default=0, metadata=_f.PACKING)
+    numerics: Numerics = field(default_factory=Numerics, metadata=fields.PACKING)
+    relax: Relax = field(default_factory=Relax, metadata=fields.PACKING)
+    seed: int = field(default=0, metadata=fields.PACKING)
 
     kind = "sheared_packing"
 
     def __post_init__(self):
-        _f.coerce_tables(self)
+        fields.coerce_tables(self)
         require(self.n_particles >= 16, "n_particles", self.n_particles, "too few disks",
                 "use at least 16 (the paper uses 1024 and 4096)")
         require(self.n_particles <= MAX_PARTICLES, "n_particles", self.n_particles,
@@ -390,7 +390,7 @@ class Scene(_f.SceneDict):
         layout), and the preparation algorithm's version (:data:`engine.packing.PREPARATION`).
         Runs that differ only in anything else (rate, protocol, drive, damping, observables, dt,
         the blow-up alarms, rules applied only while shearing) start from the same sample."""
-        return {"kind": "packing", "preparation": kinds.get(self.kind).preparation, **_f.packing_fields(self)}
+        return {"kind": "packing", "preparation": kinds.get(self.kind).preparation, **fields.packing_fields(self)}
 
     # -- derived quantities ---------------------------------------------------------------------
     @property

@@ -75,14 +75,14 @@ class ShearedPacking:
         return terms.Frame(self.pos, self.rad, self.Lx, self.Ly, self.offset(), nl.pi, nl.pj, nl.pc, nl.npairs)
 
     # -- the neighbour list -------------------------------------------------------------------
-    def ensure_list(self):
-        """Build the neighbour list if there is none (it is kept valid by ``advance``)."""
+    def ready(self):
+        """Make the configuration ready to measure (every model's protocol, called by the driver
+        before observables): here, build the neighbour list if there is none (it is kept valid by
+        ``advance``)."""
         if self.nl.npairs < 0:
             s = self.strain_at(self.step)
             self.nl.refresh(self.pos, self.rad, self.Lx, self.Ly, wrapped_offset(s, self.Lx, self.Ly), s, FULL)
             self.n_builds += 1
-
-    ready = ensure_list
 
     # -- stepping -----------------------------------------------------------------------------
     def advance(self, nsteps):
@@ -110,7 +110,7 @@ class ShearedPacking:
 
     def forces(self):
         """Total force on every particle at the current state (for tests and analysis)."""
-        self.ensure_list()
+        self.ready()
         terms.compute_forces(self.params_without_alarms(), self.frame(), self.force)
         return self.force.copy()
 

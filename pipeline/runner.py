@@ -358,12 +358,12 @@ class _Compute:
         self._compute(later, desc)
 
     def _compute(self, todo, desc):
-        from . import tasks as T
+        from .tasks import warm_up
 
         run = self.run
         if not todo:
             return
-        T.warm_up([t.scene for t in todo], log=None if run.quiet else run.log)
+        warm_up([t.scene for t in todo], log=None if run.quiet else run.log)
         # the costliest first (by the cost estimate), so that no long task starts last while the
         # other workers wait; the order changes no result
         todo = sorted(todo, key=lambda t: -(t.cost[1] + t.cost[2]))
@@ -492,7 +492,7 @@ def _fail(run, t, err):
 
 
 def _run_sync(run, todo, needed, packings, desc=None):
-    from . import tasks as T
+    from .tasks import prepare_packing, run_task
 
     study, store = run.study, run.store
     prog = _Progress(len(todo), run.quiet, desc or study.name)
@@ -503,10 +503,10 @@ def _run_sync(run, todo, needed, packings, desc=None):
                 arrays = None
                 if t.packing_hash is not None:
                     if t.packing_hash not in packings:
-                        packings[t.packing_hash] = T.prepare_packing(needed[t.packing_hash].scene)
+                        packings[t.packing_hash] = prepare_packing(needed[t.packing_hash].scene)
                         store.save_packing(t.packing_hash, packings[t.packing_hash])
                     arrays = packings[t.packing_hash]
-                ds, pds, _ = T.run_task(t.scene, t.hash, arrays, store.checkpoint_path(t.hash), study.checkpoint_every)
+                ds, pds, _ = run_task(t.scene, t.hash, arrays, store.checkpoint_path(t.hash), study.checkpoint_every)
                 _record(run, t, ds, pds)
                 prog.update(done=1, running=0)
             except Exception as err:  # recorded, the others go on
@@ -519,7 +519,7 @@ def _run_sync(run, todo, needed, packings, desc=None):
 def _run_dask(run, todo, needed, packings, client, desc=None):
     from dask.distributed import as_completed
 
-    from . import tasks as T
+    from .tasks import prepare_packing, run_task
 
     study, store = run.study, run.store
     prog = _Progress(len(todo), run.quiet, desc or study.name)
@@ -532,12 +532,12 @@ def _run_dask(run, todo, needed, packings, client, desc=None):
                 pk_futures[h] = client.scatter([packings[h]], hash=False)[0]
             else:
                 # ahead of every run (the runs wait for them), in the order of the runs needing them
-                pk_futures[h] = client.submit(T.prepare_packing, t.scene, key=f"prepare-{h}", pure=False,
+                pk_futures[h] = client.submit(prepare_packing, t.scene, key=f"prepare-{h}", pure=False,
                                               priority=len(todo) + len(needed) - len(pk_futures))
         run_futures = {}
         for rank, t in enumerate(todo):  # todo comes costliest first; dask runs higher priorities first
             pk = pk_futures.get(t.packing_hash) if t.packing_hash else None
-            f = client.submit(T.run_task, t.scene, t.hash, pk, store.checkpoint_path(t.hash), study.checkpoint_every,
+            f = client.submit(run_task, t.scene, t.hash, pk, store.checkpoint_path(t.hash), study.checkpoint_every,
                               key=f"run-{t.hash}", pure=False, priority=len(todo) - rank)
             run_futures[f.key] = (f, t)
         saved_pk = set(packings)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from chainshear.engine import terms
-from chainshear.engine.partition import NeighborList, build_all
+from chainshear.engine.partition import NeighborList
+from tests.engine.lists import build_all
 from chainshear.engine.terms.bonds import BondParams
 from chainshear.engine.terms.contacts import ContactParams
 from chainshear.engine.topology import Topology

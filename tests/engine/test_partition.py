@@ -6,7 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from chainshear.engine import Chains, Numerics, Protocol, Scene, prepare
-from chainshear.engine.partition import NeighborList, brute_force_pairs, build_all
+from chainshear.engine.partition import NeighborList
+from tests.engine.lists import brute_force_pairs, build_all
 from chainshear.engine import ShearedPacking
 from tests.conftest import random_config
 
@@ -56,7 +57,7 @@ def test_list_stays_complete_during_a_long_sheared_run(plane_rows):
     scene = Scene(n_particles=512, chains=Chains(count=1, length=22), protocol=Protocol(rate=0.2, strain=3.0),
                   numerics=Numerics(plane_rows=plane_rows))
     sim = ShearedPacking(scene, prepare(scene))
-    sim.ensure_list()
+    sim.ready()
     for _ in range(30):
         sim.advance(97)
         off = sim.offset_at(sim.step)
@@ -75,7 +76,7 @@ def test_the_list_keeps_up_with_images_that_outrun_the_particles():
     motion, rate * Ly per unit time.  Every contact is listed at every step of such a run."""
     scene = Scene(n_particles=256, protocol=Protocol(rate=0.5, strain=1.5))
     sim = ShearedPacking(scene, prepare(scene))
-    sim.ensure_list()
+    sim.ready()
     steps = int(round(1.5 / (0.5 * scene.numerics.dt)))
     for _ in range(steps):
         sim.advance(1)
@@ -93,7 +94,7 @@ def test_two_part_list_equals_brute_force_right_after_a_rebuild():
     off = sim.offset_at(sim.step)
     nl = sim.nl
     nl.invalidate()
-    sim.ensure_list()
+    sim.ready()
     got = _as_set(nl.pi, nl.pj, nl.npairs)
     assert len(got) == nl.npairs
     assert got == set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, scene.numerics.skin, None, None))
@@ -111,7 +112,7 @@ def test_fast_particles_join_the_plane_part_and_every_contact_stays_listed_once(
     for fast in (0.0, 0.25):
         scene = base.replace(numerics=Numerics(fast_deviation=fast))
         sim = ShearedPacking(scene, pk)
-        sim.ensure_list()
+        sim.ready()
         sim.advance(1500)
         grew = 0  # steps at which the zone grew without a full rebuild
         before = (sim.n_builds, int(sim.nl.zone.sum()))
@@ -145,7 +146,7 @@ def test_a_run_restored_while_the_plane_part_holds_zoned_particles_continues_bit
     scene = Scene(n_particles=1024, chains=Chains(count=1, length=64), protocol=Protocol(rate=0.05, strain=3.0))
     pk = prepare(scene)
     a = ShearedPacking(scene, pk)
-    a.ensure_list()
+    a.ready()
     a.advance(1500)
     plane_rows = a.nl.plane_rows
     for _ in range(2000):  # to a step where zoned particles sit in the plane part

@@ -5,7 +5,7 @@ import pytest
 
 from chainshear.engine import (Chains, InstabilityError, Numerics, Observables, Packing, Protocol, Relax, Sampling, Scene,
                     SceneError, StressSampling, dt_bound, prepare, run)
-from chainshear.engine.partition import brute_force_pairs
+from tests.engine.lists import brute_force_pairs
 from chainshear.engine import ShearedPacking, terms
 
 
@@ -102,7 +102,7 @@ def test_random_overlaps_at_full_density_are_stable():
                   chain_len=np.zeros(0, np.int64))
     sim = ShearedPacking(scene, raw)
     def energy():
-        sim.ensure_list()
+        sim.ready()
         return terms.potential_energy(sim.params, sim.frame())
 
     e0 = energy()
@@ -145,7 +145,7 @@ def test_nve_energy_is_conserved():
     from chainshear.engine.observe import kinetic
 
     def energy():
-        sim.ensure_list()
+        sim.ready()
         # kinetic energy at integer steps from the half-step velocities' neighbours
         v_prev = sim.vel.copy()
         f = sim.forces()

@@ -315,7 +315,7 @@ def test_freed_beads_meet_as_disks_and_the_list_stays_complete():
     assert (topo.alive == 0).sum() >= 1
     broken = np.flatnonzero(topo.alive == 0)
     assert np.all(topo.excl_next[topo.bi[broken]] == -1) and np.all(topo.excl_prev[topo.bj[broken]] == -1)
-    sim.ensure_list()
+    sim.ready()
     off = sim.offset()
     nl = sim.nl
     listed = {(min(a, b), max(a, b)) for a, b in zip(nl.pi[:nl.npairs].tolist(), nl.pj[:nl.npairs].tolist())}
