@@ -52,7 +52,9 @@ import numpy as np
 
 from chainshear.engine import kinds
 
-from .errors import StudyError
+from .checks import fail as _fail
+from .checks import is_int as _is_int
+from .checks import is_number as _is_number
 from .states import TaskState
 
 #: quantity -> (needs, takes the variable's units?, long-name pattern)
@@ -116,18 +118,6 @@ class Accuracy:
         return json.dumps({"min_seeds": self.min_seeds, "max_seeds": self.max_seeds,
                            "targets": [t.to_dict() for t in self.targets],
                            "resolve_claims": self.resolve_claims}, sort_keys=True)
-
-
-def _fail(where, field, value, problem, fix):
-    raise StudyError(f"{where}: {field} = {value!r}: {problem}. Fix: {fix}")
-
-
-def _is_number(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _is_int(v):
-    return isinstance(v, int) and not isinstance(v, bool)
 
 
 def check_seed_axis(data, where, kind, sweep):

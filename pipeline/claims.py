@@ -64,7 +64,9 @@ import re
 import numpy as np
 
 from . import quantities as qty
-from .errors import StudyError
+from .checks import fail as _fail
+from .checks import is_number as _is_number
+from .checks import on_axis as _on_axis
 from .states import TaskState
 
 SUPPORTED, CONTRADICTED, UNRESOLVED = "supported", "contradicted", "unresolved"
@@ -165,24 +167,6 @@ def _fmt_value(v):
 
 
 # --- validation ---------------------------------------------------------------------------
-
-
-def _fail(where, field, value, problem, fix):
-    raise StudyError(f"{where}: {field} = {value!r}: {problem}. Fix: {fix}")
-
-
-def _is_number(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _on_axis(value, values):
-    for v in values:
-        if _is_number(value) and _is_number(v):
-            if math.isclose(float(value), float(v), rel_tol=1e-9, abs_tol=1e-12):
-                return v
-        elif type(value) is type(v) and value == v:
-            return v
-    return None
 
 
 @dataclasses.dataclass(frozen=True)

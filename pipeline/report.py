@@ -74,11 +74,7 @@ def _entries(studies, store):
 
 
 def _particles(store, name):
-    path = os.path.join(store, f"{name}_particles.nc")
-    if not os.path.exists(path):
-        return None
-    with xr.open_dataset(path) as p:
-        return p.load()
+    return _open(store, f"{name}_particles")
 
 
 def _cell(text):

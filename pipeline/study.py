@@ -43,6 +43,9 @@ import tomllib
 from chainshear.engine import SceneError, kinds, scene_from_dict
 from chainshear.engine.fields import field_paths
 
+from .checks import fail as _fail
+from .checks import is_number as _is_number
+from .checks import on_axis as _on_axis
 from .convert import RESULT_FORMAT, trajectory_key
 from .errors import StudyError
 from .hashing import digest
@@ -109,10 +112,6 @@ class Study:
     @property
     def shape(self):
         return tuple(len(v) for _, v in self.dims)
-
-
-def _fail(where, field, value, problem, fix):
-    raise StudyError(f"{where}: {field} = {value!r}: {problem}. Fix: {fix}")
 
 
 def _set_path(d, path, value):
@@ -187,21 +186,6 @@ _NUMBER_KEYS = ("box_y", "default_dt")
 _STRING_KEYS = ("title", "name", "y", "x", "hue", "spread", "col", "frame", "kind")
 
 
-def _is_number(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _on_axis(value, values):
-    """Whether ``value`` is one of an axis' ``values`` (numbers to round-off, else equal)."""
-    for v in values:
-        if _is_number(value) and _is_number(v):
-            if math.isclose(float(value), float(v), rel_tol=1e-9, abs_tol=1e-12):
-                return True
-        elif type(value) is type(v) and value == v:
-            return True
-    return False
-
-
 def _check_plot_values(where, k, spec, dims, extra, variables):
     """Every value of a [[plot]] table, before any task runs: types, ranges, the selection
     against the sweep's own axes, and y against the variables the tasks record."""
@@ -257,7 +241,7 @@ def _check_plot_values(where, k, spec, dims, extra, variables):
         if all(_is_number(x) for x in values) and not _is_number(v):
             _fail(where, f"{at}.sel.{d}", v, f"expected a number (the {d} axis holds numbers)",
                   f"write {d} = {values[0]!r} (unquoted)")
-        if not _on_axis(v, values):
+        if _on_axis(v, values) is None:
             _fail(where, f"{at}.sel.{d}", v, f"not a value of the {d} axis", f"use one of {values}")
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from chainshear.engine import terms
-from chainshear.engine.partition import brute_force_pairs
+from tests.engine.lists import brute_force_pairs
 from chainshear.engine.terms.bonds import BondParams
 from chainshear.engine.terms.contacts import ContactParams
 from tests.conftest import random_config

@@ -10,7 +10,7 @@ import pytest
 
 from chainshear.engine import Chains, Numerics, Observables, Protocol, Sampling, Scene, StressSampling, dt_bound, run
 from chainshear.engine import terms
-from chainshear.engine.partition import brute_force_pairs
+from tests.engine.lists import brute_force_pairs
 from chainshear.engine.space import displacement
 from chainshear.engine.sheared import ShearedPacking
 from chainshear.engine.terms import REGISTRY

@@ -73,6 +73,11 @@ def _dataset(peaks, shared_packings=False, status=None, dims=("chain_stiffness",
                       coords={"chain_stiffness": ks, "seed": list(range(n)), "strain": [0.0, 0.5, 1.0]})
 
 
+def _task_ds(v):
+    """One task's dataset whose sigma_xy peaks at ``v``."""
+    return xr.Dataset({"sigma_xy": ("strain", [0.5 * v, v, 0.5 * v])}, coords={"strain": [0.0, 0.2, 0.4]})
+
+
 def _verdict(claim_text, ds, deterministic=False):
     (c,) = _claims(claim_text)
     return cl.evaluate([c], ds, deterministic=deterministic)[0]
@@ -360,10 +365,6 @@ def test_unresolved_claims_get_seeds_in_rounds_and_the_same_seeds_on_replay(tmp_
         by.setdefault(t.coords["chain_stiffness"], []).append(t)
     values = {5.0: [6.0, 4.0, 6.5, 6.2, 5.9, 6.1, 6.0, 5.8, 6.3, 6.1], 10.0: [5.0] * 10,
               20.0: [4.0, 6.0, 4.1, 3.8, 4.2, 3.9, 4.0, 4.1, 3.9, 4.0]}
-
-    def task_ds(v):
-        return xr.Dataset({"sigma_xy": ("strain", [0.5 * v, v, 0.5 * v])}, coords={"strain": [0.0, 0.2, 0.4]})
-
     results, rounds = {}, []
     while True:
         points, todo = replay(st, results)
@@ -371,7 +372,7 @@ def test_unresolved_claims_get_seeds_in_rounds_and_the_same_seeds_on_replay(tmp_
         if not todo:
             break
         for t in todo:
-            results[t.hash] = task_ds(values[t.coords["chain_stiffness"]][t.coords["seed"]])
+            results[t.hash] = _task_ds(values[t.coords["chain_stiffness"]][t.coords["seed"]])
     planned = {p.coords["chain_stiffness"]: p.planned for p in points}
     assert planned[10.0] == 2 and planned[5.0] == planned[20.0] > 2  # equal seeds on the claim's points
     assert rounds[0] == [(k, s) for k in (5.0, 10.0, 20.0) for s in (0, 1)]
@@ -390,11 +391,7 @@ def test_claims_sharing_a_point_each_ask_from_the_seeds_they_were_decided_on(tmp
         "than = { chain_stiffness = 20.0 }", "than = { chain_stiffness = 10.0 }")
     st = load_study(write_study(tmp_path, RESOLVE.format(claims=two, strain=0.6, hi=12), "r"))
     noisy = [5.0, 7.0, 3.0]
-
-    def task_ds(v):
-        return xr.Dataset({"sigma_xy": ("strain", [0.5 * v, v, 0.5 * v])}, coords={"strain": [0.0, 0.2, 0.4]})
-
-    results = {t.hash: task_ds(noisy[t.coords["seed"]]) for t in st.tasks if t.coords["seed"] < 2}
+    results = {t.hash: _task_ds(noisy[t.coords["seed"]]) for t in st.tasks if t.coords["seed"] < 2}
     points, todo = replay(st, results)
     # both claims unresolved at 2 seeds with no difference at all: each asks for 2 n = 4, no more
     assert {p.coords["chain_stiffness"]: p.planned for p in points} == {5.0: 4, 10.0: 4, 20.0: 4}
@@ -405,17 +402,13 @@ def test_a_claim_still_unresolved_at_max_seeds_says_so_with_its_numbers(tmp_path
     the verdict stays unresolved and its line gives the difference and its standard error."""
     st = load_study(write_study(tmp_path, RESOLVE.format(claims=GREATER, strain=0.6, hi=6), "r"))
     wide = [5.0, 7.0, 3.0, 6.0, 4.0, 5.5]
-
-    def task_ds(v):
-        return xr.Dataset({"sigma_xy": ("strain", [0.5 * v, v, 0.5 * v])}, coords={"strain": [0.0, 0.2, 0.4]})
-
     results = {}
     while True:
         points, todo = replay(st, results)
         if not todo:
             break
         for t in todo:
-            results[t.hash] = task_ds(wide[t.coords["seed"]] + 0.01 * (t.coords["chain_stiffness"] == 5.0))
+            results[t.hash] = _task_ds(wide[t.coords["seed"]] + 0.01 * (t.coords["chain_stiffness"] == 5.0))
     planned = {p.coords["chain_stiffness"]: p.planned for p in points}
     assert planned == {5.0: 6, 10.0: 2, 20.0: 6}
     from chainshear.pipeline.adaptive import partial_dataset
