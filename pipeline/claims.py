@@ -22,7 +22,7 @@ quantity's keys (``quantity``, ``variable``, ``window``, ...) for its own side, 
 be compared with a plateau.  A list in ``of`` (``chain_length = [32, 64]``) makes one atomic
 claim per value, with ids ``overshoot_grows[chain_length=32]``, ...
 
-Relations (A: the quantity at ``of``; B: at ``than``; minus ``baseline`` on both sides if given):
+Relations (A: the quantity at ``of``; B: at ``than``; minus ``baseline`` on both sides if given)::
 
     greater     A - B > margin (default 0)
     less        A - B < -margin
@@ -39,7 +39,7 @@ sqrt(n)).  Two selections whose tasks share their packings seed by seed (a rate 
 stiffness changes nothing of the packing) are paired: the covariance of their means enters;
 otherwise they are independent.  The claim's figure f (A - B, or A / B) gets its standard
 error s by propagating those of the means (exact for a difference, first order for a ratio).
-At confidence z (default 2 standard errors):
+At confidence z (default 2 standard errors)::
 
     greater, less   supported if (f - bound) > z s on the claim's side, contradicted if it is
                     beyond z s on the other side, else unresolved

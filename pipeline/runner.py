@@ -1,11 +1,13 @@
 """Running a study: skip what the store has, fan the rest out with dask, collect, assemble.
 
-Schedulers (``scheduler=``):
+Schedulers (``scheduler=``)::
+
     "local"    (default) a dask.distributed LocalCluster on this machine: one single-threaded
                worker process per core, started and stopped by the run.
     "threads"  the same with threads in this process (the kernels release the GIL).
     "sync"     no dask at all: tasks run one after another in this process (debugging).
     ADDRESS    "tcp://host:8786": an existing dask.distributed scheduler (a cluster).
+
 Results are identical bit for bit whichever is used: every task is a pure function of its
 scene and its prepared packing.
 """
