@@ -44,7 +44,7 @@ def _any_nonfinite(vel):
 
 
 @njit(cache=True, nogil=True)
-def advance(particles, drive, nl, terms, step0, nsteps):
+def advance(particles, drive, nl, params, step0, nsteps):
     """Advance from step ``step0`` by ``nsteps``.  Returns (status, steps done, pairs needed,
     full rebuilds, cross rebuilds, rebuild mode to retry after growing the list)."""
     pos, vel, force, rad = particles
@@ -64,7 +64,7 @@ def advance(particles, drive, nl, terms, step0, nsteps):
         t = (step0 + k) * dt
         strain, rnow = strain_and_rate(t, drive.protocol, drive.rate, drive.amplitude)
         offset = wrapped_offset(strain, Lx, Ly)
-        if update_topology(terms, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, nl.pc, 0)) > 0:
+        if update_topology(params, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, nl.pc, 0)) > 0:
             counts[0] = -1  # the bonded structure changed: rebuild the list with the new exclusions
         if counts[0] < 0:
             what, need = refresh(nl, pos, rad, Lx, Ly, offset, strain, FULL)
@@ -72,7 +72,7 @@ def advance(particles, drive, nl, terms, step0, nsteps):
                 return LIST_FULL, k, need, full, cross, FULL
             full += 1
         npairs = counts[0] + counts[1]
-        worst = compute_forces(terms, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, nl.pc, npairs), force)
+        worst = compute_forces(params, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, nl.pc, npairs), force)
         if worst > 0:
             return OVERLAP, k, npairs, full, cross, CHECK
         vz2 = 0.0  # largest squared speed of sliding-plane (zone) particles, and of the others

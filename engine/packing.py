@@ -203,8 +203,8 @@ class Packing:
 
 
 @njit(cache=True, nogil=True)
-def fire(pos, rad, mobile, Lx, Ly, nl, terms, settings):
-    """FIRE minimisation of the potential energy of ``terms`` (box fixed, no shear).  Particles
+def fire(pos, rad, mobile, Lx, Ly, nl, params, settings):
+    """FIRE minimisation of the potential energy of the terms of ``params`` (box fixed, no shear).  Particles
     with ``mobile`` false stay put.  Returns (status, steps, largest force): OK converged,
     NOT_CONVERGED, or LIST_FULL (the neighbour list is too small)."""
     n = pos.shape[0]
@@ -222,7 +222,7 @@ def fire(pos, rad, mobile, Lx, Ly, nl, terms, settings):
     npairs = need
     fmax = np.inf
     for step in range(settings.max_steps):
-        compute_forces(terms, Frame(pos, rad, Lx, Ly, 0.0, nl.pi, nl.pj, nl.pc, npairs), force)
+        compute_forces(params, Frame(pos, rad, Lx, Ly, 0.0, nl.pi, nl.pj, nl.pc, npairs), force)
         fmax2 = 0.0
         p = 0.0
         vn = 0.0

@@ -205,32 +205,33 @@ def _topology(p, frame):
 
 
 @njit(cache=True, nogil=True)
-def compute_forces(terms, frame, force):
-    """Zero ``force`` and add every term's forces; returns the number of alarms raised."""
+def compute_forces(params, frame, force):
+    """Zero ``force`` and add every term's forces (``params``: the declared terms' params
+    tuple); returns the number of alarms raised."""
     force[:, :] = 0.0
     alarms = 0
-    for p in literal_unroll(terms):
+    for p in literal_unroll(params):
         alarms += term_forces(p, frame, force)
     return alarms
 
 
 @njit(cache=True, nogil=True)
-def potential_energy(terms, frame):
-    """Total potential energy of the terms [energy]."""
+def potential_energy(params, frame):
+    """Total potential energy of the terms whose params tuple is ``params`` [energy]."""
     e = 0.0
-    for p in literal_unroll(terms):
+    for p in literal_unroll(params):
         e += term_energy(p, frame)
     return e
 
 
 @njit(cache=True, nogil=True)
-def virial(terms, frame):
-    """(W_xx, W_yy, W_xy, W_yx) summed over the terms [energy]."""
+def virial(params, frame):
+    """(W_xx, W_yy, W_xy, W_yx) summed over the terms of the params tuple ``params`` [energy]."""
     wxx = 0.0
     wyy = 0.0
     wxy = 0.0
     wyx = 0.0
-    for p in literal_unroll(terms):
+    for p in literal_unroll(params):
         a, b, c, d = term_virial(p, frame)
         wxx += a
         wyy += b
@@ -240,9 +241,9 @@ def virial(terms, frame):
 
 
 @njit(cache=True, nogil=True)
-def update_topology(terms, frame):
+def update_topology(params, frame):
     """Let the terms that change the bonded structure do so; returns the number of changes."""
     changes = 0
-    for p in literal_unroll(terms):
+    for p in literal_unroll(params):
         changes += term_topology(p, frame)
     return changes

@@ -203,3 +203,75 @@ def test_a_packing_file_of_another_packing_is_refused(tmp_path, stored):
     assert store.load_packing(h) is None and not os.path.exists(store.packing_path(h))
     store.save_packing(h, {"pos": np.ones((2, 2))})
     assert (store.load_packing(h)["pos"] == 1).all()
+
+
+# -- from the second mutation run of pipeline/store.py (docs/measured/mutation.md) ---------------
+
+def test_the_lock_file_names_its_holder_while_held_and_is_emptied_on_release(tmp_path):
+    root = str(tmp_path / "s")
+    path = os.path.join(root, ".lock")
+    with open(os.path.join(Store(root).root, ".lock"), "w") as fh:
+        fh.write("pid 1 since long ago, a stale record")  # a record left by a killed run
+    with Store(root).lock():
+        with open(path) as fh:
+            held = fh.read()
+        assert held.startswith(f"pid {os.getpid()} since ") and "stale" not in held
+    with open(path) as fh:
+        assert fh.read() == ""
+
+
+def test_quarantined_files_get_numbered_names_beside_the_first(tmp_path, monkeypatch):
+    from chainshear.pipeline import store as store_module
+
+    monkeypatch.setattr(store_module.time, "strftime", lambda fmt, *a: "20261217T000000")
+    store = Store(str(tmp_path / "s"))
+    path = store.task_path("abc")
+    names = []
+    for _ in range(3):
+        with open(path, "w") as fh:
+            fh.write("x")
+        names.append(os.path.basename(store.quarantine(path)))
+    assert names == ["20261217T000000-abc.nc", "20261217T000000-abc.nc.1", "20261217T000000-abc.nc.2"]
+
+
+def test_syncing_a_directory_tolerates_what_the_file_system_refuses(tmp_path, monkeypatch):
+    from chainshear.pipeline import store as store_module
+
+    store_module._fsync_dir(str(tmp_path / "no such directory"))  # cannot be opened: nothing to sync
+
+    def refuse(fd):
+        raise OSError("fsync not supported here")
+
+    monkeypatch.setattr(store_module.os, "fsync", refuse)
+    store_module._fsync_dir(str(tmp_path))  # a file system that cannot fsync a directory
+    assert not any(n.startswith(".tmp-") for n in os.listdir(tmp_path))
+
+
+def test_a_write_that_fails_leaves_no_temporary_file_and_the_old_file_whole(tmp_path):
+    from chainshear.pipeline.store import atomic_write
+
+    target = tmp_path / "kept.txt"
+    target.write_text("old")
+
+    def broken(tmp):
+        with open(tmp, "w") as fh:
+            fh.write("half")
+        raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError):
+        atomic_write(str(target), broken)
+    assert target.read_text() == "old" and sorted(os.listdir(tmp_path)) == ["kept.txt"]
+
+
+def test_a_task_saved_with_particles_needs_them_back(tmp_path):
+    """A task saved with its per-particle file counts as done only while that file is whole; a
+    task saved without one never asks for it."""
+    store = Store(str(tmp_path / "s"))
+    with_p, without = "a" * 16, "b" * 16
+    store.save_task(with_p, _tiny(), particles=_tiny())
+    store.save_task(without, _tiny())
+    assert store.load_particles(with_p) is not None and store.load_particles(with_p).attrs["complete"] == 1
+    assert store.load_done(with_p) is not None and store.load_done(without) is not None
+    os.unlink(store.particles_path(with_p))
+    assert store.load_done(with_p) is None and not os.path.exists(store.task_path(with_p))
+    assert store.load_done(without) is not None
