@@ -166,6 +166,7 @@ def _tiny(h=None):
 
 
 @pytest.mark.parametrize("attrs", [{"task_hash": "c" * 16}, {"task_hash": "c" * 16, "complete": 0},
+                                   {"task_hash": "c" * 16, "complete": 2},
                                    {"task_hash": "0" * 16, "complete": 1}, {"task_hash": "f" * 16, "complete": 1}])
 def test_only_a_complete_file_of_this_very_task_is_loaded(tmp_path, attrs):
     """From store.py's mutation survivors: a file without ``complete`` is not complete, and a file
@@ -227,11 +228,12 @@ def test_quarantined_files_get_numbered_names_beside_the_first(tmp_path, monkeyp
     store = Store(str(tmp_path / "s"))
     path = store.task_path("abc")
     names = []
-    for _ in range(3):
+    for _ in range(4):
         with open(path, "w") as fh:
             fh.write("x")
         names.append(os.path.basename(store.quarantine(path)))
-    assert names == ["20261217T000000-abc.nc", "20261217T000000-abc.nc.1", "20261217T000000-abc.nc.2"]
+    stem = "20261217T000000-abc.nc"
+    assert names == [stem, f"{stem}.1", f"{stem}.2", f"{stem}.3"]
 
 
 def test_syncing_a_directory_tolerates_what_the_file_system_refuses(tmp_path, monkeypatch):
@@ -275,3 +277,31 @@ def test_a_task_saved_with_particles_needs_them_back(tmp_path):
     os.unlink(store.particles_path(with_p))
     assert store.load_done(with_p) is None and not os.path.exists(store.task_path(with_p))
     assert store.load_done(without) is not None
+
+
+@pytest.mark.parametrize("content", [b"", b"not a netCDF file", b"\x89HDF\r\n\x1a\n" + b"\0" * 64],
+                         ids=["empty", "text", "truncated HDF5"])
+def test_a_task_file_that_does_not_open_is_moved_aside_not_loaded(tmp_path, content):
+    store = Store(str(tmp_path / "s"))
+    h = "e" * 16
+    os.makedirs(os.path.dirname(store.task_path(h)), exist_ok=True)
+    with open(store.task_path(h), "wb") as fh:
+        fh.write(content)
+    assert store.load_done(h) is None and not os.path.exists(store.task_path(h))
+    (moved,) = os.listdir(os.path.join(store.root, "corrupt"))
+    with open(os.path.join(store.root, "corrupt", moved), "rb") as fh:
+        assert fh.read() == content  # moved, never rewritten
+
+
+def test_a_task_file_that_does_not_say_whether_it_has_particles_needs_none(tmp_path):
+    """Task files written before ``has_particles`` existed load as they are (no per-particle
+    file is asked for), instead of being moved aside and recomputed."""
+    from chainshear.pipeline.store import write_netcdf
+
+    store = Store(str(tmp_path / "s"))
+    h = "9" * 16
+    os.makedirs(os.path.dirname(store.task_path(h)), exist_ok=True)
+    write_netcdf(_tiny(h), store.task_path(h))
+    back = store.load_done(h)
+    assert back is not None and "has_particles" not in back.attrs and os.path.exists(store.task_path(h))
+
