@@ -496,8 +496,7 @@ class Verdict:
     def ours(self):
         c = self.claim
         if c.along is not None:
-            vals = ", ".join(f"{_fmt_value(v)}: {s.describe()}" for v, s in zip(c.along_values, self.samples))
-            return f"{c.of.quantity} of {c.of.variable} along {c.along}: {vals}"
+            return f"{c.along} " + ", ".join(f"{_fmt_value(v)}: {s.describe()}" for v, s in zip(c.along_values, self.samples))
         parts = [f"{c.of.label}: {self.samples[0].describe()}"]
         if isinstance(c.than, Side):
             parts.append(f"{c.than.label}: {self.samples[1].describe()}")
