@@ -377,7 +377,7 @@ def _parse_report(where, raw, plots):
             _fail(where, f"report.{key}", v, "unknown key", f"did you mean '{close[0]}'?" if close else
                   "valid keys are " + "; ".join(f"{k} ({d})" for k, d in REPORT_KEYS.items()))
         if key == "figures":
-            names = [p.get("name", f"plot{k}") for k, p in enumerate(plots) if isinstance(p, dict)]
+            names = [p.get("name", p.get("kind", "lines") + str(k)) for k, p in enumerate(plots) if isinstance(p, dict)]
             if not isinstance(v, list) or any(f not in names for f in v):
                 _fail(where, "report.figures", v, "not a list of this study's figure names",
                       f"list some of {', '.join(names) or '(no [[plot]] here)'}")

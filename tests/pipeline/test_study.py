@@ -339,3 +339,95 @@ def test_several_studies_draw_their_figures_behind_the_next_one(tmp_path, capsys
     err = capsys.readouterr().err
     assert "figure 0 (lines) of third" in err and "drawing failed on purpose" in err
     assert (out / "third.nc").exists()
+
+
+# --- from the mutation sample of pipeline/study.py: [report], --seed-offset, --resolve-claims ----
+
+TINY = """
+[scene]
+n_particles = 64
+[scene.protocol]
+rate = 0.2
+strain = 0.2
+[scene.observables]
+sigma_xy = { every = 0.05 }
+"""
+CLAIM = """
+[[claim]]
+id = "c"
+paper = "p"
+source = "s"
+relation = "greater"
+quantity = "peak"
+variable = "sigma_xy"
+of = { seed_free = 1 }
+than = 0.0
+"""
+
+
+def _parse(text, **kw):
+    return parse_study(tomllib.loads(text), where="s.toml", text=text, **kw)
+
+
+@pytest.mark.parametrize("report,field,words", [
+    ('[report]\nsectoin = "x"\n', "report.sectoin", "did you mean 'section'"),
+    ('[report]\nsection = ""\n', "report.section", "non-empty string"),
+    ('[report]\nsection = 3\n', "report.section", "non-empty string"),
+    ('[report]\nfigures = ["nope"]\n', "report.figures", "lines0"),
+    ('[report]\nfigures = "lines0"\n', "report.figures", "list"),
+    ('[report]\nfixed_seeds_study = "../x"\n', "report.fixed_seeds_study", "usable name"),
+    ('report = 3\n', "report", "must be a table"),
+])
+def test_a_report_table_is_checked_key_by_key(report, field, words):
+    text = (report if report.startswith("report =") else "") + TINY + '[[plot]]\nkind = "lines"\ny = "sigma_xy"\n' + \
+        ("" if report.startswith("report =") else report)
+    with pytest.raises(StudyError) as err:
+        _parse(text)
+    assert field in str(err.value) and words in str(err.value) and "Fix:" in str(err.value), str(err.value)
+
+
+def test_a_valid_report_table_is_kept():
+    st = _parse(TINY + '[[plot]]\nkind = "lines"\ny = "sigma_xy"\n[report]\nsection = "Mine"\nfigures = ["lines0"]\n'
+                'fixed_seeds_study = "other"\nseed_spread_study = "spread"\n')
+    assert st.report == {"section": "Mine", "figures": ["lines0"], "fixed_seeds_study": "other",
+                         "seed_spread_study": "spread"}
+
+
+def test_a_seed_offset_moves_the_seed_axis_cases_the_base_seed_and_a_plots_seed():
+    sweep = TINY + "[sweep]\nseed = [0, 1]\nrate = [0.2, 0.3]\n"
+    st = _parse(sweep, seed_offset=5)
+    assert dict(st.dims)["seed"] == [5, 6] and sorted({t.scene["seed"] for t in st.tasks}) == [5, 6]
+    cases = TINY + "[sweep]\ncases = [{seed = 0, rate = 0.2}, {seed = 2, rate = 0.3}]\n"
+    assert [t.scene["seed"] for t in _parse(cases, seed_offset=3).tasks] == [3, 5]
+    base = TINY.replace("n_particles = 64", "n_particles = 64\nseed = 4")
+    assert _parse(base, seed_offset=3).tasks[0].scene["seed"] == 7
+    assert _parse(TINY, seed_offset=3).tasks[0].scene["seed"] == 3  # the default seed 0, moved
+    assert _parse(TINY).tasks[0].scene["seed"] == 0
+    plotted = sweep + '[[plot]]\nkind = "lines"\ny = "sigma_xy"\nsel = { seed = 1 }\n'
+    assert _parse(plotted, seed_offset=5).plots[0]["sel"] == {"seed": 6}
+    acc = TINY + "[sweep]\nrate = [0.2, 0.3]\n[accuracy]\nmin_seeds = 2\nmax_seeds = 3\n[[accuracy.target]]\n" \
+        'quantity = "peak"\nvariable = "sigma_xy"\nrelative_error = 0.1\n'
+    assert dict(_parse(acc, seed_offset=10).dims)["seed"] == [10, 11, 12]
+
+
+def test_resolve_claims_turns_fixed_seeds_into_rounds_from_those_seeds():
+    claim = CLAIM.replace("of = { seed_free = 1 }", "of = { rate = 0.3 }").replace("than = 0.0", "than = { rate = 0.2 }")
+    text = TINY + "[sweep]\nrate = [0.2, 0.3]\nseed = [0, 1, 2]\n" + claim
+    fixed, rounds = _parse(text), _parse(text, resolve_claims=8)
+    assert rounds.accuracy is not None and rounds.accuracy.resolve_claims
+    assert (rounds.accuracy.min_seeds, rounds.accuracy.max_seeds) == (3, 8)
+    assert dict(rounds.dims)["seed"] == list(range(8))
+    first = {t.hash for t in rounds.tasks if t.coords["seed"] < 3}
+    assert first == {t.hash for t in fixed.tasks}  # its first round is the fixed-seed run: the same tasks
+    moved = _parse(text.replace("seed = [0, 1, 2]", "seed = [4, 5]"), resolve_claims=6)
+    assert dict(moved.dims)["seed"] == [4, 5, 6, 7, 8, 9] and moved.accuracy.min_seeds == 2
+    assert _parse(TINY + "[sweep]\nrate = [0.2, 0.3]\n" + claim, resolve_claims=4).accuracy.min_seeds == 2
+    assert _parse(TINY + "[sweep]\nseed = [0, 1]\n", resolve_claims=8).accuracy is None  # no claim: as it is
+    with pytest.raises(StudyError, match="consecutive seeds"):
+        _parse(text.replace("seed = [0, 1, 2]", "seed = [0, 2]"), resolve_claims=8)
+    with pytest.raises(StudyError, match="fewer than the study's 3 seeds"):
+        _parse(text, resolve_claims=2)
+    with pytest.raises(StudyError, match="consecutive seeds"):
+        _parse(TINY + "[sweep]\ncases = [{seed = 0, rate = 0.2}, {seed = 1, rate = 0.3}]\n" +
+               CLAIM.replace("of = { seed_free = 1 }", "of = { case = 1 }").replace("than = 0.0", "than = { case = 0 }"),
+               resolve_claims=8)
