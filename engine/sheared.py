@@ -206,7 +206,8 @@ def _check(scene):
     """The sheared packing's checks that need the algorithms, in order: the time step resolved
     from its fraction of the stability bound, then held against the bound; the number of steps;
     the observables against the declared terms; the chains' placement."""
-    scene.resolve_dt(dt_bound(scene))
+    if scene.numerics.dt_fraction:  # the bound is computed again by check_scene: only when needed here
+        scene.resolve_dt(dt_bound(scene))
     check_scene(scene)
     scene.check_steps()
     scene.observables.check(scene.protocol.strain_path, scene.features(), SceneError)

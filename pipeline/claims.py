@@ -70,6 +70,8 @@ from .checks import on_axis as _on_axis
 from .states import TaskState
 
 SUPPORTED, CONTRADICTED, UNRESOLVED = "supported", "contradicted", "unresolved"
+#: why a claim on one seed is unresolved: the one reason more seeds can mend
+ONE_SEED = "one seed: a standard error needs two"
 #: the confidence, in standard errors, a claim is decided at unless it states its own
 CONFIDENCE = 2.0
 RELATIONS = ("greater", "less", "equal", "ratio", "monotone", "argmax")
@@ -482,7 +484,7 @@ class Verdict:
         if self.state != UNRESOLVED:
             return 0.0
         if self.reason:
-            return math.inf if "one seed" in self.reason else 0.0
+            return math.inf if self.reason == ONE_SEED else 0.0
         return max([t.seeds_factor for t in self.tests if t.state == UNRESOLVED] or [0.0])
 
     @property
@@ -622,7 +624,7 @@ def _why_not(samples, exact):
         return f"{sum(k for _, k in bad)} seed(s) have no value (a failed or missing task, or a quantity that does " \
                "not exist there, such as a level never crossed)"
     if not exact and min(s.n for s in samples) < 2:
-        return "one seed: a standard error needs two"
+        return ONE_SEED
     return ""
 
 
