@@ -8,9 +8,17 @@ the damping at mid-step,
 which is second order, exact for a free damped particle's steady drift and stable for
 dt < 2 / omega_max whatever eta.  Velocities are the half-step ones.
 
-The kernel runs ``nsteps`` steps without returning to Python.  Forces come from the tuple of
+The kernel runs ``nsteps`` steps without returning to Python.  Forces come from the tuples of
 the scene's force terms (:mod:`engine.terms`), so numba compiles one version per set of
-declared terms, with no code of the absent ones.  Each step first lets terms that change the
+declared terms, with no code of the absent ones.
+
+Threads.  The kernel is compiled twice from one source: :func:`advance` on one thread and
+:func:`advance_threaded` (numba ``parallel=True``; its thread count is numba's, set by the
+caller).  Both run the same work in the same units, fixed by the scene and never by the thread
+count: the pair terms block by block (two colours of blocks, each colour's blocks at once; see
+"Blocks" in :mod:`engine.partition`), the other terms whole, and the leap-frog step in chunks of
+``CHUNK`` particles whose partial results (the largest speeds, the sum of squared speeds) are
+combined in chunk order.  So both give the same bits, on any number of threads.  Each step first lets terms that change the
 bonded structure do so (a bond breaking), then keeps the neighbour list valid (see
 :func:`engine.partition.refresh`), so that on return it is valid for the current positions.  It
 returns a status code of :mod:`engine.status`: OK, NONFINITE, OVERLAP, SPEED, or LIST_FULL
@@ -20,12 +28,15 @@ returns a status code of :mod:`engine.status`: OK, NONFINITE, OVERLAP, SPEED, or
 import math
 from collections import namedtuple
 
-from numba import njit
+import numpy as np
+from numba import njit, prange
 
 from .partition import CHECK, FULL, refresh
-from .space import strain_and_rate, wrap_particles, wrapped_offset
+from .space import strain_and_rate, wrap_range, wrapped_offset
 from .status import LIST_FULL, NONFINITE, OK, OVERLAP, SPEED
-from .terms import Frame, compute_forces, update_topology
+from .terms import Frame, add_forces, update_topology
+from .terms.base import term_forces
+from .threads import threaded
 
 #: pos, vel, force (N, 2) [length, length / time, force]; rad (N,) [length]
 Particles = namedtuple("Particles", ["pos", "vel", "force", "rad"])
@@ -33,6 +44,11 @@ Particles = namedtuple("Particles", ["pos", "vel", "force", "rad"])
 #: rate [1 / time], amplitude [1]; affine (bool: damping against the streaming profile);
 #: vmax [length / time]: the speed alarm
 Drive = namedtuple("Drive", ["dt", "mass", "eta", "Lx", "Ly", "protocol", "rate", "amplitude", "affine", "vmax"])
+
+#: particles per chunk of the leap-frog step: the unit the threads share.  A constant of the
+#: engine (never the thread count), so the combined partial results are the same bits on any
+#: number of threads; 2048 particles keep a chunk's arrays (~80 kB) within a core's L2 cache.
+CHUNK = 2048
 
 
 @njit(cache=True, nogil=True)
@@ -44,22 +60,99 @@ def _any_nonfinite(vel):
 
 
 @njit(cache=True, nogil=True)
-def advance(particles, drive, nl, params, step0, nsteps):
-    """Advance from step ``step0`` by ``nsteps``.  Returns (status, steps done, pairs needed,
-    full rebuilds, cross rebuilds, rebuild mode to retry after growing the list)."""
+def _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, bulk, cross, b, force):
+    """Add the forces of the pair term (params ``pair``) of block ``b``: its bulk pairs, then its
+    plane-part pairs.  Returns the alarms raised."""
+    a0, a1, c0, c1 = bulk[b], bulk[b + 1], cross[b], cross[b + 1]
+    w = term_forces(pair, Frame(pos, rad, Lx, Ly, offset, pi[a0:a1], pj[a0:a1], pc[a0:a1], a1 - a0), force)
+    return w + term_forces(pair, Frame(pos, rad, Lx, Ly, offset, pi[c0:c1], pj[c0:c1], pc[c0:c1], c1 - c0), force)
+
+
+def _pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms):
+    """Add every term's forces to ``force``: the pair term (params ``pair``) block by block, the
+    blocks of one colour at once (they write disjoint particles), then the pairs that fit no
+    block, then the ``others`` tuple's terms, whole.  ``alarms`` (blocks + 1,) is scratch.
+    Returns the alarms raised.  Each particle's sum has one order on any number of threads."""
+    pi, pj, pc = nl.pi, nl.pj, nl.pc
+    seg_b, seg_c = nl.blocks.bulk, nl.blocks.cross
+    nb = seg_b.shape[0] - 2
+    for colour in range(2):
+        for q in prange((nb - colour + 1) // 2):
+            b = 2 * q + colour
+            alarms[b] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, b, force)
+    alarms[nb] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, nb, force)
+    worst = add_forces(others, Frame(pos, rad, Lx, Ly, offset, pi, pj, pc, nl.counts[0] + nl.counts[1]), force)
+    for b in range(nb + 1):
+        worst += alarms[b]
+    return worst
+
+
+#: the force sum on one thread, and on numba's threads
+pair_forces = njit(cache=True, nogil=True)(_pair_forces)
+pair_forces_threaded = threaded(_pair_forces, "pair_forces_threaded")
+
+
+@njit(cache=True, nogil=True)
+def chunks(n):
+    """The number of ``CHUNK``-particle chunks of ``n`` particles."""
+    return (n + CHUNK - 1) // CHUNK
+
+
+@njit(cache=True, nogil=True)
+def _leapfrog(pos, vel, force, zone, lo, hi, a, inv, dtm, dt, c2, affine, rnow, Ly, Lx, offset2, image_v):
+    """The leap-frog step of particles lo .. hi - 1, zeroing their forces for the next step,
+    then their wrap into the box at the new offset.  Returns (largest squared speed of zone
+    particles, of the others, sum of squared speeds)."""
+    vz2 = 0.0
+    vb2 = 0.0
+    tot = 0.0  # not finite if any speed is not
+    for i in range(lo, hi):
+        ux = 0.0
+        if affine:
+            ux = rnow * (pos[i, 1] - 0.5 * Ly)
+        vx = (vel[i, 0] * a + dtm * force[i, 0] + c2 * ux) * inv
+        vy = (vel[i, 1] * a + dtm * force[i, 1]) * inv
+        vel[i, 0] = vx
+        vel[i, 1] = vy
+        pos[i, 0] += dt * vx
+        pos[i, 1] += dt * vy
+        force[i, 0] = 0.0
+        force[i, 1] = 0.0
+        v2 = vx * vx + vy * vy
+        tot += v2
+        # selects, not branches: the maxima are exact whatever the order
+        z = zone[i]
+        vz2 = max(vz2, v2 if z else 0.0)
+        vb2 = max(vb2, 0.0 if z else v2)
+    wrap_range(pos, vel, lo, hi, Lx, Ly, offset2, image_v)  # folded into the loop above it would stop its vectorisation
+    return vz2, vb2, tot
+
+
+def _advance(particles, drive, nl, params, pair, others, step0, nsteps):
+    """Advance from step ``step0`` by ``nsteps``.  ``params``: every declared term's params (for
+    the topology changes); ``pair`` and ``others`` the same split by :func:`engine.terms.split`.  Returns (status, steps done, pairs needed, full rebuilds, cross
+    rebuilds, rebuild mode to retry after growing the list)."""
     pos, vel, force, rad = particles
     dt, mass, eta, Lx, Ly = drive.dt, drive.mass, drive.eta, drive.Lx, drive.Ly
     counts = nl.counts
     margin = nl.margin
     zone = nl.zone
     n = pos.shape[0]
+    nchunks = chunks(n)
+    alarms = np.zeros(nl.blocks.bulk.shape[0] - 1, dtype=np.int64)
+    parts = np.zeros((nchunks, 3))
     c = eta * dt / (2.0 * mass)
     a = 1.0 - c
     inv = 1.0 / (1.0 + c)
     dtm = dt / mass
+    c2 = 2.0 * c
+    affine = drive.affine
     vmax2 = drive.vmax * drive.vmax
     full = 0
     cross = 0
+    for i in range(n):  # the leap-frog loop zeroes the forces it has used
+        force[i, 0] = 0.0
+        force[i, 1] = 0.0
     for k in range(nsteps):
         t = (step0 + k) * dt
         strain, rnow = strain_and_rate(t, drive.protocol, drive.rate, drive.amplitude)
@@ -72,38 +165,32 @@ def advance(particles, drive, nl, params, step0, nsteps):
                 return LIST_FULL, k, need, full, cross, FULL
             full += 1
         npairs = counts[0] + counts[1]
-        worst = compute_forces(params, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, nl.pc, npairs), force)
+        worst = pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms)
         if worst > 0:
             return OVERLAP, k, npairs, full, cross, CHECK
+        t2 = (step0 + k + 1) * dt
+        strain2, rate2 = strain_and_rate(t2, drive.protocol, drive.rate, drive.amplitude)
+        offset2 = wrapped_offset(strain2, Lx, Ly)
+        image_v = rate2 * Ly
+        for q in prange(nchunks):
+            lo = q * CHUNK
+            hi = min(lo + CHUNK, n)
+            vz2, vb2, tot = _leapfrog(pos, vel, force, zone, lo, hi, a, inv, dtm, dt, c2, affine, rnow, Ly, Lx,
+                                      offset2, image_v)
+            parts[q, 0] = vz2
+            parts[q, 1] = vb2
+            parts[q, 2] = tot
         vz2 = 0.0  # largest squared speed of sliding-plane (zone) particles, and of the others
         vb2 = 0.0
-        tot = 0.0  # sum of the squared speeds: not finite if any is not
-        c2 = 2.0 * c
-        affine = drive.affine
-        for i in range(n):
-            ux = 0.0
-            if affine:
-                ux = rnow * (pos[i, 1] - 0.5 * Ly)
-            vx = (vel[i, 0] * a + dtm * force[i, 0] + c2 * ux) * inv
-            vy = (vel[i, 1] * a + dtm * force[i, 1]) * inv
-            vel[i, 0] = vx
-            vel[i, 1] = vy
-            pos[i, 0] += dt * vx
-            pos[i, 1] += dt * vy
-            v2 = vx * vx + vy * vy
-            tot += v2
-            # selects, not branches: the maxima are exact whatever the order
-            z = zone[i]
-            vz2 = max(vz2, v2 if z else 0.0)
-            vb2 = max(vb2, 0.0 if z else v2)
+        tot = 0.0  # sum of the squared speeds, in chunk order: not finite if any is not
+        for q in range(nchunks):
+            vz2 = max(vz2, parts[q, 0])
+            vb2 = max(vb2, parts[q, 1])
+            tot += parts[q, 2]
         if not math.isfinite(tot):  # a non-finite speed, or finite ones whose sum overflows
             return (NONFINITE if _any_nonfinite(vel) else SPEED), k, npairs, full, cross, CHECK
         if max(vz2, vb2) > vmax2:
             return SPEED, k, npairs, full, cross, CHECK
-        t2 = (step0 + k + 1) * dt
-        strain2, rate2 = strain_and_rate(t2, drive.protocol, drive.rate, drive.amplitude)
-        offset2 = wrapped_offset(strain2, Lx, Ly)
-        wrap_particles(pos, vel, Lx, Ly, offset2, rate2 * Ly)
         # the most a bulk pair / a pair with a plane particle can have changed in this step
         vz = math.sqrt(vz2) * dt
         vb = math.sqrt(vb2) * dt
@@ -117,3 +204,9 @@ def advance(particles, drive, nl, params, step0, nsteps):
         elif what != CHECK:
             cross += 1
     return OK, nsteps, counts[0] + counts[1], full, cross, CHECK
+
+
+#: the time loop on one thread
+advance = njit(cache=True, nogil=True)(_advance)
+#: the same loop, its blocks and chunks shared by numba's threads (``numba.set_num_threads``)
+advance_threaded = threaded(_advance, "advance_threaded", pair_forces=pair_forces_threaded)

@@ -19,15 +19,17 @@ from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .errors import PlacementError, SceneError
 from .scene import composition  # noqa: F401  (the composition is the scene's; kept importable here)
 from .partition import CHECK, FULL, NeighborList, grid_shape, refresh
-from .space import wrap_particles
+from .integrate import CHUNK, chunks, pair_forces, pair_forces_threaded
+from .space import wrap_range
 from .stability import dt_bound, omega_max
 from .status import LIST_FULL, NOT_CONVERGED, OK
-from .terms import Frame, assemble, compute_forces
+from .terms import assemble, split
+from .threads import threaded, using
 from .terms.base import MONOMER
 from .topology import Topology
 
@@ -35,7 +37,7 @@ from .topology import Topology
 #: so a change to it prepares every sample afresh.  2: FIRE gives the chain beads the inertia that
 #: slows their bond vibration to the monomers' frequency and steps at the monomers' stability bound
 #: in both stages (1 stepped at the chain's: a chain packing now takes ~45% fewer iterations).
-PREPARATION = 2
+PREPARATION = 3  # 3: FIRE sums forces block by block, particles chunk by chunk (the same bits on any threads)
 
 #: FIRE's settings: inv_mass (N,) [1 / mass], each particle's inverse inertia in FIRE; dt_max
 #: [time], its largest step; ftol [force], the convergence tolerance on the largest force;
@@ -203,50 +205,101 @@ class Packing:
 
 
 @njit(cache=True, nogil=True)
-def fire(pos, rad, mobile, Lx, Ly, nl, params, settings):
-    """FIRE minimisation of the potential energy of the terms of ``params`` (box fixed, no shear).  Particles
-    with ``mobile`` false stay put.  Returns (status, steps, largest force): OK converged,
-    NOT_CONVERGED, or LIST_FULL (the neighbour list is too small)."""
+def _fire_sums(force, vel, mobile, lo, hi):
+    """Hold the immobile particles of lo .. hi - 1; return (largest |F|^2, F.v, |v|^2, |F|^2)."""
+    fmax2 = 0.0
+    p = 0.0
+    vn = 0.0
+    fn = 0.0
+    for i in range(lo, hi):
+        if not mobile[i]:
+            force[i, 0] = 0.0
+            force[i, 1] = 0.0
+            vel[i, 0] = 0.0
+            vel[i, 1] = 0.0
+        f2 = force[i, 0] ** 2 + force[i, 1] ** 2
+        if f2 > fmax2:
+            fmax2 = f2
+        p += force[i, 0] * vel[i, 0] + force[i, 1] * vel[i, 1]
+        vn += vel[i, 0] ** 2 + vel[i, 1] ** 2
+        fn += f2
+    return fmax2, p, vn, fn
+
+
+@njit(cache=True, nogil=True)
+def _fire_move(pos, vel, force, inv_mass, lo, hi, keep, mix, dt, max_move, Lx, Ly):
+    """FIRE's velocity mixing v = keep v + mix F (keep = 0: from rest), the Euler step
+    (each move at most ``max_move``) and the wrap, for particles lo .. hi - 1; zeroes their
+    forces for the next sum."""
+    for i in range(lo, hi):
+        vx = keep * vel[i, 0] + mix * force[i, 0] + dt * force[i, 0] * inv_mass[i]
+        vy = keep * vel[i, 1] + mix * force[i, 1] + dt * force[i, 1] * inv_mass[i]
+        mx = dt * vx
+        my = dt * vy
+        m = np.sqrt(mx * mx + my * my)
+        if m > max_move:
+            mx *= max_move / m
+            my *= max_move / m
+            vx = mx / dt
+            vy = my / dt
+        vel[i, 0] = vx
+        vel[i, 1] = vy
+        pos[i, 0] += mx
+        pos[i, 1] += my
+        force[i, 0] = 0.0
+        force[i, 1] = 0.0
+    wrap_range(pos, vel, lo, hi, Lx, Ly, 0.0, 0.0)
+
+
+def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
+    """FIRE minimisation of the potential energy of the terms ``pair`` and ``others`` (split by
+    :func:`engine.terms.split`; box fixed, no shear).  Particles with ``mobile`` false stay
+    put.  Returns (status, steps, largest force): OK converged, NOT_CONVERGED, or LIST_FULL (the
+    neighbour list is too small).  The force sums run block by block and the sums over
+    particles chunk by chunk, as in :mod:`engine.integrate`: the same bits on any number of
+    threads (:func:`fire_threaded`)."""
     n = pos.shape[0]
     inv_mass = settings.inv_mass
     dt_max = settings.dt_max
     max_move = settings.max_move
     vel = np.zeros_like(pos)
     force = np.zeros_like(pos)
+    nchunks = chunks(n)
+    parts = np.zeros((nchunks, 4))
+    alarms = np.zeros(nl.blocks.bulk.shape[0] - 1, dtype=np.int64)
     dt = 0.1 * dt_max
     alpha = 0.1
     npos = 0
     what, need = refresh(nl, pos, rad, Lx, Ly, 0.0, 0.0, FULL)
     if need > nl.pi.shape[0]:
         return LIST_FULL, 0, np.inf
-    npairs = need
     fmax = np.inf
     for step in range(settings.max_steps):
-        compute_forces(params, Frame(pos, rad, Lx, Ly, 0.0, nl.pi, nl.pj, nl.pc, npairs), force)
+        pair_forces(pair, others, pos, rad, Lx, Ly, 0.0, nl, force, alarms)
+        for q in prange(nchunks):
+            lo = q * CHUNK
+            fmax2, p, vn, fn = _fire_sums(force, vel, mobile, lo, min(lo + CHUNK, n))
+            parts[q, 0] = fmax2
+            parts[q, 1] = p
+            parts[q, 2] = vn
+            parts[q, 3] = fn
         fmax2 = 0.0
         p = 0.0
         vn = 0.0
         fn = 0.0
-        for i in range(n):
-            if not mobile[i]:
-                force[i, 0] = 0.0
-                force[i, 1] = 0.0
-                vel[i, 0] = 0.0
-                vel[i, 1] = 0.0
-            f2 = force[i, 0] ** 2 + force[i, 1] ** 2
-            if f2 > fmax2:
-                fmax2 = f2
-            p += force[i, 0] * vel[i, 0] + force[i, 1] * vel[i, 1]
-            vn += vel[i, 0] ** 2 + vel[i, 1] ** 2
-            fn += f2
+        for q in range(nchunks):  # in chunk order
+            fmax2 = max(fmax2, parts[q, 0])
+            p += parts[q, 1]
+            vn += parts[q, 2]
+            fn += parts[q, 3]
         fmax = np.sqrt(fmax2)
         if fmax < settings.ftol:
             return OK, step, fmax
+        keep = 1.0
+        mix = 0.0
         if p > 0.0:
+            keep = 1.0 - alpha
             mix = alpha * np.sqrt(vn / fn) if fn > 0 else 0.0
-            for i in range(n):
-                vel[i, 0] = (1.0 - alpha) * vel[i, 0] + mix * force[i, 0]
-                vel[i, 1] = (1.0 - alpha) * vel[i, 1] + mix * force[i, 1]
             if npos > 5:
                 dt = min(dt * 1.1, dt_max)
                 alpha *= 0.99
@@ -255,37 +308,34 @@ def fire(pos, rad, mobile, Lx, Ly, nl, params, settings):
             dt *= 0.5
             alpha = 0.1
             npos = 0
-            vel[:, :] = 0.0
-        for i in range(n):
-            vel[i, 0] += dt * force[i, 0] * inv_mass[i]
-            vel[i, 1] += dt * force[i, 1] * inv_mass[i]
-            mx = dt * vel[i, 0]
-            my = dt * vel[i, 1]
-            m = np.sqrt(mx * mx + my * my)
-            if m > max_move:
-                mx *= max_move / m
-                my *= max_move / m
-                vel[i, 0] = mx / dt
-                vel[i, 1] = my / dt
-            pos[i, 0] += mx
-            pos[i, 1] += my
-        wrap_particles(pos, vel, Lx, Ly, 0.0, 0.0)
-        nl.margin[:] = -1.0  # FIRE's steps are irregular: test every iteration
+            keep = 0.0  # from rest
+        for q in prange(nchunks):
+            lo = q * CHUNK
+            _fire_move(pos, vel, force, inv_mass, lo, min(lo + CHUNK, n), keep, mix, dt, max_move, Lx, Ly)
+        nl.margin[0] = -1.0  # FIRE's steps are irregular: test every iteration
+        nl.margin[1] = -1.0
         what, need = refresh(nl, pos, rad, Lx, Ly, 0.0, 0.0, CHECK)
         if need > nl.pi.shape[0]:
             return LIST_FULL, step, fmax
-        npairs = need
     return NOT_CONVERGED, settings.max_steps, fmax
 
 
-def relax(scene, pos, rad, chain_start, chain_len, mobile):
-    """Run FIRE on ``pos`` in place (growing the neighbour list as needed), with the force terms
-    the scene declares for preparation.  Returns (status, steps, largest force)."""
+#: FIRE on one thread, and on numba's threads (the same bits)
+fire = njit(cache=True, nogil=True)(_fire)
+fire_threaded = threaded(_fire, "fire_threaded", pair_forces=pair_forces_threaded)
+
+
+def relax(scene, pos, rad, chain_start, chain_len, mobile, threads=1):
+    """Run FIRE on ``pos`` in place (growing the neighbour list as needed) on ``threads``
+    threads, with the force terms the scene declares for preparation.  Returns (status, steps,
+    largest force)."""
     L = float(scene.box_length)
     topo = Topology.build(rad, chain_start, chain_len, exclude_bonded=not scene.chains.bonded_contacts)
-    _, params = assemble(scene, topo, alarms=False, relax=True)
+    pair, others = split(*assemble(scene, topo, alarms=False, relax=True))
     nl = NeighborList(pos.shape[0], L, L, float(rad.max()), scene.numerics.skin,
-                      plane_rows=scene.numerics.plane_rows, excl_prev=topo.excl_prev, excl_next=topo.excl_next)
+                      plane_rows=scene.numerics.plane_rows, excl_prev=topo.excl_prev, excl_next=topo.excl_next,
+                      block_rows=scene.numerics.block_rows)
+    kernel = fire if threads == 1 else fire_threaded
     # FIRE's inertia is free (only the minimum matters): the chain beads get the mass that brings
     # their vibration down to the monomers' frequency, so both stages step at the monomers' bound
     # (with the beads held, the first stage has no bead to vibrate anyway)
@@ -296,7 +346,8 @@ def relax(scene, pos, rad, chain_start, chain_len, mobile):
     settings = FireSettings(inv_mass, scene.relax.dt_max * bound, float(scene.relax.ftol),
                             int(scene.relax.max_steps), 0.1)
     while True:
-        status, steps, fmax = fire(pos, rad, mobile, L, L, nl.t, params, settings)
+        with using(threads):
+            status, steps, fmax = kernel(pos, rad, mobile, L, L, nl.t, pair, others, settings)
         if status != LIST_FULL:
             return status, steps, fmax
         nl.grow(nl.pi.shape[0] * 2)
@@ -313,8 +364,9 @@ def _spatial_order(pos, rad, nb, L):
     return pos[order].copy(), rad[order].copy()
 
 
-def prepare(scene):
-    """Build and relax the packing a scene declares.  Deterministic in ``scene.seed``."""
+def prepare(scene, threads=1):
+    """Build and relax the packing a scene declares, FIRE on ``threads`` threads.  Deterministic
+    in ``scene.seed``: the same bits on any number of threads."""
     rng = np.random.default_rng([scene.seed, 0x5EED])
     L = float(scene.box_length)
     rad = composition(scene)
@@ -339,10 +391,10 @@ def prepare(scene):
     if nb:
         mobile = np.ones(scene.n_particles, dtype=np.bool_)
         mobile[:nb] = False
-        status, s1, fmax = relax(scene, pos, rad, chain_start, chain_len, mobile)
+        status, s1, fmax = relax(scene, pos, rad, chain_start, chain_len, mobile, threads)
         steps += s1
     mobile = np.ones(scene.n_particles, dtype=np.bool_)
-    status, s2, fmax = relax(scene, pos, rad, chain_start, chain_len, mobile)
+    status, s2, fmax = relax(scene, pos, rad, chain_start, chain_len, mobile, threads)
     steps += s2
     if status == OK:
         pos, rad = _spatial_order(pos, rad, nb, L)

@@ -1,7 +1,8 @@
 """Partition: Verlet neighbour lists built from a cell grid, under Lees-Edwards boundaries.
 
 The list holds each pair whose distance is below r_i + r_j + skin exactly once, in pair arrays
-``pi``, ``pj`` whose order depends only on the positions (by i, then by cell), in two parts:
+``pi``, ``pj`` whose order depends only on the positions and the list's history (by block, then
+by i, then by cell; see "Blocks" below), in two parts:
 the bulk and the rows at the sliding plane, rebuilt separately (see :func:`refresh`).  Cells are at
 least 2 r_max + skin wide, so a particle's partners lie in the 3 x 3 cells around it; for the
 rows across the sliding plane the three columns are centred on x -/+ offset instead of x.
@@ -16,6 +17,19 @@ max(skin, g*h - 2 r_max) to come into contact, where g is the number of whole ro
 two particles' rows and h the row height; the change is at most D_a + D_b + |a_a - a_b| (plus
 the offset change for pairs across the sliding plane).  The list is rebuilt when any row pair
 violates that -- a rigorous test that lets band particles travel far between rebuilds.
+
+Blocks: sums that threads may share, with the same bits on any number of threads.  The cell
+rows are grouped into strips of ``block_rows`` rows, an even number of strips (or one), fixed by
+the geometry and the scene.  Each particle carries the strip its cell was in when its pairs
+were searched (:class:`Blocks` ``label``), and a pair belongs to block b, the lower strip of its
+two particles (which are in the same or neighbouring strips: the search looks one row away at
+most), so that block b writes only particles of strips b and b + 1.  Blocks of one colour (even
+b, then odd b) therefore write disjoint particles and run at once; a pair whose particles ended
+up farther apart (possible only in the plane part, whose strips are set again at each of its
+rebuilds) is summed after all blocks, alone.  Every particle's force is then summed in one order
+-- its even block's pairs, its odd block's, the rest, each in list order -- whether one thread
+runs the blocks or sixteen.  :func:`arrange` sorts the searches' pairs (written to
+``nl.spare``) into ``pi``/``pj``/``pc`` block by block, stably, after every rebuild.
 
 State travels as one named structure, :class:`NList` (a namedtuple of arrays and scalars that
 numba passes by value; the arrays are mutated in place).  Every caller keeps the list valid the
@@ -58,9 +72,39 @@ Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
 #: instead of gathering two radii: ~13% of its time); counts [bulk pairs, cross pairs] (-1: must
 #: be rebuilt); bulk/cross: :class:`Reference` of each part; margin (2,) each part's remaining
 #: slack [length]; excl_prev, excl_next (N,) bonded partners left out of the list (-1: none), or
-#: None when nothing is excluded.
+#: None when nothing is excluded; spare: :class:`Pairs` the searches write into, which
+#: :func:`arrange` then sorts into ``pi``/``pj``/``pc`` by block; blocks: :class:`Blocks`.
 NList = namedtuple("NList", ["skin", "r_max", "ncx", "ncy", "plane_rows", "fast", "cells", "zone", "pi", "pj", "pc",
-                             "counts", "bulk", "cross", "margin", "scratch", "excl_prev", "excl_next"])
+                             "counts", "bulk", "cross", "margin", "scratch", "excl_prev", "excl_next", "spare",
+                             "blocks"])
+
+#: pair arrays: pi, pj (capacity,) int32, pc (capacity,) contact distances [length]
+Pairs = namedtuple("Pairs", ["pi", "pj", "pc"])
+
+#: the decomposition of the pairs into blocks that threads may sum at once (see "Blocks" in
+#: the module docstring).  strip (ncy,) the strip of each cell row; label (N,) each particle's
+#: strip, set when its pairs were searched; bulk, cross (blocks + 2,) offsets into ``pi``: block
+#: b's pairs of the bulk part are pi[bulk[b]:bulk[b + 1]] (of the plane part the same with
+#: ``cross``), and slot ``blocks`` holds the pairs that fit no block, summed last, alone;
+#: tally (blocks + 1,) scratch of :func:`arrange`.
+Blocks = namedtuple("Blocks", ["strip", "label", "bulk", "cross", "tally"])
+
+
+def n_blocks(ncy, block_rows):
+    """Blocks of a list with ``ncy`` cell rows, strips of ``block_rows`` rows: an even number
+    (the two colours alternate around the periodic box), or 1 when fewer than two strips fit.
+    Fixed by the geometry and the scene, never by the machine: the sums, and so every result
+    bit, are the same whatever the number of threads."""
+    k = ncy // block_rows
+    return 1 if k < 2 else k - k % 2
+
+
+def _blocks(n, ncy, block_rows):
+    nb = n_blocks(ncy, block_rows)
+    strip = np.minimum(np.arange(ncy) // block_rows, nb - 1).astype(np.int32)
+    i64 = np.int64
+    return Blocks(strip, np.zeros(n, dtype=np.int32), np.zeros(nb + 2, dtype=i64), np.zeros(nb + 2, dtype=i64),
+                  np.zeros(nb + 1, dtype=i64))
 
 
 #: the particles sorted by cell (a stable counting sort: increasing index within each cell), with
@@ -85,6 +129,10 @@ def grid_shape(Lx, Ly, r_max, skin):
     return int(math.floor(Lx / rc)), int(math.floor(Ly / rc))
 
 
+def _pairs(cap):
+    return Pairs(np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.int32), np.empty(cap))
+
+
 def _reference(n):
     return Reference(np.zeros((n, 2)), np.zeros(n, dtype=np.int32), np.zeros(1))
 
@@ -95,7 +143,7 @@ class NeighborList:
     (``nl.pi``, ``nl.counts``, ...).  ``npairs`` is -1 when the list must be rebuilt."""
 
     def __init__(self, n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=None, excl_next=None,
-                 fast_deviation=0.0):
+                 fast_deviation=0.0, block_rows=2):
         ncx, ncy = grid_shape(Lx, Ly, r_max, skin)
         if ncx < 3 or ncy < 3:
             raise ValueError("box too small for the neighbour-list cut-off")
@@ -116,7 +164,7 @@ class NeighborList:
             pc=np.empty(cap), counts=np.array([-1, 0], dtype=np.int64), bulk=_reference(n), cross=_reference(n),
             margin=np.full(2, -1.0),
             scratch=Scratch(np.zeros((ncy, 2)), np.zeros(ncy), np.zeros(ncy), np.zeros((n, 2))),
-            excl_prev=excl_prev, excl_next=excl_next)
+            excl_prev=excl_prev, excl_next=excl_next, spare=_pairs(cap), blocks=_blocks(n, ncy, block_rows))
 
     def __getattr__(self, name):
         return getattr(self.__dict__["t"], name)
@@ -140,7 +188,7 @@ class NeighborList:
         pi[: self.t.pi.shape[0]] = self.t.pi[: cap]
         pj[: self.t.pj.shape[0]] = self.t.pj[: cap]
         pc[: self.t.pc.shape[0]] = self.t.pc[: cap]
-        self.t = self.t._replace(pi=pi, pj=pj, pc=pc)
+        self.t = self.t._replace(pi=pi, pj=pj, pc=pc, spare=_pairs(cap))
 
     def refresh(self, pos, rad, Lx, Ly, offset, strain, mode):
         """Run :func:`refresh` (growing the arrays until the list fits); returns what it rebuilt."""
@@ -165,13 +213,14 @@ class NeighborList:
         t = self.t
         return {"zone": t.zone, "ref_pos": t.bulk.pos, "ref_row": t.bulk.row, "ref_strain": t.bulk.strain,
                 "cref_pos": t.cross.pos, "cref_row": t.cross.row, "cref_strain": t.cross.strain,
-                "counts": t.counts, "margin": t.margin}
+                "counts": t.counts, "margin": t.margin, "label": t.blocks.label, "bulk_at": t.blocks.bulk,
+                "cross_at": t.blocks.cross}
 
     def restore(self, st):
         cap = int(st["nl_capacity"])
         if cap != self.t.pi.shape[0]:  # same capacity as the saved run: overflows recur at the same steps
             self.t = self.t._replace(pi=np.empty(cap, dtype=np.int32), pj=np.empty(cap, dtype=np.int32),
-                                     pc=np.empty(cap))
+                                     pc=np.empty(cap), spare=_pairs(cap))
         for key, arr in self._state_arrays().items():
             arr[...] = st[f"nl_{key}"]
         n = max(self.npairs, 0)
@@ -232,7 +281,7 @@ def _exclusions(excl_prev, excl_next, i):
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
-    """Write, from index ``start`` of ``pi``/``pj``, every pair closer than r_i + r_j + skin
+    """Write, from index ``start`` of ``nl.spare``, every pair closer than r_i + r_j + skin
     between particles not marked in ``skip`` (None: all), each pair once; cells must be sorted
     (:func:`fill_cells`).  Returns the number of pairs written or, past the arrays' capacity,
     counted.  Bonded partners (``excl_prev``/``excl_next``, the list's exclusions, or None) are
@@ -243,7 +292,7 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
     the sliding plane, i.e. the columns around x_i - offset.  Needs ncx, ncy >= 3.  Pairs come
     in order of i, then of the stencil cell, then of j within the cell."""
     # the list's arrays as locals: the hot loop then touches no tuple fields
-    ncx, ncy, cells, pi, pj, pc = nl.ncx, nl.ncy, nl.cells, nl.pi, nl.pj, nl.pc
+    ncx, ncy, cells, (pi, pj, pc) = nl.ncx, nl.ncy, nl.cells, nl.spare
     cstart, cell, rank, sskip, order = cells.start, cells.cell, cells.rank, cells.skip, cells.order
     sx, sy, sr = cells.x, cells.y, cells.r
     skin = nl.skin
@@ -330,8 +379,8 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
     """Every pair with at least one particle in ``nl.zone`` (full 3 x 3 stencil around each zone
-    particle, the sliding plane included), each pair once, written from ``start``."""
-    ncx, ncy, cells, zone, pi, pj, pc = nl.ncx, nl.ncy, nl.cells, nl.zone, nl.pi, nl.pj, nl.pc
+    particle, the sliding plane included), each pair once, written from ``start`` of ``nl.spare``."""
+    ncx, ncy, cells, zone, (pi, pj, pc) = nl.ncx, nl.ncy, nl.cells, nl.zone, nl.spare
     cstart, order, sx, sy, sr = cells.start, cells.order, cells.x, cells.y, cells.r
     skin = nl.skin
     last = pi.shape[0] - 1
@@ -547,17 +596,78 @@ def zone_fast(nl, pos, Lx, Ly, offset, strain):
         for k in range(nm):
             zone[moved[k]] = False
         return False
+    seg = nl.blocks.bulk
     out = 0
-    for p in range(counts[0]):
-        if zone[pi[p]] or zone[pj[p]]:
-            continue
-        pi[out] = pi[p]
-        pj[out] = pj[p]
-        pc[out] = pc[p]
-        out += 1
+    for b in range(seg.shape[0] - 1):  # a stable compaction, block by block
+        lo, hi = seg[b], seg[b + 1]
+        seg[b] = out
+        for p in range(lo, hi):
+            if zone[pi[p]] or zone[pj[p]]:
+                continue
+            pi[out] = pi[p]
+            pj[out] = pj[p]
+            pc[out] = pc[p]
+            out += 1
+    seg[seg.shape[0] - 1] = out
     counts[0] = out
     nl.margin[0] = left
     return True
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _block_of(label, nb, i, j):
+    """The block a pair (i, j) is summed in: the lower of its particles' strips when they are
+    the same or neighbours around the periodic box (block b then writes strips b and b + 1
+    only), else ``nb``, the pairs summed last, alone."""
+    a = label[i]
+    b = label[j]
+    d = b - a
+    if d < 0:
+        d += nb
+    if d <= 1:
+        return a
+    if d == nb - 1:
+        return b
+    return nb
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def set_labels(nl, only_zone):
+    """Each particle's strip (of the cell :func:`fill_cells` put it in): all particles, or with
+    ``only_zone`` those of the plane part (the bulk pairs keep the strips they were sorted by)."""
+    blk = nl.blocks
+    strip, label, cell, zone, ncx = blk.strip, blk.label, nl.cells.cell, nl.zone, nl.ncx
+    for i in range(label.shape[0]):
+        if only_zone and not zone[i]:
+            continue
+        label[i] = strip[cell[i] // ncx]
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def arrange(nl, start, n, seg):
+    """Move the ``n`` pairs the search wrote from ``start`` of ``nl.spare`` to the same slots of
+    ``pi``/``pj``/``pc``, grouped by block (:func:`_block_of`) and in search order within each
+    block (a stable counting sort), and write the blocks' offsets into ``seg``."""
+    spi, spj, spc = nl.spare
+    pi, pj, pc = nl.pi, nl.pj, nl.pc
+    label, tally = nl.blocks.label, nl.blocks.tally
+    nb = seg.shape[0] - 2
+    tally[:] = 0
+    for p in range(start, start + n):
+        tally[_block_of(label, nb, spi[p], spj[p])] += 1
+    seg[0] = start
+    for b in range(nb + 1):
+        seg[b + 1] = seg[b] + tally[b]
+        tally[b] = seg[b]
+    for p in range(start, start + n):
+        i = spi[p]
+        j = spj[p]
+        b = _block_of(label, nb, i, j)
+        w = tally[b]
+        tally[b] = w + 1
+        pi[w] = i
+        pj[w] = j
+        pc[w] = spc[p]
 
 
 @njit(cache=True, nogil=True)
@@ -600,14 +710,19 @@ def refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
         for i in range(pos.shape[0]):
             r = min(int(pos[i, 1] / ch), ncy - 1)
             zone[i] = r < nl.plane_rows or r >= ncy - nl.plane_rows
+        set_labels(nl, False)
         nb = build(nl, pos, rad, Lx, Ly, offset, zone, nl.excl_prev, nl.excl_next, 0)
     else:
+        set_labels(nl, True)
         nb = counts[0]
     nc = build_cross(nl, pos, rad, Lx, Ly, offset, nl.excl_prev, nl.excl_next, nb)
     if nb + nc > nl.pi.shape[0]:
         if mode == FULL:
             counts[0] = -1
         return mode, nb + nc
+    if mode == FULL:
+        arrange(nl, 0, nb, nl.blocks.bulk)
+    arrange(nl, nb, nc, nl.blocks.cross)
     if mode == FULL:
         set_reference(nl.bulk, pos, Ly, ncy, strain)
         margin[0] = nl.skin

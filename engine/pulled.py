@@ -283,7 +283,8 @@ class PulledChain:
     """The state of one pulled-chain run (the model the driver steps).  Sample grids are in time;
     their ``strain`` and ``strain_path`` hold the driven bead's displacement."""
 
-    def __init__(self, scene, packing=None):
+    def __init__(self, scene, packing=None, threads=1):
+        # one thread whatever ``threads`` asks: a chain of tens of beads is too little to share
         self.scene = scene
         n = scene.length
         self.pos = scene.initial_positions()

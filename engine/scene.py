@@ -251,6 +251,12 @@ class Numerics:
                  cuts the full rebuilds of the Fig. 1 scenes at L = W / 2W from 249 / 410 to
                  ~30 / ~100 per 8000 steps.  A speed knob: results do not depend on it beyond
                  round-off.  0.25 leaves the bulk at least a quarter of the skin of slack.
+    block_rows   cell rows per strip of the neighbour list's blocks, the units of work that
+                 threads share (see "Blocks" in ``engine.partition``).  Fixed by the scene, not
+                 the machine, so a run gives the same bits on any number of threads; it sets
+                 the order of the force sums, so results depend on it at round-off only.  2
+                 (the fewest that keep nearly every pair of the often-rebuilt part inside one
+                 block) gives N = 4096 18 blocks and N = 65536 74, enough for ~8 / ~32 threads.
     z_contact    coordination used in the static stability bound (contacts per disk).
     max_overlap  blow-up when an overlap exceeds this fraction of the pair's contact distance
                  r_i + r_j (1 = coincident centres; 1.0 switches the alarm off).  At
@@ -267,6 +273,7 @@ class Numerics:
     skin: float = field(default=1.0, metadata=fields.PACKING)
     plane_rows: int = field(default=2, metadata=fields.PACKING)
     fast_deviation: float = 0.25
+    block_rows: int = field(default=2, metadata=fields.PACKING)
     z_contact: int = field(default=6, metadata=fields.PACKING)
     max_overlap: float = 0.9
     max_speed: float = 20.0
@@ -287,6 +294,7 @@ class Numerics:
         require(self.plane_rows >= 1, "plane_rows", self.plane_rows, "must be >= 1", "use 2")
         require(0 <= self.fast_deviation < 0.5, "fast_deviation", self.fast_deviation,
                 "must be in [0, 0.5) (a fraction of the skin; 0 switches it off)", "use 0.25")
+        require(self.block_rows >= 1, "block_rows", self.block_rows, "must be >= 1", "use 2")
         require(self.z_contact >= 1, "z_contact", self.z_contact, "must be >= 1", "use 6")
         require(0 < self.max_overlap <= 1, "max_overlap", self.max_overlap, "must be in (0, 1]", "use 0.9")
         require(self.max_speed > 0, "max_speed", self.max_speed, "must be > 0", "use 20")

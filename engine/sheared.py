@@ -13,7 +13,7 @@ import numpy as np
 
 from . import kinds, terms
 from .errors import InstabilityError, SceneError
-from .integrate import Drive, Particles, advance
+from .integrate import Drive, Particles, advance, advance_threaded
 from .observe import SHEARED
 from .packing import PREPARATION, Packing, check_placement, prepare
 from .partition import CROSS, FULL, NeighborList
@@ -21,6 +21,7 @@ from .scene import Protocol, Relax, Scene
 from .space import strain_and_rate, wrapped_offset
 from .stability import check_scene, dt_bound, omega_max
 from .status import LIST_FULL, OK, TEXT, Status
+from .threads import using
 from .topology import Topology
 
 PROTOCOLS = {"steady": 0, "cyclic": 1}
@@ -29,9 +30,10 @@ PROTOCOLS = {"steady": 0, "cyclic": 1}
 class ShearedPacking:
     """The state of one sheared-packing run.  Arrays in simulation units (see ``engine.scene``)."""
 
-    def __init__(self, scene, packing=None):
+    def __init__(self, scene, packing=None, threads=1):
         self.scene = scene
-        self.packing = packing = packing if packing is not None else prepare(scene)
+        self.threads = threads  # the time loop's threads (engine.threads): the same bits on any number
+        self.packing = packing = packing if packing is not None else prepare(scene, threads)
         self.pos = packing.pos.copy()
         self.vel = np.zeros_like(self.pos)
         self.force = np.zeros_like(self.pos)
@@ -42,10 +44,11 @@ class ShearedPacking:
         self.n_cross_builds = 0  # rebuilds of the sliding-plane part alone
         self.topology = Topology.of(packing, scene)
         self.terms, self.params = terms.assemble(scene, self.topology)
+        self.pair, self.others = terms.split(self.terms, self.params)
         self.nl = NeighborList(packing.n, self.Lx, self.Ly, float(self.rad.max()), scene.numerics.skin,
                                plane_rows=scene.numerics.plane_rows, fast_deviation=scene.numerics.fast_deviation,
                                excl_prev=self.topology.excl_prev,
-                               excl_next=self.topology.excl_next)
+                               excl_next=self.topology.excl_next, block_rows=scene.numerics.block_rows)
         p = scene.protocol
         self.particles = Particles(self.pos, self.vel, self.force, self.rad)
         self.drive = Drive(float(scene.numerics.dt), float(scene.mass), float(scene.damping), float(self.Lx),
@@ -87,9 +90,11 @@ class ShearedPacking:
     # -- stepping -----------------------------------------------------------------------------
     def advance(self, nsteps):
         num, nl = self.scene.numerics, self.nl
+        kernel = advance if self.threads == 1 else advance_threaded
         while nsteps > 0:
-            status, done, need, full, cross, retry = advance(self.particles, self.drive, nl.t, self.params,
-                                                             self.step, nsteps)
+            with using(self.threads):
+                status, done, need, full, cross, retry = kernel(self.particles, self.drive, nl.t, self.params,
+                                                                self.pair, self.others, self.step, nsteps)
             self.step += done
             nsteps -= done
             self.n_builds += full

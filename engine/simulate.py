@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kinds
+from .threads import check as check_threads
 
 
 def sample_plan(spec, extent, per_step):
@@ -136,17 +137,20 @@ class Result:
         return self.samples[self.meta[var][0]]
 
 
-def run(scene, packing=None, checkpoint=None, on_checkpoint=None, checkpoint_every=None):
+def run(scene, packing=None, checkpoint=None, on_checkpoint=None, checkpoint_every=None, threads=1):
     """Run a scene of any registered kind and return a :class:`Result`.
 
     packing           a prepared packing (default: prepared here, if the kind prepares one).
+    threads           threads the time loop shares (:mod:`engine.threads`); the result is the same,
+                      bit for bit, for every count, so a checkpoint may continue on another.
     checkpoint        a dict from ``on_checkpoint`` to continue from.
     on_checkpoint     called with a dict of arrays every ``checkpoint_every`` sample units
                       (strain, or time for the pulled chain).
     """
     t0 = time.perf_counter()
     kind = kinds.of(scene)
-    model = kind.model(scene, packing)
+    check_threads(threads)
+    model = kind.model(scene, packing, threads=threads)
     catalogue = kind.catalogue
     plan, total = schedule(scene, model)
     sched = {name: steps for name, (steps, _) in plan.items()}

@@ -40,11 +40,13 @@ def displacement(xi, yi, xj, yj, Lx, Ly, offset):
 
 
 @njit(cache=True, nogil=True)
-def wrap_particles(pos, vel, Lx, Ly, offset, image_velocity):
-    """Fold particles back into the box.  A particle leaving through the top re-enters at the
-    bottom shifted by -offset in x and -image_velocity in v_x (and the reverse at the bottom);
-    ``image_velocity`` is rate * Ly, the velocity of the images above relative to the box."""
-    for i in range(pos.shape[0]):
+def wrap_range(pos, vel, lo, hi, Lx, Ly, offset, image_velocity):
+    """Fold particles lo .. hi - 1 back into the box.  A particle leaving through the top
+    re-enters at the bottom shifted by -offset in x and -image_velocity in v_x (and the reverse
+    at the bottom); ``image_velocity`` is rate * Ly, the velocity of the images above relative
+    to the box.  (One call per range, not per particle: a call passing arrays costs numba
+    reference counting, ~6x this loop's time per particle.)"""
+    for i in range(lo, hi):
         y = pos[i, 1]
         if y >= Ly:
             pos[i, 1] = y - Ly
@@ -62,6 +64,12 @@ def wrap_particles(pos, vel, Lx, Ly, offset, image_velocity):
             pos[i, 0] = x
         if pos[i, 1] >= Ly:
             pos[i, 1] -= Ly
+
+
+@njit(cache=True, nogil=True)
+def wrap_particles(pos, vel, Lx, Ly, offset, image_velocity):
+    """Fold every particle back into the box (:func:`wrap_range`)."""
+    wrap_range(pos, vel, 0, pos.shape[0], Lx, Ly, offset, image_velocity)
 
 
 @njit(cache=True, nogil=True)

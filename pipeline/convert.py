@@ -22,7 +22,8 @@ from chainshear.engine.catalogue import PER_PARTICLE, PROFILE
 from .states import FLAG_MEANINGS, FLAG_VALUES, TaskState
 
 #: version of the task-file layout; part of every task's identity, so a layout change recomputes
-RESULT_FORMAT = 4  # 4: a task's identity includes its packing's (which now names the preparation
+RESULT_FORMAT = 5  # 5: the force sums run block by block (numerics.block_rows), the same bits on
+#   any number of threads: the same physics, a different summation order; 4: a task's identity includes its packing's (which now names the preparation
 #   algorithm, engine.packing.PREPARATION, and every field FIRE reads), so a new preparation
 #   recomputes the runs on it; 3: the neighbour list moves fast bulk particles to its plane part
 #   (numerics.fast_deviation): the same physics, a different summation order; 2: the pulled

@@ -1,3 +1,9 @@
+import os
+
+# numba sizes its thread pool once, at import, from NUMBA_NUM_THREADS (default: the cores): the
+# thread tests compare 1, 2 and 3 threads bit for bit, also on CI's 2 cores
+os.environ.setdefault("NUMBA_NUM_THREADS", "4")
+
 import numpy as np
 import pytest
 

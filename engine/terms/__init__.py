@@ -11,8 +11,8 @@ line below, and its scene field.
 """
 
 from . import bending, bonds, breaking, contacts  # noqa: F401  (each registers itself)
-from .base import (REGISTRY, Frame, Term, assemble, compute_forces, declared, pair_frame, potential_energy,
-                   register, update_topology, virial)
+from .base import (REGISTRY, Frame, Term, add_forces, assemble, compute_forces, declared, pair_frame,
+                   potential_energy, register, split, update_topology, virial)
 
-__all__ = ["REGISTRY", "Frame", "Term", "assemble", "compute_forces", "declared", "pair_frame", "potential_energy",
-           "register", "update_topology", "virial"]
+__all__ = ["REGISTRY", "Frame", "Term", "add_forces", "assemble", "compute_forces", "declared", "pair_frame",
+           "potential_energy", "register", "split", "update_topology", "virial"]

@@ -67,6 +67,12 @@ class Term:
     switch        the scene field that declares the term (for messages), e.g. "chains.bending".
     lammps_refusal  for a term with no faithful LAMMPS form: (problem, fix) of the refusal;
                   a term that neither overrides :meth:`lammps` nor says why is refused too.
+    pairwise      whether the term sums over the neighbour pairs ``frame.pi/pj[:npairs]`` and
+                  nothing else: the integrator may then call it block by block (a frame of one
+                  block's pairs at a time, blocks of one colour on several threads at once; see
+                  :mod:`engine.partition`), so its ``forces`` must touch only the particles of
+                  the pairs it is given.  The first such term declared (contacts) is; the
+                  others are summed after it, whole, on one thread (:func:`split`).
     """
 
     name = ""
@@ -77,6 +83,7 @@ class Term:
     axes = {}
     switch = ""
     lammps_refusal = None
+    pairwise = False
 
     def declared(self, scene):
         """Whether ``scene`` declares this term."""
@@ -138,6 +145,18 @@ def assemble(scene, topology, alarms=True, relax=False):
     """(terms, params tuple) of what ``scene`` declares, ready for the kernels."""
     terms = declared(scene, relax)
     return terms, tuple(t.params(scene, topology, alarms) for t in terms)
+
+
+def split(terms, params):
+    """(the threaded pair term's params, the other terms' params tuple).  The first declared
+    term with :attr:`Term.pairwise` (contacts, which every scene declares) is summed block by
+    block, on threads; any other term, pairwise or not, whole, after it, in summation order.
+    One term only: numba's parallel loops cannot take a tuple of namedtuples (numba issues
+    9098 and 10139), and one namedtuple they can."""
+    first = next((k for k, t in enumerate(terms) if t.pairwise), None)
+    if first is None:
+        raise ValueError("no pairwise force term declared: every scene declares contacts")
+    return params[first], tuple(p for k, p in enumerate(params) if k != first)
 
 
 # -- dispatch: each params class to its own term's kernel, at compile time ---------------------
@@ -213,6 +232,25 @@ def compute_forces(params, frame, force):
     for p in literal_unroll(params):
         alarms += term_forces(p, frame, force)
     return alarms
+
+
+def add_forces(params, frame, force):
+    """Add the forces of the terms of the params tuple ``params`` (which may be empty) to
+    ``force``, not zeroed first; returns the alarms raised.  Jitted code only."""
+    raise NotImplementedError("jitted code only")
+
+
+@overload(add_forces, jit_options=_JIT)
+def _add_forces(params, frame, force):
+    if len(params) == 0:  # literal_unroll cannot iterate an empty tuple
+        return lambda params, frame, force: 0
+
+    def impl(params, frame, force):
+        alarms = 0
+        for p in literal_unroll(params):
+            alarms += term_forces(p, frame, force)
+        return alarms
+    return impl
 
 
 @njit(cache=True, nogil=True)

@@ -95,6 +95,7 @@ class Contacts(Term):
     order = 0
     switch = "contact_stiffness"
     params_class = ContactParams
+    pairwise = True
     forces = forces
     energy = energy
     virial = virial

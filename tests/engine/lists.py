@@ -9,9 +9,15 @@ from chainshear.engine.space import displacement
 
 @njit(cache=True, nogil=True)
 def build_all(nl, pos, rad, Lx, Ly, offset):
-    """One list of all pairs, in one part (cells filled here); returns the count."""
+    """One list of all pairs, in one part, in search order in ``nl.pi``/``pj``/``pc`` (cells
+    filled here); returns the count."""
     fill_cells(nl, pos, rad, Lx, Ly)
-    return build(nl, pos, rad, Lx, Ly, offset, None, nl.excl_prev, nl.excl_next, 0)
+    n = build(nl, pos, rad, Lx, Ly, offset, None, nl.excl_prev, nl.excl_next, 0)
+    m = min(n, nl.pi.shape[0])
+    nl.pi[:m] = nl.spare.pi[:m]
+    nl.pj[:m] = nl.spare.pj[:m]
+    nl.pc[:m] = nl.spare.pc[:m]
+    return n
 
 
 @njit(cache=True, nogil=True)
@@ -29,3 +35,28 @@ def brute_force_pairs(pos, rad, Lx, Ly, offset, skin, excl_prev, excl_next):
             if dx * dx + dy * dy < rc * rc:
                 out.append((i, j))
     return out
+
+
+def check_blocks(nl):
+    """Assert the invariants that let threads share the force sums (engine.partition, "Blocks"):
+    the blocks' segments tile each part of the list in order, the blocks of one colour write
+    disjoint sets of particles, and the work is spread: no block holds more than twice the
+    mean block's pairs.  Returns the number of pairs left to the serial rest."""
+    import numpy as np
+
+    blk = nl.blocks
+    nb = blk.bulk.shape[0] - 2
+    n0, n = int(nl.counts[0]), int(nl.counts[0] + nl.counts[1])
+    for seg, lo, hi in ((blk.bulk, 0, n0), (blk.cross, n0, n)):
+        assert seg[0] == lo and seg[-1] == hi, "the segments do not tile the part"
+        assert (np.diff(seg) >= 0).all(), "segments out of order"
+    for colour in range(2):
+        owner = {}
+        for b in range(colour, nb, 2):
+            parts = [nl.pi[seg[b]:seg[b + 1]] for seg in (blk.bulk, blk.cross)]
+            parts += [nl.pj[seg[b]:seg[b + 1]] for seg in (blk.bulk, blk.cross)]
+            for p in np.unique(np.concatenate(parts)).tolist():
+                assert owner.setdefault(p, b) == b, f"particle {p} written by blocks {owner[p]} and {b} at once"
+    sizes = np.diff(blk.bulk)[:nb] + np.diff(blk.cross)[:nb]
+    assert sizes.max() <= 2 * sizes.mean(), f"unbalanced blocks: {sizes.tolist()}"
+    return int(blk.bulk[nb + 1] - blk.bulk[nb] + blk.cross[nb + 1] - blk.cross[nb])

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from chainshear.engine import Chains, Numerics, Protocol, Scene, prepare
 from chainshear.engine.partition import NeighborList
-from tests.engine.lists import brute_force_pairs, build_all
+from tests.engine.lists import brute_force_pairs, build_all, check_blocks
 from chainshear.engine import ShearedPacking
 from tests.conftest import random_config
 
@@ -105,7 +105,8 @@ def test_fast_particles_join_the_plane_part_and_every_contact_stays_listed_once(
     """numerics.fast_deviation: when the bulk goes stale because a chain drags a few disks ahead
     of their rows, those disks move to the often-rebuilt part instead of a full rebuild.  At every
     step every contact is listed, no pair twice, and no bulk pair touches a zone particle; the
-    zone does grow, and there are fewer full rebuilds than with the knob off."""
+    zone does grow, and there are fewer full rebuilds than with the knob off.  And the blocks that
+    threads share stay sound: those of one colour never write one particle (lists.check_blocks)."""
     base = Scene(n_particles=1024, chains=Chains(count=1, length=64), protocol=Protocol(rate=0.05, strain=3.0))
     pk = prepare(base)
     builds = {}
@@ -115,6 +116,7 @@ def test_fast_particles_join_the_plane_part_and_every_contact_stays_listed_once(
         sim.ready()
         sim.advance(1500)
         grew = 0  # steps at which the zone grew without a full rebuild
+        rest = steps = 0  # pairs that fit no block, summed over the steps
         before = (sim.n_builds, int(sim.nl.zone.sum()))
         for step in range(600):
             sim.advance(1)
@@ -133,6 +135,9 @@ def test_fast_particles_join_the_plane_part_and_every_contact_stays_listed_once(
             contacts = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, 0.0, sim.topology.excl_prev,
                                              sim.topology.excl_next))
             assert contacts <= listed, f"step {sim.step}: contacts missing from the list"
+            rest += check_blocks(nl)
+            steps += 1
+        assert rest <= 0.01 * steps * n, "more than 1% of the pairs fit no block (summed on one thread)"
         builds[fast] = sim.n_builds
         if fast:
             assert grew > 0, "no bulk particle ever joined the plane part"

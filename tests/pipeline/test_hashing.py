@@ -17,7 +17,7 @@ def test_default_scene_hash_is_pinned():
     assert digest(Scene().to_dict()) == PINNED_SCENE_HASH
 
 
-PINNED_SCENE_HASH = "12005fa845aa6586"  # Scene() with numerics.fast_deviation (result format 3)
+PINNED_SCENE_HASH = "39b0ecdc8c65ca49"  # Scene() with numerics.block_rows (result format 5)
 
 
 def test_additive_fields_at_their_default_leave_hashes_unchanged():

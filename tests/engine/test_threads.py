@@ -1,0 +1,72 @@
+"""Threads: a run gives the same bits on 1, 2 or 3 threads (engine.threads, "Blocks" in
+engine.partition), also when a checkpoint written on one count continues on another."""
+
+import numpy as np
+import pytest
+
+from chainshear.engine import PulledChainScene, prepare, run, scene_from_dict
+from chainshear.engine.threads import available
+
+OBS = {"sigma_xy": {"every": 0.02}, "pressure": {"every": 0.02}, "energy": {"every": 0.05},
+       "velocity_profile": {"every": 0.1, "bins": 8}, "f_perp": {"every": 0.02}}
+
+SCENES = {
+    # N = 4096: several chunks of the leap-frog step (engine.integrate.CHUNK) and 16 blocks
+    "chain": {"n_particles": 4096, "chains": {"count": 1, "length": 64}, "protocol": {"rate": 0.05, "strain": 0.15},
+              "observables": OBS, "seed": 2},
+    "cyclic": {"n_particles": 1024, "chains": {"count": 1, "length": 32},
+               "protocol": {"kind": "cyclic", "rate": 0.2, "amplitude": 0.05, "cycles": 1}, "observables": OBS,
+               "seed": 1},
+    "breaking": {"n_particles": 1024, "chains": {"count": 1, "length": 32, "bending": 0.2, "break_strain": 0.02},
+                 "protocol": {"rate": 0.1, "strain": 0.3}, "observables": dict(OBS, broken_bonds={"every": 0.02}),
+                 "seed": 6},
+}
+SCENES = {name: scene_from_dict(d) for name, d in SCENES.items()}
+
+
+def _bits(result):
+    return {name: np.asarray(v).tobytes() for name, v in result.data.items()}
+
+
+def test_the_pool_holds_three_threads():
+    assert available() >= 3, "tests/conftest.py sets NUMBA_NUM_THREADS=4 before numba is imported"
+
+
+@pytest.mark.parametrize("name", sorted(SCENES))
+def test_one_two_and_three_threads_give_the_same_bits(name):
+    scene = SCENES[name]
+    pk = prepare(scene)
+    results = {k: run(scene, pk, threads=k) for k in (1, 2, 3)}
+    ref = _bits(results[1])
+    assert ref and all(len(b) > 0 for b in ref.values())
+    for k in (2, 3):
+        assert _bits(results[k]) == ref, f"{k} threads differ from one"
+        assert results[k].n_builds == results[1].n_builds
+    if name == "breaking":
+        assert results[1].data["broken_bonds"][-1] > 0, "no bond broke: the scene tests nothing"
+
+
+def test_the_pulled_chain_gives_the_same_bits_on_any_count():
+    scene = PulledChainScene(length=10, duration=20.0)
+    ref = _bits(run(scene, threads=1))
+    assert _bits(run(scene, threads=2)) == ref and _bits(run(scene, threads=3)) == ref
+
+
+def test_a_checkpoint_written_on_two_threads_continues_on_one_and_three_bit_for_bit():
+    scene = SCENES["chain"]
+    pk = prepare(scene)
+    whole = run(scene, pk, threads=3)
+    saved = []
+    run(scene, pk, threads=2, on_checkpoint=saved.append, checkpoint_every=0.05)
+    assert saved
+    for k in (1, 3):
+        resumed = run(scene, pk, threads=k, checkpoint=saved[0])
+        assert _bits(resumed) == _bits(whole), f"resumed on {k} threads differs"
+
+
+@pytest.mark.parametrize("threads, words", [(0, ">= 1"), (2.0, "whole number"), ("2", "whole number"),
+                                             (True, "whole number"), (10_000, "NUMBA_NUM_THREADS")])
+def test_an_impossible_thread_count_is_refused_before_anything_runs(threads, words):
+    with pytest.raises(ValueError, match=words) as err:
+        run(SCENES["cyclic"], threads=threads)
+    assert repr(threads) in str(err.value) or str(threads) in str(err.value)
