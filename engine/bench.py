@@ -2,6 +2,7 @@
 
     chainshear bench            (or: python -m chainshear.engine.bench)
     chainshear bench --vs-lammps
+    chainshear bench --threads 1,2 [--sizes 4096,65536,262144]
 
 0. Whole runs, the headline: the paper's scenes sheared from rest as a user runs them (the
    model built, the neighbour list built, every step), on one pinned core, with the kernels
@@ -19,6 +20,7 @@
 Timings are the best of several repeats: this machine's speed varies from run to run.
 """
 
+import math
 import os
 import subprocess
 import sys
@@ -27,6 +29,7 @@ import time
 
 import numpy as np
 
+from . import kinds
 from .observe import SHEARED
 from .packing import prepare
 from .scene import Chains, Observables, Protocol, Scene
@@ -186,6 +189,95 @@ def _whole_runs(quick, vs_lammps, scenes, core, repeat=1):
                 line += f" {min(pair):6.2f}-{max(pair):.2f}x"
         print(line)
         rows.append(row)
+    print()
+    return rows
+
+
+_SIDE_BY_SIDE = """
+import json, os, sys, time
+import numpy as np
+from chainshear.engine import Packing, kinds, run, scene_from_dict
+scene = scene_from_dict(json.load(open(sys.argv[1])))
+with np.load(sys.argv[2]) as z:
+    pk = Packing.from_arrays({k: z[k] for k in z.files})
+run(kinds.of(scene).warm_up(scene))
+open(sys.argv[3] + ".ready", "w").close()
+while not all(os.path.exists(p + ".ready") for p in sys.argv[4:]):
+    time.sleep(0.001)
+t = time.perf_counter()
+run(scene, packing=pk)
+print(time.perf_counter() - t)
+"""
+
+
+def _side_by_side(scene, packing, n=2):
+    """Wall times of ``n`` one-thread whole runs of ``scene`` started at once in ``n`` processes
+    (what the machine's cores deliver to independent tasks, the ceiling of threads)."""
+    import json
+
+    with tempfile.TemporaryDirectory(prefix="chainshear-bench-") as tmp:
+        sp, pp = os.path.join(tmp, "scene.json"), os.path.join(tmp, "packing.npz")
+        with open(sp, "w") as fh:
+            json.dump(scene.to_dict(), fh)
+        np.savez(pp, **packing.to_arrays())
+        marks = [os.path.join(tmp, f"p{k}") for k in range(n)]
+        env = dict(os.environ, NUMBA_NUM_THREADS="1")
+        procs = [subprocess.Popen([sys.executable, "-c", _SIDE_BY_SIDE, sp, pp, m, *marks], stdout=subprocess.PIPE,
+                                  text=True, env=env) for m in marks]
+        return [float(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
+
+
+def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_lammps=True, repeat=1):
+    """Print (and return) whole runs on 1 and more threads beside the ceiling (as many one-thread
+    runs side by side in processes) and LAMMPS on as many MPI ranks, for the Fig. 1 scene without
+    a chain and with L = W (a chain of sqrt(N) beads across the sliding plane)."""
+    from . import lammps as lmp
+    from .simulate import run
+
+    vs_lammps = vs_lammps and lmp.available()
+    top = max(threads)
+    print(f"Whole runs from rest to strain {strain}, rate 5e-2, dt = 0.005, observables off, on {', '.join(map(str, threads))} "
+          f"threads; 'ceiling': {top} one-thread runs side by side in {top} processes (their throughput over one run's); "
+          f"'efficiency': the speed-up on {top} threads over the ceiling"
+          + (f"; LAMMPS {lmp.version()} on 1 and {top} MPI ranks (mpiexec, start-up included), the same packing"
+             if vs_lammps else "") + (f"; medians of {repeat} alternating runs" if repeat > 1 else ""))
+    head = f"  {'scene':22s} {'prep [s]':>8s}" + "".join(f" {f'{k} thr [s]':>10s}" for k in threads)
+    head += f" {'speed-up':>8s} {'ceiling':>7s} {'effic.':>6s}"
+    if vs_lammps:
+        head += f" {'LMP 1 [s]':>9s} {f'LMP {top} [s]':>9s} {f'vs LMP {top}':>9s}"
+    print(head)
+    rows = []
+    for n in sizes:
+        base = Scene(n_particles=n, protocol=Protocol(rate=0.05, strain=strain), observables=Observables(sigma_xy=None))
+        w = int(round(math.sqrt(n)))
+        for label, scene in ((f"N = {n}, no chain", base),
+                             (f"N = {n}, L = W = {w}", base.replace(chains=Chains(count=1, length=w)))):
+            for k in sorted(set(threads)):
+                run(kinds.of(scene).warm_up(scene), threads=k)
+            t0 = time.perf_counter()
+            pk = prepare(scene, threads=top)
+            prep = time.perf_counter() - t0
+            walls = {k: [] for k in threads}
+            for _ in range(repeat):
+                for k in threads:
+                    t0 = time.perf_counter()
+                    run(scene, packing=pk, threads=k)
+                    walls[k].append(time.perf_counter() - t0)
+            med = {k: float(np.median(v)) for k, v in walls.items()}
+            pair = _side_by_side(scene, pk, top)
+            ceiling = top * med[1] / max(pair)
+            speedup = med[1] / med[top]
+            row = {"scene": label, "n": n, "prep": prep, "walls": walls, "side_by_side": pair, "ceiling": ceiling,
+                   "speedup": speedup, "efficiency": speedup / ceiling}
+            line = f"  {label:22s} {prep:8.1f}" + "".join(f" {med[k]:10.2f}" for k in threads)
+            line += f" {speedup:7.2f}x {ceiling:6.2f}x {100 * speedup / ceiling:5.0f}%"
+            if vs_lammps:
+                l1 = lmp.shear_on_ranks(scene, pk, 1)
+                lk = lmp.shear_on_ranks(scene, pk, top)
+                row.update(lammps={1: l1, top: lk}, vs_lammps=lk / med[top])
+                line += f" {l1:9.2f} {lk:9.2f} {lk / med[top]:8.2f}x"
+            print(line, flush=True)
+            rows.append(row)
     print()
     return rows
 

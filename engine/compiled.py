@@ -9,7 +9,8 @@ differ only in numbers share one.  Observables add small kernels of their own.
     cache_is_cold()              True when numba's cache holds no compiled engine yet (first
                                  run after an install), False when it does, None if unknown
     kernel_sets(scenes)          the distinct kernel sets some scenes need
-    compile_seconds(n_sets)      about how long compiling that many sets takes on one core
+    compile_seconds(sets, threaded)  about how long compiling those sets (and the threaded twins
+                                 of some) takes on one core
     on_first_compile(callback)   a context manager: ``callback()`` once, as soon as numba starts
                                  compiling (not loading) any kernel inside it
 
@@ -26,6 +27,9 @@ import os
 #: FIRE and force terms); the pulled chain's single kernel ~3 s
 SECONDS_FIRST_SET = {"sheared_packing": 20.0, "pulled_chain": 3.0}
 SECONDS_FURTHER_SET = {"sheared_packing": 8.0, "pulled_chain": 3.0}
+#: each kernel set's threaded twins (engine.threads; numba parallel=True): ~10.6 s for the first
+#: sheared-packing set on the development machine, 2026-12-18 (the pulled chain has none)
+SECONDS_THREADED_SET = {"sheared_packing": 10.0, "pulled_chain": 0.0}
 
 
 def _probe():
@@ -56,15 +60,16 @@ def kernel_sets(scenes):
     return {(s.kind, tuple(sorted(s.features())) if hasattr(s, "features") else ()) for s in scenes}
 
 
-def compile_seconds(sets):
-    """Estimated core-seconds to compile ``sets`` (from :func:`kernel_sets`) from an empty cache:
-    the first set of a kind brings the kernels every set of that kind shares."""
+def compile_seconds(sets, threaded=()):
+    """Estimated core-seconds to compile ``sets`` (from :func:`kernel_sets`) from an empty cache,
+    and the threaded twins of the ``threaded`` sets: the first set of a kind brings the kernels
+    every set of that kind shares."""
     total, seen = 0.0, set()
     for kind, _ in sorted(sets, key=repr):
         table = SECONDS_FURTHER_SET if kind in seen else SECONDS_FIRST_SET
         total += table.get(kind, 20.0)
         seen.add(kind)
-    return total
+    return total + sum(SECONDS_THREADED_SET.get(kind, 10.0) for kind, _ in threaded)
 
 
 @contextlib.contextmanager

@@ -279,11 +279,9 @@ class LammpsRun:
         s = self.scene
         p = s.protocol
         dt = s.numerics.dt
-        total = int(round(p.strain / (p.rate * dt)))
+        cmds, total = _shear_commands(s)
         k = max(1, int(round(every / (p.rate * dt)))) if every else total
         out = os.path.join(self._tmp.name, "sxy.txt")
-        cmds = [f"fix shear all deform 1 xy erate {p.rate!r} remap v flip yes", "fix nve all nve",
-                f"fix drag all viscous {s.damping!r}", "fix 2d all enforce2d"]
         if every:
             cmds.append(f"fix out all ave/time 1 1 {k} v_sxy file {out}")
         t0 = time.perf_counter()
@@ -297,6 +295,48 @@ class LammpsRun:
         rows = np.loadtxt(out, comments="#").reshape(-1, 2)
         steps, sxy = rows[:, 0], rows[:, 1]
         return steps * p.rate * dt, sxy
+
+
+def _shear_commands(scene):
+    """(the fixes of chainshear's boundary drive, steps to ``protocol.strain``)."""
+    p = scene.protocol
+    total = int(round(p.strain / (p.rate * scene.numerics.dt)))
+    return [f"fix shear all deform 1 xy erate {p.rate!r} remap v flip yes", "fix nve all nve",
+            f"fix drag all viscous {scene.damping!r}", "fix 2d all enforce2d"], total
+
+
+def shear_on_ranks(scene, packing, ranks):
+    """Seconds of LAMMPS' whole run of ``scene`` on ``packing`` (as :meth:`LammpsRun.shear`
+    without output) on ``ranks`` MPI ranks: ``mpiexec -np ranks lmp`` (the mpich and lammps
+    wheels' launchers beside this Python), start-up and the data file's reading included.
+    None when a launcher is missing."""
+    import shutil
+    import subprocess
+
+    from .topology import Topology
+
+    check_expressible(scene)
+    here = os.path.dirname(sys.executable)
+    mpiexec, lmp = (shutil.which(n, path=here) or shutil.which(n) for n in ("mpiexec", "lmp"))
+    if mpiexec is None or lmp is None:
+        return None
+    with tempfile.TemporaryDirectory(prefix="chainshear-lammps-") as tmp:
+        text, radii, rests = data_file(packing, Topology.of(packing, scene), 0.0, scene)
+        data = os.path.join(tmp, "packing.data")
+        with open(data, "w") as fh:
+            fh.write(text)
+        fixes, total = _shear_commands(scene)
+        script = os.path.join(tmp, "in.shear")
+        with open(script, "w") as fh:
+            fh.write("\n".join(lammps_input(scene, packing, data, radii, rests) + fixes + [f"run {total}"]) + "\n")
+        env = dict(os.environ, OMP_NUM_THREADS="1")
+        t0 = time.perf_counter()
+        r = subprocess.run([mpiexec, "-np", str(ranks), lmp, "-in", script, "-screen", "none", "-log", "none",
+                            "-nocite"], cwd=tmp, env=env, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise RuntimeError(f"LAMMPS on {ranks} ranks failed: {(r.stderr or r.stdout)[-500:]}")
+    return wall
 
 
 def agreement_window(strain, a, b, tol):

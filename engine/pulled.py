@@ -284,7 +284,6 @@ class PulledChain:
     their ``strain`` and ``strain_path`` hold the driven bead's displacement."""
 
     def __init__(self, scene, packing=None, threads=1):
-        # one thread whatever ``threads`` asks: a chain of tens of beads is too little to share
         self.scene = scene
         n = scene.length
         self.pos = scene.initial_positions()
@@ -294,6 +293,15 @@ class PulledChain:
         self.extent = scene.duration
         self.per_step = scene.dt
         self.params = pulled_params(scene)
+
+    @property
+    def threads(self):
+        """One, whatever is asked: a chain of tens of beads is too little to share."""
+        return 1
+
+    @threads.setter
+    def threads(self, k):
+        pass
 
     def features(self):
         return set()

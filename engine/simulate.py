@@ -106,6 +106,7 @@ class Result:
     requested at (the step is the nearest one, within half a step); for the pulled chain these
     two hold the driven bead's displacement.  ``data[var]`` is an array of shape
     (samples, *extra dims) with ``meta[var] = (observable, dims, units, long_name, symbol)``.
+    ``core_time`` is the wall time weighted by the threads each stretch ran on (core-seconds).
     ``coords[dim] = (values, units, long_name)`` labels extra dimensions that have values (the
     profile's ``y``); ``particle_fields[name] = (values, units, long_name)`` are per-particle
     constants (radius, chain id) for the per-particle file.  Attribute access
@@ -122,6 +123,7 @@ class Result:
     box: tuple
     coords: dict = field(default_factory=dict)
     particle_fields: dict = field(default_factory=dict)
+    core_time: float = float("nan")  # seconds x threads, summed over the stretches of the run
 
     def __getattr__(self, name):
         data = self.__dict__.get("data", {})
@@ -142,15 +144,18 @@ def run(scene, packing=None, checkpoint=None, on_checkpoint=None, checkpoint_eve
 
     packing           a prepared packing (default: prepared here, if the kind prepares one).
     threads           threads the time loop shares (:mod:`engine.threads`); the result is the same,
-                      bit for bit, for every count, so a checkpoint may continue on another.
+                      bit for bit, for every count, so a checkpoint may continue on another.  Or a
+                      callable returning the count, asked before each stretch of steps between
+                      samples (a scheduler giving a task more cores as others finish).
     checkpoint        a dict from ``on_checkpoint`` to continue from.
     on_checkpoint     called with a dict of arrays every ``checkpoint_every`` sample units
                       (strain, or time for the pulled chain).
     """
     t0 = time.perf_counter()
     kind = kinds.of(scene)
-    check_threads(threads)
-    model = kind.model(scene, packing, threads=threads)
+    share = threads if callable(threads) else (lambda: threads)
+    model = kind.model(scene, packing, threads=check_threads(share()))
+    core_time = (time.perf_counter() - t0) * model.threads
     catalogue = kind.catalogue
     plan, total = schedule(scene, model)
     sched = {name: steps for name, (steps, _) in plan.items()}
@@ -172,7 +177,10 @@ def run(scene, packing=None, checkpoint=None, on_checkpoint=None, checkpoint_eve
     for e in events:
         if e < model.step:
             continue
+        model.threads = check_threads(share())
+        t1 = time.perf_counter()
         model.advance(e - model.step)
+        core_time += (time.perf_counter() - t1) * model.threads
         model.ready()
         shared = {}
         for name, steps in sched.items():
@@ -200,4 +208,4 @@ def run(scene, packing=None, checkpoint=None, on_checkpoint=None, checkpoint_eve
     info = model.summary()
     return Result(scene=scene, samples=samples, data=data, meta=meta, n_steps=total,
                   wall_time=time.perf_counter() - t0, n_builds=info["n_builds"], box=info["box"], coords=coords,
-                  particle_fields=info.get("particle_fields", {}))
+                  particle_fields=info.get("particle_fields", {}), core_time=core_time)

@@ -41,13 +41,14 @@ def available():
 
 
 def check(threads):
-    """Raise ValueError, naming the value and the fix, when ``threads`` cannot be given."""
+    """``threads``, or ValueError naming the value and the fix when it cannot be given."""
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise ValueError(f"threads = {threads!r}: must be a whole number >= 1 (1 runs on one core)")
     if threads > available():
         raise ValueError(f"threads = {threads}: more than numba's pool of {available()} threads in this "
                          f"process (NUMBA_NUM_THREADS, default the machine's cores); use threads <= {available()}, "
                          f"or set NUMBA_NUM_THREADS={threads} before Python starts")
+    return threads
 
 
 @contextlib.contextmanager

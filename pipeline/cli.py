@@ -13,6 +13,7 @@
     chainshear export STUDY.toml        snapshots of one task as extended XYZ (OVITO)
     chainshear crosscheck STUDY.toml --sel DIM=VALUE ...   one task in chainshear and LAMMPS
     chainshear bench --vs-lammps        whole Fig. 1 runs in both engines, one core, side by side
+    chainshear bench --threads 1,2      whole runs on 1 and 2 threads, the 2-process ceiling, LAMMPS on 2 ranks
                                         (--repeat 5: each five times, median and ratio range)
 
 Exit codes: 0 success, 1 some task failed, 2 bad input (nothing was run or changed),
@@ -392,8 +393,20 @@ def cmd_bench(args):
         from .bench import main as pipeline_bench
 
         return pipeline_bench()
-    from chainshear.engine.bench import main as bench_main
+    from chainshear.engine.bench import main as bench_main, thread_scaling
 
+    if args.threads:
+        try:
+            counts = tuple(int(k) for k in args.threads.split(","))
+        except ValueError:
+            print(f"--threads {args.threads!r}: give counts separated by commas, e.g. --threads 1,2", file=sys.stderr)
+            return 2
+        if 1 not in counts or min(counts) < 1:
+            print(f"--threads {args.threads!r}: include 1 (the speed-ups are over one thread)", file=sys.stderr)
+            return 2
+        thread_scaling(sizes=tuple(args.sizes or ((4096, 16384) if args.quick else (4096, 65536, 262144))),
+                       strain=args.strain or (0.5 if args.quick else 2.0), threads=counts, repeat=args.repeat)
+        return 0
     return bench_main(quick=args.quick, sizes=args.sizes, vs_lammps=args.vs_lammps, repeat=args.repeat)
 
 
@@ -461,6 +474,10 @@ def _tool_parsers(sub, common):
                    help="whole runs of the Fig. 1 scenes in chainshear and LAMMPS, one core, side by side")
     b.add_argument("--repeat", type=int, default=1,
                    help="each whole run this many times (alternating with LAMMPS'): median run and ratio range")
+    b.add_argument("--threads", default=None,
+                   help="instead: whole runs on these thread counts (e.g. 1,2) beside the ceiling of as many "
+                        "one-thread processes and LAMMPS on as many MPI ranks (default sizes 4096, 65536, 262144)")
+    b.add_argument("--strain", type=float, default=None, help="with --threads: the runs' final strain (default 2)")
     b.set_defaults(func=cmd_bench)
 
     c = sub.add_parser("crosscheck", parents=[common],

@@ -76,6 +76,7 @@ def result_to_dataset(result, attrs=None):
     common = {
         "scene_json": json.dumps(scene.to_dict(), sort_keys=True),
         "wall_time": float(result.wall_time),
+        "core_time": float(result.core_time),
         "n_steps": int(result.n_steps),
         "n_builds": int(result.n_builds),
         "box_x": float(result.box[0]),
@@ -215,6 +216,7 @@ def _task_variables(study, task_datasets, st):
     its hash, its packing's and where it was cut from."""
     shape = study.shape
     wall, steps, box = np.full(shape, np.nan), np.full(shape, np.nan), np.full(shape + (2,), np.nan)
+    core = np.full(shape, np.nan)
     hashes, packings, sources = (np.full(shape, "", dtype=object) for _ in range(3))
     for t in study.tasks:
         hashes[t.index] = t.hash
@@ -223,6 +225,7 @@ def _task_variables(study, task_datasets, st):
         if ds is not None:
             sources[t.index] = str(ds.attrs.get("cut_from_task", ""))
             wall[t.index] = ds.attrs.get("wall_time", np.nan)
+            core[t.index] = ds.attrs.get("core_time", wall[t.index])
             steps[t.index] = ds.attrs.get("n_steps", np.nan)
             box[t.index] = (ds.attrs.get("box_x", np.nan), ds.attrs.get("box_y", np.nan))
     dims = [d for d, _ in study.dims]
@@ -230,6 +233,7 @@ def _task_variables(study, task_datasets, st):
         "task_status": xr.Variable(dims, st, {"units": "1", "long_name": "task status", "flag_values": FLAG_VALUES,
                                               "flag_meanings": FLAG_MEANINGS}),
         "wall_time": xr.Variable(dims, wall, {"units": "s", "long_name": "wall-clock time of the task"}),
+        "core_time": xr.Variable(dims, core, {"units": "s", "long_name": "core time of the task (wall time x threads)"}),
         "n_steps": xr.Variable(dims, steps, {"units": "1", "long_name": "integration steps of the task"}),
         "box_x": xr.Variable(dims, box[..., 0], {"units": "length", "long_name": "box width L_x"}),
         "box_y": xr.Variable(dims, box[..., 1], {"units": "length", "long_name": "box height L_y"}),

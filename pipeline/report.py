@@ -107,7 +107,7 @@ def _flips(pairs):
 
 def _cost_row(name, st, ds):
     used = ds.task_status == TaskState.DONE  # an accuracy study's unneeded seeds are not its cost
-    wall = float(np.nansum(ds.wall_time.where(used).values))
+    wall = float(np.nansum((ds.core_time if "core_time" in ds else ds.wall_time).where(used).values))
     n_cut = int(((ds.cut_from_task != "") & used).sum()) if "cut_from_task" in ds else 0
     tasks = f"{int(used.sum())}" + (f" ({n_cut} cut from longer runs)" if n_cut else "")
     return (f"| {name} | {tasks} | {time_steps(st)} | {wall:.0f} | "
@@ -191,7 +191,7 @@ def write_report(studies, store, against=None):
         head += f" on {_cell(against)} |"
     lines += [head, "|---" * head.count(" |") + "|"] + table
     lines += ["", "## Cost of each study", "", "| study | tasks | time step dt | core-seconds (sum of task wall "
-              "times) | wall time of the last run that computed |", "|---|---|---|---|---|"] + cost + sections
+              "times x their threads) | wall time of the last run that computed |", "|---|---|---|---|---|"] + cost + sections
     path = os.path.join(store, "report.md")
     from .store import write_text
 

@@ -90,7 +90,9 @@ def make_client(scheduler, workers=None):
         import dask
 
         n = workers or os.cpu_count() or 1
-        os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # inherited by worker processes
+        # inherited by the worker processes: numba's pool may hold every core, for the tasks
+        # that are given more than one as the others finish (pipeline/cores.py)
+        os.environ.setdefault("NUMBA_NUM_THREADS", str(os.cpu_count() or 1))
         kw = {"host": "127.0.0.1"} if scheduler == "local" else {}  # threads talk in-process
         with dask.config.set(QUIET_CLUSTER):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=(scheduler == "local"),
@@ -360,12 +362,14 @@ class _Compute:
         self._compute(later, desc)
 
     def _compute(self, todo, desc):
+        from .cores import may_share
         from .tasks import warm_up
 
         run = self.run
         if not todo:
             return
-        warm_up([t.scene for t in todo], log=None if run.quiet else run.log)
+        threaded = [t.scene for t in todo if may_share(t)] if run.cluster.scheduler != "threads" else []
+        warm_up([t.scene for t in todo], log=None if run.quiet else run.log, threaded=threaded)
         # the costliest first (by the cost estimate), so that no long task starts last while the
         # other workers wait; the order changes no result
         todo = sorted(todo, key=lambda t: -(t.cost[1] + t.cost[2]))
@@ -480,7 +484,7 @@ def _cut_from_longer(run, t):
         ds = cut(src, scene, plan) if plan is not None else None
         if ds is None:
             continue
-        ds.attrs["wall_time"] = time.perf_counter() - t0
+        ds.attrs["wall_time"] = ds.attrs["core_time"] = time.perf_counter() - t0
         _record(run, t, ds, None, how="cut")
         return True
     return False
@@ -494,6 +498,7 @@ def _fail(run, t, err):
 
 
 def _run_sync(run, todo, needed, packings, desc=None):
+    from .cores import may_share
     from .tasks import prepare_packing, run_task
 
     study, store = run.study, run.store
@@ -505,10 +510,12 @@ def _run_sync(run, todo, needed, packings, desc=None):
                 arrays = None
                 if t.packing_hash is not None:
                     if t.packing_hash not in packings:
-                        packings[t.packing_hash] = prepare_packing(needed[t.packing_hash].scene)
+                        packings[t.packing_hash] = prepare_packing(needed[t.packing_hash].scene,
+                                                                   share="all" if may_share(t) else None)
                         store.save_packing(t.packing_hash, packings[t.packing_hash])
                     arrays = packings[t.packing_hash]
-                ds, pds, _ = run_task(t.scene, t.hash, arrays, store.checkpoint_path(t.hash), study.checkpoint_every)
+                ds, pds, _ = run_task(t.scene, t.hash, arrays, store.checkpoint_path(t.hash), study.checkpoint_every,
+                                      share="all" if may_share(t) else None)
                 _record(run, t, ds, pds)
                 prog.update(done=1, running=0)
             except Exception as err:  # recorded, the others go on
@@ -521,11 +528,14 @@ def _run_sync(run, todo, needed, packings, desc=None):
 def _run_dask(run, todo, needed, packings, client, desc=None):
     from dask.distributed import as_completed
 
+    from .cores import may_share
     from .tasks import prepare_packing, run_task
 
     study, store = run.study, run.store
     prog = _Progress(len(todo), run.quiet, desc or study.name)
+    share = _share(run, client)
     try:
+        share.publish(len(todo))
         pk_futures = {}
         for h, t in needed.items():
             if h in packings:
@@ -534,13 +544,15 @@ def _run_dask(run, todo, needed, packings, client, desc=None):
                 pk_futures[h] = client.scatter([packings[h]], hash=False)[0]
             else:
                 # ahead of every run (the runs wait for them), in the order of the runs needing them
-                pk_futures[h] = client.submit(prepare_packing, t.scene, key=f"prepare-{h}", pure=False,
+                pk_futures[h] = client.submit(prepare_packing, t.scene, share.name if may_share(t) else None,
+                                              key=f"prepare-{h}", pure=False,
                                               priority=len(todo) + len(needed) - len(pk_futures))
         run_futures = {}
         for rank, t in enumerate(todo):  # todo comes costliest first; dask runs higher priorities first
             pk = pk_futures.get(t.packing_hash) if t.packing_hash else None
             f = client.submit(run_task, t.scene, t.hash, pk, store.checkpoint_path(t.hash), study.checkpoint_every,
-                              key=f"run-{t.hash}", pure=False, priority=len(todo) - rank)
+                              share.name if may_share(t) else None, key=f"run-{t.hash}", pure=False,
+                              priority=len(todo) - rank)
             run_futures[f.key] = (f, t)
         saved_pk = set(packings)
         watch = as_completed([f for f, _ in run_futures.values()] +
@@ -555,6 +567,7 @@ def _run_dask(run, todo, needed, packings, client, desc=None):
                 continue
             f, t = run_futures[key]
             remaining -= 1
+            share.publish(remaining)
             try:
                 ds, pds, _ = fut.result()
                 _record(run, t, ds, pds)
@@ -564,4 +577,15 @@ def _run_dask(run, todo, needed, packings, client, desc=None):
                 prog.update(done=1, running=min(remaining, len(client.nthreads())), failed=1)
             fut.release()
     finally:
+        share.close()
         prog.close()
+
+
+def _share(run, client):
+    """The run's :class:`~pipeline.cores.Share` of the cores: a LocalCluster's are this
+    machine's, a cluster's its workers' threads; the threads scheduler keeps one per task."""
+    from .cores import Share, machine_cores
+
+    scheduler = run.cluster.scheduler
+    cores = machine_cores() if scheduler in ("local", "threads") else sum(client.nthreads().values())
+    return Share(client, cores, enabled=scheduler != "threads")

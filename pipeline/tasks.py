@@ -17,15 +17,30 @@ from .store import write_npz
 
 
 def _single_threaded():
-    # kernels are serial; one numba/BLAS thread per worker keeps dask's workers from oversubscribing
-    for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    # one BLAS/OpenMP thread per worker keeps dask's workers from oversubscribing; numba's own
+    # threads are the engine's, given per task (pipeline/cores.py)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
 
 
-def prepare_packing(scene_dict):
+def _threads(share):
+    """engine.run's ``threads``: the run's share of the cores (pipeline/cores.py), every core of
+    this process's numba pool (``share="all"``: the sync scheduler, one task at a time), or one."""
+    from chainshear.engine.threads import available
+
+    from .cores import poller
+
+    if share == "all":
+        return available()
+    return poller(share) if share else 1
+
+
+def prepare_packing(scene_dict, share=None):
+    """A sample's packing as arrays, FIRE on the run's current share of the cores."""
     _single_threaded()
     scene = scene_from_dict(scene_dict)
-    return kinds.of(scene).prepare(scene).to_arrays()
+    threads = _threads(share)
+    return kinds.of(scene).prepare(scene, threads=threads() if callable(threads) else threads).to_arrays()
 
 
 def _load_checkpoint(path, task_hash):
@@ -39,8 +54,9 @@ def _load_checkpoint(path, task_hash):
         return None
 
 
-def run_task(scene_dict, task_hash, packing_arrays=None, checkpoint_path=None, checkpoint_every=None):
-    """Run one task; returns (dataset, per-particle dataset or None, resumed_from_step)."""
+def run_task(scene_dict, task_hash, packing_arrays=None, checkpoint_path=None, checkpoint_every=None, share=None):
+    """Run one task; returns (dataset, per-particle dataset or None, resumed_from_step).
+    ``share``: how many threads it may use (:func:`_threads`); the result is the same bits."""
     _single_threaded()
     scene = scene_from_dict(scene_dict)
     kind = kinds.of(scene)
@@ -58,37 +74,49 @@ def run_task(scene_dict, task_hash, packing_arrays=None, checkpoint_path=None, c
             writable[0] = False
 
     result = engine.run(scene, packing=packing, checkpoint=ckpt, on_checkpoint=save,
-                        checkpoint_every=checkpoint_every)
+                        checkpoint_every=checkpoint_every, threads=_threads(share))
     ds, pds = result_to_dataset(result, attrs={"engine_version": engine.__version__})
     resumed = int(ckpt["step"]) if ckpt is not None else 0
     ds.attrs["resumed_from_step"] = resumed
     return ds, pds, resumed
 
 
-def warm_up(scene_dicts, log=None):
+def warm_up(scene_dicts, log=None, threaded=()):
     """Compile (or load from numba's cache) every kernel specialisation the given scenes need,
     once, in the driver, before fanning out -- so workers only read the cache and never race to
     write it.  Each scene kind makes a tiny scene with the same force terms and the same
     observables (:attr:`engine.kinds.SceneKind.warm_up`); scenes that share one are compiled once.
     ``log``: told once, when numba starts compiling rather than loading (a first run after an
-    install, or a new combination of force terms), what is compiled and about how long it takes."""
+    install, or a new combination of force terms), what is compiled and about how long it takes.
+    ``threaded``: the scenes (among ``scene_dicts``) that may run on several threads, whose
+    kernels' threaded twins are compiled too."""
     from chainshear.engine import compiled
+    from chainshear.engine.threads import available
 
-    seen, scenes = set(), []
-    for d in scene_dicts:
-        scene = scene_from_dict(d)
-        tiny = kinds.of(scene).warm_up(scene)
-        key = digest(tiny.to_dict())
-        if key not in seen:
-            seen.add(key)
-            scenes.append((scene, tiny))
+    def tiny_scenes(dicts):
+        seen, out = set(), []
+        for d in dicts:
+            scene = scene_from_dict(d)
+            tiny = kinds.of(scene).warm_up(scene)
+            key = digest(tiny.to_dict())
+            if key not in seen:
+                seen.add(key)
+                out.append((scene, tiny))
+        return out
+
+    scenes = tiny_scenes(scene_dicts)
+    twins = tiny_scenes(threaded) if available() > 1 else []
     sets = compiled.kernel_sets([s for s, _ in scenes])
+    twin_sets = compiled.kernel_sets([s for s, _ in twins])
 
     def announce():
         if log is not None:
-            log(f"compiling the engine for this machine now: {len(sets)} kernel set(s), about "
-                f"{compiled.compile_seconds(sets):.0f} s (numba caches them for later runs)")
+            extra = f" and {len(twin_sets)} threaded" if twin_sets else ""
+            log(f"compiling the engine for this machine now: {len(sets)} kernel set(s){extra}, about "
+                f"{compiled.compile_seconds(sets, twin_sets):.0f} s (numba caches them for later runs)")
 
     with compiled.on_first_compile(announce):
         for _, tiny in scenes:
             engine.run(tiny)
+        for _, tiny in twins:
+            engine.run(tiny, threads=2)

@@ -70,3 +70,18 @@ def test_an_impossible_thread_count_is_refused_before_anything_runs(threads, wor
     with pytest.raises(ValueError, match=words) as err:
         run(SCENES["cyclic"], threads=threads)
     assert repr(threads) in str(err.value) or str(threads) in str(err.value)
+
+
+def test_a_thread_count_that_changes_between_samples_gives_the_same_bits():
+    """engine.run(threads=callable): a scheduler may give a running task more cores as other
+    tasks finish (pipeline/cores.py); the run is the same bits as on one thread."""
+    scene = SCENES["chain"]
+    pk = prepare(scene)
+    asked = []
+
+    def share():
+        asked.append(1 + len(asked) % 3)  # 1, 2, 3, 1, 2, 3, ...
+        return asked[-1]
+
+    assert _bits(run(scene, pk, threads=share)) == _bits(run(scene, pk, threads=1))
+    assert len(set(asked)) == 3, "the count was not asked between samples"

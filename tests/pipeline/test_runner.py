@@ -592,3 +592,34 @@ def test_a_sweep_over_the_final_strain_computes_only_the_longest_runs(tmp_path, 
         beyond = got.sigma_xy.sel(strain=slice(g + 0.01, None))
         assert beyond.size and bool(np.isnan(beyond).all())  # the study's axis runs to 0.5: NaN after g
         assert (got.cut_from_task != "").all() and (ref.cut_from_task == "").all()
+
+
+def test_the_share_of_the_cores_grows_as_tasks_finish():
+    """pipeline/cores.py: one thread per task while the tasks outnumber the cores, then an equal
+    share of them; a study of one task takes every core."""
+    from chainshear.pipeline.cores import threads_per_task
+
+    assert [threads_per_task(2, r) for r in (5, 2, 1, 0)] == [1, 1, 2, 2]
+    assert [threads_per_task(16, r) for r in (40, 16, 5, 3, 1)] == [1, 1, 3, 5, 16]
+
+
+def test_a_long_task_alone_runs_on_every_core_with_the_bits_of_one(tmp_path, monkeypatch):
+    """A study whose one task is long enough to share (here: the threshold lowered) runs it on
+    the local cluster's cores (its core time is about twice its wall time) and gives the bits
+    of the same task on one thread (the sync scheduler with sharing off)."""
+    from chainshear.pipeline import cores
+
+    if cores.machine_cores() < 2:
+        pytest.skip("one core")
+    path = tmp_path / "one.toml"
+    path.write_text('name = "one"\n[scene]\nn_particles = 4096\n[scene.protocol]\nrate = 0.05\nstrain = 0.6\n'
+                    '[scene.observables]\nsigma_xy = {every = 0.05}\n[sweep]\nseed = [0]\n')
+    st = load_study(str(path))
+    monkeypatch.setattr(cores, "THREADED_AFTER", 0.0)
+    run_study(st, str(tmp_path / "shared"), scheduler="local", workers=1, quiet=True)
+    monkeypatch.setattr(cores, "THREADED_AFTER", float("inf"))
+    run_study(st, str(tmp_path / "alone"), scheduler="sync", quiet=True)
+    with xr.open_dataset(tmp_path / "shared" / "one.nc") as a, xr.open_dataset(tmp_path / "alone" / "one.nc") as b:
+        assert a.sigma_xy.values.tobytes() == b.sigma_xy.values.tobytes()
+        assert float(a.core_time.sum()) > 1.6 * float(a.wall_time.sum()), "the task did not run on two threads"
+        assert float(b.core_time.sum()) == pytest.approx(float(b.wall_time.sum()), rel=0.05)
