@@ -87,7 +87,9 @@ Pairs = namedtuple("Pairs", ["pi", "pj", "pc"])
 #: b's pairs of the bulk part are pi[bulk[b]:bulk[b + 1]] (of the plane part the same with
 #: ``cross``), and slot ``blocks`` holds the pairs that fit no block, summed last, alone;
 #: tally (blocks + 1,) scratch of :func:`arrange`.
-Blocks = namedtuple("Blocks", ["strip", "label", "bulk", "cross", "tally"])
+#: members (N,) the particles grouped by strip (increasing index within each), strip s holding
+#: members[first[s]:first[s + 1]]: the order of the bulk search (:func:`group`).
+Blocks = namedtuple("Blocks", ["strip", "label", "bulk", "cross", "tally", "members", "first"])
 
 
 def n_blocks(ncy, block_rows):
@@ -104,7 +106,7 @@ def _blocks(n, ncy, block_rows):
     strip = np.minimum(np.arange(ncy) // block_rows, nb - 1).astype(np.int32)
     i64 = np.int64
     return Blocks(strip, np.zeros(n, dtype=np.int32), np.zeros(nb + 2, dtype=i64), np.zeros(nb + 2, dtype=i64),
-                  np.zeros(nb + 1, dtype=i64))
+                  np.zeros(nb + 1, dtype=i64), np.arange(n, dtype=np.int32), np.array([0] + [n] * nb, dtype=i64))
 
 
 #: the particles sorted by cell (a stable counting sort: increasing index within each cell), with
@@ -281,18 +283,22 @@ def _exclusions(excl_prev, excl_next, i):
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
-    """Write, from index ``start`` of ``nl.spare``, every pair closer than r_i + r_j + skin
-    between particles not marked in ``skip`` (None: all), each pair once; cells must be sorted
-    (:func:`fill_cells`).  Returns the number of pairs written or, past the arrays' capacity,
-    counted.  Bonded partners (``excl_prev``/``excl_next``, the list's exclusions, or None) are
-    left out.
+    """Write, from index ``start`` of ``pi``/``pj``/``pc``, every pair closer than r_i + r_j +
+    skin between particles not marked in ``skip`` (None: all), each pair once; cells must be
+    sorted (:func:`fill_cells`) and the particles grouped by strip (:func:`group`).  Returns the
+    number of pairs written or, past the arrays' capacity, counted; the blocks' offsets go to
+    ``nl.blocks.bulk``.  Bonded partners (``excl_prev``/``excl_next``, the list's exclusions, or
+    None) are left out.
 
     Half stencil: from particle i, the later particles of its own cell, the next cell in its
     row, and the three cells of the row above -- for the top row, the bottom row seen through
     the sliding plane, i.e. the columns around x_i - offset.  Needs ncx, ncy >= 3.  Pairs come
-    in order of i, then of the stencil cell, then of j within the cell."""
+    by strip of i (so j is in i's strip or the next one: the pair is in i's block), then by i,
+    then by the stencil cell, then by j within the cell."""
     # the list's arrays as locals: the hot loop then touches no tuple fields
-    ncx, ncy, cells, (pi, pj, pc) = nl.ncx, nl.ncy, nl.cells, nl.spare
+    ncx, ncy, cells, pi, pj, pc = nl.ncx, nl.ncy, nl.cells, nl.pi, nl.pj, nl.pc
+    members, first, seg = nl.blocks.members, nl.blocks.first, nl.blocks.bulk
+    nstrips = first.shape[0] - 1
     cstart, cell, rank, sskip, order = cells.start, cells.cell, cells.rank, cells.skip, cells.order
     sx, sy, sr = cells.x, cells.y, cells.r
     skin = nl.skin
@@ -308,71 +314,76 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
     lo = np.empty(5, dtype=np.int64)  # the stencil's slot ranges, adjacent ones merged
     hi = np.empty(5, dtype=np.int64)
     count = start
-    for i in range(n):
-        if skip is not None:
-            if skip[i]:
-                continue
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        ri = rad[i]
-        e0, e1 = _exclusions(excl_prev, excl_next, i)
-        ci = cell[i]  # the cell fill_cells put it in
-        cy = ci // ncx
-        cx = ci - cy * ncx
-        nr = 0
-        wraps = not interior  # whether any stencil cell lies across a periodic boundary
-        for k in range(5):
-            if k == 0:
-                m0 = rank[i] + 1
-                m1 = cstart[ci + 1]
-            else:
-                if k == 1:
-                    col = cx + 1
-                    wraps |= col >= ncx
-                    c = cy * ncx + _wrap_col(col, ncx)
+    for st in range(nstrips):
+        seg[st] = count
+        for k in range(first[st], first[st + 1]):
+            i = members[k]
+            if skip is not None:
+                if skip[i]:
+                    continue
+            xi = pos[i, 0]
+            yi = pos[i, 1]
+            ri = rad[i]
+            e0, e1 = _exclusions(excl_prev, excl_next, i)
+            ci = cell[i]  # the cell fill_cells put it in
+            cy = ci // ncx
+            cx = ci - cy * ncx
+            nr = 0
+            wraps = not interior  # whether any stencil cell lies across a periodic boundary
+            for k in range(5):
+                if k == 0:
+                    m0 = rank[i] + 1
+                    m1 = cstart[ci + 1]
                 else:
-                    row = cy + 1
-                    xs = xi
-                    if row >= ncy:
-                        wraps = True
-                        row = 0
-                        xs = xi - offset
-                        if xs < 0.0:
-                            xs += Lx
-                    col = min(int(xs / cw), ncx - 1) + k - 3
-                    wraps |= col < 0 or col >= ncx
-                    c = row * ncx + _wrap_col(col, ncx)
-                m0 = cstart[c]
-                m1 = cstart[c + 1]
-            # cells next to each other in a row are next to each other in the slots: one
-            # range (the same slots in the same order), so the inner loop exits twice, not 5 times
-            if nr > 0 and m0 == hi[nr - 1]:
-                hi[nr - 1] = m1
-            else:
-                lo[nr] = m0
-                hi[nr] = m1
-                nr += 1
-        for q in range(nr):
-            for m in range(lo[q], hi[q]):
-                if skip is not None:
-                    if sskip[m]:
-                        continue
-                if wraps:
-                    dx, dy = displacement(xi, yi, sx[m], sy[m], Lx, Ly, offset)
-                else:  # all partners in neighbouring cells, none across a boundary: the direct vector
-                    dx = xi - sx[m]
-                    dy = yi - sy[m]
-                s = ri + sr[m]
-                rc = s + skin
-                # branch-free: about a quarter of the candidates pass, which no predictor
-                # guesses; every candidate is written at the next free index, and only those
-                # that pass move the index on (the same pairs in the same order as with a branch)
-                j = order[m]
-                w = min(count, last)
-                pi[w] = i
-                pj[w] = j
-                pc[w] = s
-                count += (dx * dx + dy * dy < rc * rc) & (j != e0) & (j != e1)
+                    if k == 1:
+                        col = cx + 1
+                        wraps |= col >= ncx
+                        c = cy * ncx + _wrap_col(col, ncx)
+                    else:
+                        row = cy + 1
+                        xs = xi
+                        if row >= ncy:
+                            wraps = True
+                            row = 0
+                            xs = xi - offset
+                            if xs < 0.0:
+                                xs += Lx
+                        col = min(int(xs / cw), ncx - 1) + k - 3
+                        wraps |= col < 0 or col >= ncx
+                        c = row * ncx + _wrap_col(col, ncx)
+                    m0 = cstart[c]
+                    m1 = cstart[c + 1]
+                # cells next to each other in a row are next to each other in the slots: one
+                # range (the same slots in the same order), so the inner loop exits twice, not 5 times
+                if nr > 0 and m0 == hi[nr - 1]:
+                    hi[nr - 1] = m1
+                else:
+                    lo[nr] = m0
+                    hi[nr] = m1
+                    nr += 1
+            for q in range(nr):
+                for m in range(lo[q], hi[q]):
+                    if skip is not None:
+                        if sskip[m]:
+                            continue
+                    if wraps:
+                        dx, dy = displacement(xi, yi, sx[m], sy[m], Lx, Ly, offset)
+                    else:  # all partners in neighbouring cells, none across a boundary: the direct vector
+                        dx = xi - sx[m]
+                        dy = yi - sy[m]
+                    s = ri + sr[m]
+                    rc = s + skin
+                    # branch-free: about a quarter of the candidates pass, which no predictor
+                    # guesses; every candidate is written at the next free index, and only those
+                    # that pass move the index on (the same pairs in the same order as with a branch)
+                    j = order[m]
+                    w = min(count, last)
+                    pi[w] = i
+                    pj[w] = j
+                    pc[w] = s
+                    count += (dx * dx + dy * dy < rc * rc) & (j != e0) & (j != e1)
+    seg[nstrips] = count  # the bulk search leaves no pair to the serial rest
+    seg[nstrips + 1] = count
     return count - start
 
 
@@ -644,10 +655,31 @@ def set_labels(nl, only_zone):
 
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def group(nl):
+    """Group the particles by strip (``label``), in increasing index within each: the order in
+    which :func:`build` searches, so that its pairs come block by block (a stable counting sort)."""
+    blk = nl.blocks
+    label, members, first, tally = blk.label, blk.members, blk.first, blk.tally
+    nstrips = first.shape[0] - 1
+    tally[:] = 0
+    for i in range(label.shape[0]):
+        tally[label[i]] += 1
+    first[0] = 0
+    for st in range(nstrips):
+        first[st + 1] = first[st] + tally[st]
+        tally[st] = first[st]
+    for i in range(label.shape[0]):
+        st = label[i]
+        members[tally[st]] = i
+        tally[st] += 1
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def arrange(nl, start, n, seg):
     """Move the ``n`` pairs the search wrote from ``start`` of ``nl.spare`` to the same slots of
     ``pi``/``pj``/``pc``, grouped by block (:func:`_block_of`) and in search order within each
-    block (a stable counting sort), and write the blocks' offsets into ``seg``."""
+    block (a stable counting sort), and write the blocks' offsets into ``seg``: the plane part's
+    pairs (the bulk search writes its pairs block by block itself)."""
     spi, spj, spc = nl.spare
     pi, pj, pc = nl.pi, nl.pj, nl.pc
     label, tally = nl.blocks.label, nl.blocks.tally
@@ -711,6 +743,7 @@ def refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
             r = min(int(pos[i, 1] / ch), ncy - 1)
             zone[i] = r < nl.plane_rows or r >= ncy - nl.plane_rows
         set_labels(nl, False)
+        group(nl)
         nb = build(nl, pos, rad, Lx, Ly, offset, zone, nl.excl_prev, nl.excl_next, 0)
     else:
         set_labels(nl, True)
@@ -720,8 +753,6 @@ def refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
         if mode == FULL:
             counts[0] = -1
         return mode, nb + nc
-    if mode == FULL:
-        arrange(nl, 0, nb, nl.blocks.bulk)
     arrange(nl, nb, nc, nl.blocks.cross)
     if mode == FULL:
         set_reference(nl.bulk, pos, Ly, ncy, strain)

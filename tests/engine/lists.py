@@ -9,15 +9,10 @@ from chainshear.engine.space import displacement
 
 @njit(cache=True, nogil=True)
 def build_all(nl, pos, rad, Lx, Ly, offset):
-    """One list of all pairs, in one part, in search order in ``nl.pi``/``pj``/``pc`` (cells
-    filled here); returns the count."""
+    """One list of all pairs, in one part (cells filled here; the particles in the one strip a
+    new list has); returns the count."""
     fill_cells(nl, pos, rad, Lx, Ly)
-    n = build(nl, pos, rad, Lx, Ly, offset, None, nl.excl_prev, nl.excl_next, 0)
-    m = min(n, nl.pi.shape[0])
-    nl.pi[:m] = nl.spare.pi[:m]
-    nl.pj[:m] = nl.spare.pj[:m]
-    nl.pc[:m] = nl.spare.pc[:m]
-    return n
+    return build(nl, pos, rad, Lx, Ly, offset, None, nl.excl_prev, nl.excl_next, 0)
 
 
 @njit(cache=True, nogil=True)
