@@ -32,7 +32,7 @@ import numpy as np
 from . import kinds
 from .observe import SHEARED
 from .packing import prepare
-from .scene import Chains, Observables, Protocol, Scene
+from .scene import Chains, Numerics, Observables, Protocol, Scene
 from .sheared import ShearedPacking
 from .simulate import schedule
 
@@ -227,16 +227,22 @@ def _side_by_side(scene, packing, n=2):
         return [float(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
 
 
-def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_lammps=True, repeat=1):
+def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_lammps=True, repeat=1, dt=None,
+                   rate=0.05, chains=True):
     """Print (and return) whole runs on 1 and more threads beside the ceiling (as many one-thread
     runs side by side in processes) and LAMMPS on as many MPI ranks, for the Fig. 1 scene without
-    a chain and with L = W (a chain of sqrt(N) beads across the sliding plane)."""
+    a chain and with L = W (a chain of sqrt(N) beads across the sliding plane).  ``dt``: the time
+    step (default: the scene's 0.005, except 0.0025 from N = 262144 on, where the sliding plane's
+    start-up shock at rate x Ly overlaps disks past the alarm at 0.005).  ``rate``: the shear rate
+    (at 5e-2 a 262144-disk box is out of reach from rest: its images hit the packing at 51 length
+    units per time, faster than a contact can stop a disk); ``chains``: the L = W scenes too."""
     from . import lammps as lmp
     from .simulate import run
 
     vs_lammps = vs_lammps and lmp.available()
     top = max(threads)
-    print(f"Whole runs from rest to strain {strain}, rate 5e-2, dt = 0.005, observables off, on {', '.join(map(str, threads))} "
+    print(f"Whole runs from rest to strain {strain}, rate {rate:g}, dt = {dt or '0.005 (0.0025 from N = 262144)'}, "
+          f"observables off, on {', '.join(map(str, threads))} "
           f"threads; 'ceiling': {top} one-thread runs side by side in {top} processes (their throughput over one run's); "
           f"'efficiency': the speed-up on {top} threads over the ceiling"
           + (f"; LAMMPS {lmp.version()} on 1 and {top} MPI ranks (mpiexec, start-up included), the same packing"
@@ -248,10 +254,14 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
     print(head)
     rows = []
     for n in sizes:
-        base = Scene(n_particles=n, protocol=Protocol(rate=0.05, strain=strain), observables=Observables(sigma_xy=None))
+        step = dt or (0.0025 if n >= 262144 else 0.005)
+        base = Scene(n_particles=n, protocol=Protocol(rate=rate, strain=strain), observables=Observables(sigma_xy=None),
+                     numerics=Numerics(dt=step))
         w = int(round(math.sqrt(n)))
-        for label, scene in ((f"N = {n}, no chain", base),
-                             (f"N = {n}, L = W = {w}", base.replace(chains=Chains(count=1, length=w)))):
+        scenes = [(f"N = {n}, no chain", base)]
+        if chains:
+            scenes.append((f"N = {n}, L = W = {w}", base.replace(chains=Chains(count=1, length=w))))
+        for label, scene in scenes:
             for k in sorted(set(threads)):
                 run(kinds.of(scene).warm_up(scene), threads=k)
             t0 = time.perf_counter()
@@ -272,10 +282,14 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
             line = f"  {label:22s} {prep:8.1f}" + "".join(f" {med[k]:10.2f}" for k in threads)
             line += f" {speedup:7.2f}x {ceiling:6.2f}x {100 * speedup / ceiling:5.0f}%"
             if vs_lammps:
-                l1 = lmp.shear_on_ranks(scene, pk, 1)
-                lk = lmp.shear_on_ranks(scene, pk, top)
-                row.update(lammps={1: l1, top: lk}, vs_lammps=lk / med[top])
-                line += f" {l1:9.2f} {lk:9.2f} {lk / med[top]:8.2f}x"
+                try:
+                    l1 = lmp.shear_on_ranks(scene, pk, 1)
+                    lk = lmp.shear_on_ranks(scene, pk, top)
+                    row.update(lammps={1: l1, top: lk}, vs_lammps=lk / med[top])
+                    line += f" {l1:9.2f} {lk:9.2f} {lk / med[top]:8.2f}x"
+                except RuntimeError as err:  # a LAMMPS failure is LAMMPS' figure missing, not the table's
+                    row.update(lammps_error=str(err))
+                    line += f"  LAMMPS: {err}"
             print(line, flush=True)
             rows.append(row)
     print()

@@ -326,16 +326,22 @@ def shear_on_ranks(scene, packing, ranks):
         with open(data, "w") as fh:
             fh.write(text)
         fixes, total = _shear_commands(scene)
+        if ranks > 1 and _terms.REGISTRY["bonds"].declared(scene):
+            # a bond's partner must be a ghost of the rank holding the other bead: in a tilted box
+            # just flipped, LAMMPS' default ghost cut-off (the pair cut-off plus the skin) missed
+            # bead pairs of an N = 65536 chain ("bond atoms missing"); two of it are enough
+            fixes.insert(0, f"comm_modify cutoff {2.0 * (2.0 * float(packing.rad.max()) + scene.numerics.skin)!r}")
         script = os.path.join(tmp, "in.shear")
         with open(script, "w") as fh:
             fh.write("\n".join(lammps_input(scene, packing, data, radii, rests) + fixes + [f"run {total}"]) + "\n")
         env = dict(os.environ, OMP_NUM_THREADS="1")
         t0 = time.perf_counter()
-        r = subprocess.run([mpiexec, "-np", str(ranks), lmp, "-in", script, "-screen", "none", "-log", "none",
-                            "-nocite"], cwd=tmp, env=env, capture_output=True, text=True)
+        r = subprocess.run([mpiexec, "-np", str(ranks), lmp, "-in", script, "-log", "none", "-nocite"], cwd=tmp,
+                           env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t0
     if r.returncode != 0:
-        raise RuntimeError(f"LAMMPS on {ranks} ranks failed: {(r.stderr or r.stdout)[-500:]}")
+        errors = [ln for ln in (r.stdout + r.stderr).splitlines() if "ERROR" in ln] or [(r.stderr or r.stdout)[-300:]]
+        raise RuntimeError(f"LAMMPS on {ranks} ranks failed: {errors[0]}")
     return wall
 
 

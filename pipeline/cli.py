@@ -405,7 +405,8 @@ def cmd_bench(args):
             print(f"--threads {args.threads!r}: include 1 (the speed-ups are over one thread)", file=sys.stderr)
             return 2
         thread_scaling(sizes=tuple(args.sizes or ((4096, 16384) if args.quick else (4096, 65536, 262144))),
-                       strain=args.strain or (0.5 if args.quick else 2.0), threads=counts, repeat=args.repeat)
+                       strain=args.strain or (0.5 if args.quick else 2.0), threads=counts, repeat=args.repeat,
+                       dt=args.dt, rate=args.rate, chains=not args.no_chain)
         return 0
     return bench_main(quick=args.quick, sizes=args.sizes, vs_lammps=args.vs_lammps, repeat=args.repeat)
 
@@ -478,6 +479,10 @@ def _tool_parsers(sub, common):
                    help="instead: whole runs on these thread counts (e.g. 1,2) beside the ceiling of as many "
                         "one-thread processes and LAMMPS on as many MPI ranks (default sizes 4096, 65536, 262144)")
     b.add_argument("--strain", type=float, default=None, help="with --threads: the runs' final strain (default 2)")
+    b.add_argument("--dt", type=float, default=None,
+                   help="with --threads: the time step (default 0.005, 0.0025 from N = 262144 on)")
+    b.add_argument("--rate", type=float, default=0.05, help="with --threads: the shear rate (default 5e-2)")
+    b.add_argument("--no-chain", action="store_true", help="with --threads: the chain-free scenes only")
     b.set_defaults(func=cmd_bench)
 
     c = sub.add_parser("crosscheck", parents=[common],
