@@ -18,7 +18,7 @@ from tests.pipeline.conftest import SMALL, cli, write_study
 
 def _values(path):
     with xr.open_dataset(path) as ds:
-        return {v: ds[v].values.copy() for v in ds.data_vars if v not in ("wall_time",)}
+        return {v: ds[v].values.copy() for v in ds.data_vars if v not in ("wall_time", "core_time")}
 
 
 def _same(a, b):
