@@ -10,19 +10,19 @@ dt < 2 / omega_max whatever eta.  Velocities are the half-step ones.
 
 The kernel runs ``nsteps`` steps without returning to Python.  Forces come from the tuples of
 the scene's force terms (:mod:`engine.terms`), so numba compiles one version per set of
-declared terms, with no code of the absent ones.
-
-Threads.  The kernel is compiled twice from one source: :func:`advance` on one thread and
-:func:`advance_threaded` (numba ``parallel=True``; its thread count is numba's, set by the
-caller).  Both run the same work in the same units, fixed by the scene and never by the thread
-count: the pair terms block by block (two colours of blocks, each colour's blocks at once; see
-"Blocks" in :mod:`engine.partition`), the other terms whole, and the leap-frog step in chunks of
-``CHUNK`` particles whose partial results (the largest speeds, the sum of squared speeds) are
-combined in chunk order.  So both give the same bits, on any number of threads.  Each step first lets terms that change the
+declared terms, with no code of the absent ones.  Each step first lets terms that change the
 bonded structure do so (a bond breaking), then keeps the neighbour list valid (see
 :func:`engine.partition.refresh`), so that on return it is valid for the current positions.  It
 returns a status code of :mod:`engine.status`: OK, NONFINITE, OVERLAP, SPEED, or LIST_FULL
 (grow the list, redo the returned rebuild mode, call again).
+
+Threads.  The kernel is compiled twice from one source: :func:`advance` on one thread and
+:func:`advance_threaded` (numba ``parallel=True``; its thread count is numba's, set by the
+caller).  Both run the same work in the same units, fixed by the scene and never by the thread
+count: the pair term block by block (two colours of blocks, each colour's blocks at once; see
+"Blocks" in :mod:`engine.partition`), the other terms whole, and the leap-frog step in chunks of
+``CHUNK`` particles whose partial results (the largest speeds, the sum of squared speeds) are
+combined in chunk order.  So both give the same bits, on any number of threads.
 """
 
 import math
@@ -130,8 +130,9 @@ def _leapfrog(pos, vel, force, zone, lo, hi, a, inv, dtm, dt, c2, affine, rnow, 
 
 def _advance(particles, drive, nl, params, pair, others, step0, nsteps):
     """Advance from step ``step0`` by ``nsteps``.  ``params``: every declared term's params (for
-    the topology changes); ``pair`` and ``others`` the same split by :func:`engine.terms.split`.  Returns (status, steps done, pairs needed, full rebuilds, cross
-    rebuilds, rebuild mode to retry after growing the list)."""
+    the topology changes); ``pair`` and ``others`` the same split by :func:`engine.terms.split`.
+    Returns (status, steps done, pairs needed, full rebuilds, cross rebuilds, rebuild mode to
+    retry after growing the list)."""
     pos, vel, force, rad = particles
     dt, mass, eta, Lx, Ly = drive.dt, drive.mass, drive.eta, drive.Lx, drive.Ly
     counts = nl.counts

@@ -28,8 +28,10 @@ b, then odd b) therefore write disjoint particles and run at once; a pair whose 
 up farther apart (possible only in the plane part, whose strips are set again at each of its
 rebuilds) is summed after all blocks, alone.  Every particle's force is then summed in one order
 -- its even block's pairs, its odd block's, the rest, each in list order -- whether one thread
-runs the blocks or sixteen.  :func:`arrange` sorts the searches' pairs (written to
-``nl.spare``) into ``pi``/``pj``/``pc`` block by block, stably, after every rebuild.
+runs the blocks or sixteen.  The bulk search visits the particles strip by strip
+(:func:`group`), so its pairs come out block by block; the plane part's search writes to
+``nl.spare``, and :func:`arrange` sorts those pairs into ``pi``/``pj``/``pc`` block by block,
+stably, after each of its rebuilds.
 
 State travels as one named structure, :class:`NList` (a namedtuple of arrays and scalars that
 numba passes by value; the arrays are mutated in place).  Every caller keeps the list valid the
@@ -72,8 +74,8 @@ Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
 #: instead of gathering two radii: ~13% of its time); counts [bulk pairs, cross pairs] (-1: must
 #: be rebuilt); bulk/cross: :class:`Reference` of each part; margin (2,) each part's remaining
 #: slack [length]; excl_prev, excl_next (N,) bonded partners left out of the list (-1: none), or
-#: None when nothing is excluded; spare: :class:`Pairs` the searches write into, which
-#: :func:`arrange` then sorts into ``pi``/``pj``/``pc`` by block; blocks: :class:`Blocks`.
+#: None when nothing is excluded; spare: :class:`Pairs` the plane part's search writes into,
+#: which :func:`arrange` then sorts into ``pi``/``pj``/``pc`` by block; blocks: :class:`Blocks`.
 NList = namedtuple("NList", ["skin", "r_max", "ncx", "ncy", "plane_rows", "fast", "cells", "zone", "pi", "pj", "pc",
                              "counts", "bulk", "cross", "margin", "scratch", "excl_prev", "excl_next", "spare",
                              "blocks"])
@@ -86,9 +88,9 @@ Pairs = namedtuple("Pairs", ["pi", "pj", "pc"])
 #: strip, set when its pairs were searched; bulk, cross (blocks + 2,) offsets into ``pi``: block
 #: b's pairs of the bulk part are pi[bulk[b]:bulk[b + 1]] (of the plane part the same with
 #: ``cross``), and slot ``blocks`` holds the pairs that fit no block, summed last, alone;
-#: tally (blocks + 1,) scratch of :func:`arrange`.
-#: members (N,) the particles grouped by strip (increasing index within each), strip s holding
-#: members[first[s]:first[s + 1]]: the order of the bulk search (:func:`group`).
+#: tally (blocks + 1,) scratch of :func:`arrange` and :func:`group`; members (N,) the particles
+#: grouped by strip (increasing index within each), strip s holding members[first[s]:first[s + 1]]:
+#: the order of the bulk search (:func:`group`; a new list has every particle in strip 0).
 Blocks = namedtuple("Blocks", ["strip", "label", "bulk", "cross", "tally", "members", "first"])
 
 
@@ -316,8 +318,8 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
     count = start
     for st in range(nstrips):
         seg[st] = count
-        for k in range(first[st], first[st + 1]):
-            i = members[k]
+        for slot in range(first[st], first[st + 1]):
+            i = members[slot]
             if skip is not None:
                 if skip[i]:
                     continue

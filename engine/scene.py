@@ -256,7 +256,7 @@ class Numerics:
                  the machine, so a run gives the same bits on any number of threads; it sets
                  the order of the force sums, so results depend on it at round-off only.  2
                  (the fewest that keep nearly every pair of the often-rebuilt part inside one
-                 block) gives N = 4096 18 blocks and N = 65536 74, enough for ~8 / ~32 threads.
+                 block) gives N = 4096 16 blocks and N = 65536 66, enough for ~8 / ~33 threads.
     z_contact    coordination used in the static stability bound (contacts per disk).
     max_overlap  blow-up when an overlap exceeds this fraction of the pair's contact distance
                  r_i + r_j (1 = coincident centres; 1.0 switches the alarm off).  At

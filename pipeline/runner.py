@@ -368,8 +368,10 @@ class _Compute:
         run = self.run
         if not todo:
             return
-        threaded = [t.scene for t in todo if may_share(t)] if run.cluster.scheduler != "threads" else []
-        warm_up([t.scene for t in todo], log=None if run.quiet else run.log, threaded=threaded)
+        # the tasks that may take more than one thread (the threads scheduler: none, see cores.py)
+        sharing = {t.hash for t in todo if may_share(t)} if run.cluster.scheduler != "threads" else set()
+        warm_up([t.scene for t in todo], log=None if run.quiet else run.log,
+                threaded=[t.scene for t in todo if t.hash in sharing])
         # the costliest first (by the cost estimate), so that no long task starts last while the
         # other workers wait; the order changes no result
         todo = sorted(todo, key=lambda t: -(t.cost[1] + t.cost[2]))
@@ -384,9 +386,9 @@ class _Compute:
             if arrays is not None:
                 packings[h] = arrays
         if run.cluster.scheduler == "sync":
-            _run_sync(run, todo, needed, packings, desc=desc)
+            _run_sync(run, todo, needed, packings, sharing, desc=desc)
         else:
-            _run_dask(run, todo, needed, packings, run.cluster.client(), desc=desc)
+            _run_dask(run, todo, needed, packings, sharing, run.cluster.client(), desc=desc)
 
 
 def _previous_elapsed(store, study):
@@ -497,8 +499,8 @@ def _fail(run, t, err):
     run.failures.append({"hash": t.hash, "coords": t.coords, "error": text})
 
 
-def _run_sync(run, todo, needed, packings, desc=None):
-    from .cores import may_share
+def _run_sync(run, todo, needed, packings, sharing, desc=None):
+    """One task after another in this process; those in ``sharing`` on every core."""
     from .tasks import prepare_packing, run_task
 
     study, store = run.study, run.store
@@ -511,11 +513,11 @@ def _run_sync(run, todo, needed, packings, desc=None):
                 if t.packing_hash is not None:
                     if t.packing_hash not in packings:
                         packings[t.packing_hash] = prepare_packing(needed[t.packing_hash].scene,
-                                                                   share="all" if may_share(t) else None)
+                                                                   share="all" if t.hash in sharing else None)
                         store.save_packing(t.packing_hash, packings[t.packing_hash])
                     arrays = packings[t.packing_hash]
                 ds, pds, _ = run_task(t.scene, t.hash, arrays, store.checkpoint_path(t.hash), study.checkpoint_every,
-                                      share="all" if may_share(t) else None)
+                                      share="all" if t.hash in sharing else None)
                 _record(run, t, ds, pds)
                 prog.update(done=1, running=0)
             except Exception as err:  # recorded, the others go on
@@ -525,15 +527,15 @@ def _run_sync(run, todo, needed, packings, desc=None):
         prog.close()
 
 
-def _run_dask(run, todo, needed, packings, client, desc=None):
+def _run_dask(run, todo, needed, packings, sharing, client, desc=None):
+    """The tasks on a dask client; those in ``sharing`` poll their share of the cores."""
     from dask.distributed import as_completed
 
-    from .cores import may_share
     from .tasks import prepare_packing, run_task
 
     study, store = run.study, run.store
     prog = _Progress(len(todo), run.quiet, desc or study.name)
-    share = _share(run, client)
+    share = _share(run, client, bool(sharing))
     try:
         share.publish(len(todo))
         pk_futures = {}
@@ -544,14 +546,14 @@ def _run_dask(run, todo, needed, packings, client, desc=None):
                 pk_futures[h] = client.scatter([packings[h]], hash=False)[0]
             else:
                 # ahead of every run (the runs wait for them), in the order of the runs needing them
-                pk_futures[h] = client.submit(prepare_packing, t.scene, share.name if may_share(t) else None,
+                pk_futures[h] = client.submit(prepare_packing, t.scene, share.name if t.hash in sharing else None,
                                               key=f"prepare-{h}", pure=False,
                                               priority=len(todo) + len(needed) - len(pk_futures))
         run_futures = {}
         for rank, t in enumerate(todo):  # todo comes costliest first; dask runs higher priorities first
             pk = pk_futures.get(t.packing_hash) if t.packing_hash else None
             f = client.submit(run_task, t.scene, t.hash, pk, store.checkpoint_path(t.hash), study.checkpoint_every,
-                              share.name if may_share(t) else None, key=f"run-{t.hash}", pure=False,
+                              share.name if t.hash in sharing else None, key=f"run-{t.hash}", pure=False,
                               priority=len(todo) - rank)
             run_futures[f.key] = (f, t)
         saved_pk = set(packings)
@@ -581,11 +583,10 @@ def _run_dask(run, todo, needed, packings, client, desc=None):
         prog.close()
 
 
-def _share(run, client):
-    """The run's :class:`~pipeline.cores.Share` of the cores: a LocalCluster's are this
-    machine's, a cluster's its workers' threads; the threads scheduler keeps one per task."""
+def _share(run, client, enabled):
+    """The run's :class:`~pipeline.cores.Share` of the cores (``enabled``: some task may share):
+    a LocalCluster's are this machine's, a cluster's its workers' threads."""
     from .cores import Share, machine_cores
 
-    scheduler = run.cluster.scheduler
-    cores = machine_cores() if scheduler in ("local", "threads") else sum(client.nthreads().values())
-    return Share(client, cores, enabled=scheduler != "threads")
+    cores = machine_cores() if run.cluster.scheduler in ("local", "threads") else sum(client.nthreads().values())
+    return Share(client, cores, enabled=enabled)

@@ -223,17 +223,6 @@ def _topology(p, frame):
 # -- the sums over a scene's terms --------------------------------------------------------------
 
 
-@njit(cache=True, nogil=True)
-def compute_forces(params, frame, force):
-    """Zero ``force`` and add every term's forces (``params``: the declared terms' params
-    tuple); returns the number of alarms raised."""
-    force[:, :] = 0.0
-    alarms = 0
-    for p in literal_unroll(params):
-        alarms += term_forces(p, frame, force)
-    return alarms
-
-
 def add_forces(params, frame, force):
     """Add the forces of the terms of the params tuple ``params`` (which may be empty) to
     ``force``, not zeroed first; returns the alarms raised.  Jitted code only."""
@@ -251,6 +240,14 @@ def _add_forces(params, frame, force):
             alarms += term_forces(p, frame, force)
         return alarms
     return impl
+
+
+@njit(cache=True, nogil=True)
+def compute_forces(params, frame, force):
+    """Zero ``force`` and add every term's forces (``params``: the declared terms' params
+    tuple, :func:`add_forces`); returns the number of alarms raised."""
+    force[:, :] = 0.0
+    return add_forces(params, frame, force)
 
 
 @njit(cache=True, nogil=True)
