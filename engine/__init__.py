@@ -27,7 +27,11 @@ if __name__ != "chainshear.engine":  # the source tree imported as top-level "en
                       "its own copy of every kernel under the wrong name)")
 
 
-from . import pulled, sheared  # noqa: F401  (each scene kind registers itself)
+from . import compiled
+
+compiled.tolerate_foreign_entries()  # before any cached kernel loads: see its docstring
+
+from . import pulled, sheared  # noqa: E402, F401  (each scene kind registers itself)
 from .errors import InstabilityError, PlacementError, SceneError
 from .kinds import scene_from_dict
 from .packing import Packing, prepare

@@ -65,7 +65,7 @@ class Observable:
 MAX_SAMPLES = 10_000_000
 
 
-class _Table:
+class Table:
     """Base of the generated observables tables: which observables a scene records."""
 
     catalogue = None
@@ -111,21 +111,39 @@ class _Table:
 
 
 class Catalogue:
-    """The observables of one scene kind, in declaration order."""
+    """The observables of one scene kind, in declaration order.
 
-    def __init__(self, kind, unit):
+    Its scene's ``observables`` table is either made from the declarations
+    (:meth:`table_class`, after the last one) or given: ``Catalogue(..., table=Observables)``
+    with an :func:`engine.fields.extensible` table defined by the scene module, into which each
+    declaration then declares its field -- so the scene module need not import the observables'
+    measuring code, and an observable may be declared later (by a test)."""
+
+    def __init__(self, kind, unit, table=None):
         self.kind = kind
         self.unit = unit  # what cadences are measured in ("strain", "time")
         self.items = {}
-        self._table = None
+        self._table = table
+        self._bound = table is not None
+        if table is not None:
+            table.catalogue = self
 
     def declare(self, obs):
         if obs.name in self.items:
             raise ValueError(f"observable {obs.name!r} of {self.kind} is declared already")
-        if self._table is not None:
+        if self._table is not None and not self._bound:
             raise RuntimeError(f"declare {obs.name!r} before the {self.kind} observables table is made")
         self.items[obs.name] = obs
+        if self._bound:
+            _f.declare(self._table, _f.Declared(obs.name, Optional[obs.sampling], obs.default, obs.doc,
+                                                additive=obs.additive))
         return obs
+
+    def undeclare(self, name):
+        """Remove an observable (a test's own, after the test)."""
+        self.items.pop(name)
+        if self._bound:
+            _f.undeclare(self._table, name)
 
     def __getitem__(self, name):
         return self.items[name]
@@ -154,7 +172,7 @@ class Catalogue:
                               field(default_factory=(lambda d=default: d), metadata=meta)))
             lines = [doc.strip(), "", "Fields (each off, or a sampling in " + self.unit + " units):"]
             lines += [f"    {o.name:18s} {o.doc}" for o in self.items.values()]
-            cls = dataclasses.make_dataclass(name, specs, bases=(_Table,), frozen=True,
+            cls = dataclasses.make_dataclass(name, specs, bases=(Table,), frozen=True,
                                              namespace={"catalogue": self, "__doc__": "\n".join(lines)})
             cls.__module__ = module  # the module that binds it to ``name``, so that it pickles
             self._table = cls

@@ -13,12 +13,16 @@ differ only in numbers share one.  Observables add small kernels of their own.
                                  of some) takes on one core
     on_first_compile(callback)   a context manager: ``callback()`` once, as soon as numba starts
                                  compiling (not loading) any kernel inside it
+    tolerate_foreign_entries()   let a cache index that names a class this process cannot
+                                 import count as empty instead of failing (installed when the
+                                 engine is imported; see its docstring)
 
 Nothing here runs a simulation; the pipeline's warm-up uses it to say what it is doing.
 """
 
 import contextlib
 import os
+import pickle
 
 #: compile seconds from an empty cache on one core of the development machine (2-core AMD EPYC
 #: VM, 2026-12-17, numba 0.68; docs/measured/first-run.md), only for the estimate printed before
@@ -30,6 +34,38 @@ SECONDS_FURTHER_SET = {"sheared_packing": 8.0, "pulled_chain": 3.0}
 #: each kernel set's threaded twins (engine.threads; numba parallel=True): ~10.6 s for the first
 #: sheared-packing set on the development machine, 2026-12-18 (the pulled chain has none)
 SECONDS_THREADED_SET = {"sheared_packing": 10.0, "pulled_chain": 0.0}
+
+
+def tolerate_foreign_entries():
+    """Make numba treat an on-disk cache index it cannot unpickle as empty (a cold cache, which it
+    then rebuilds and rewrites) instead of raising.  Why: the engine's cached kernels (the time
+    loop, FIRE, the force sums) are specialised on the params classes of the declared force
+    terms, and numba keeps every specialisation of a function in one index, pickled with its
+    argument types.  A term registered from a module of the user's own (``tests/engine/sticky.py``
+    in the test suite) puts its class into those indexes; a later process that cannot import
+    that module (another folder, the docs build) would otherwise fail to load *any* cached
+    engine kernel with ``ModuleNotFoundError``.  Patches numba's private
+    ``IndexDataCacheFile._load_index`` (numba 0.58 ... 0.68); returns False, changing nothing,
+    where it is absent."""
+    try:
+        from numba.core.caching import IndexDataCacheFile
+    except ImportError:
+        return False
+    original = getattr(IndexDataCacheFile, "_load_index", None)
+    if original is None:
+        return False
+    if getattr(original, "tolerant", False):
+        return True
+
+    def _load_index(self):
+        try:
+            return original(self)
+        except (ImportError, AttributeError, EOFError, pickle.UnpicklingError):
+            return {}
+
+    _load_index.tolerant = True
+    IndexDataCacheFile._load_index = _load_index
+    return True
 
 
 def _probe():

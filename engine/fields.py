@@ -9,7 +9,10 @@ so that a scene can be hashed and written into a results file.
 import dataclasses
 import difflib
 import math
+import textwrap
 import typing
+from dataclasses import dataclass
+from typing import Callable, Optional
 
 from .errors import SceneError
 
@@ -76,7 +79,9 @@ def from_dict(cls, data, path=""):
     if not isinstance(data, dict):
         raise SceneError(path or cls.__name__, data, "expected a table", "write it as a table of fields")
     hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls) if f.init]
+    declared = getattr(cls, "declared", {})
+    hints.update({name: d.type for name, d in declared.items()})
+    names = names_of(cls)
     kwargs = {}
     for key, value in data.items():
         where = f"{path}.{key}" if path else key
@@ -100,12 +105,6 @@ def from_dict(cls, data, path=""):
 ADDITIVE = {"omit_if_default": True}
 
 
-#: field metadata for an ADDITIVE field that does not change the prepared packing (a rule applied
-#: only while shearing): :func:`prepared_fields` leaves it out of the packing's identity, so runs
-#: that differ only in it share one prepared sample.
-RUN_ONLY = {"omit_if_default": True, "prepared": False}
-
-
 #: field metadata: the preparation (placement, FIRE) reads this field, so it is part of the
 #: prepared packing's identity (:func:`packing_fields`); a nested table so marked contributes
 #: its own fields so marked.  ``tests/engine/test_packing.py`` records what the preparation
@@ -117,8 +116,8 @@ PACKING_ADDITIVE = {"omit_if_default": True, "packing": True}
 
 def packing_fields(obj):
     """The part of ``to_dict(obj)`` that determines a prepared packing: the fields marked
-    :data:`PACKING`, nested tables by their own marked fields, and None for a table whose
-    ``active`` is false (a scene without chains)."""
+    :data:`PACKING` (and the declared fields that shape the packing), nested tables by their own
+    marked fields, and None for a table whose ``active`` is false (a scene without chains)."""
     if getattr(obj, "active", True) is False:
         return None
     out = {}
@@ -127,6 +126,7 @@ def packing_fields(obj):
             continue
         v = getattr(obj, f.name)
         out[f.name] = packing_fields(v) if dataclasses.is_dataclass(v) else to_dict(v)
+    out.update({name: to_dict(v) for name, v in _declared_items(obj, packing=True)})
     return out
 
 
@@ -139,6 +139,8 @@ def _default(f):
 
 
 def _omitted(obj, f):
+    if f.metadata.get("declared"):  # the declared fields' values: written as fields of their own
+        return True
     return f.metadata.get("omit_if_default") and getattr(obj, f.name) == _default(f)
 
 
@@ -146,8 +148,10 @@ def to_dict(obj):
     """The inverse of :func:`from_dict`: a dict of builtins (tuples become lists).  Fields marked
     :data:`ADDITIVE` are left out at their default."""
     if dataclasses.is_dataclass(obj):
-        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)
-                if f.init and not _omitted(obj, f)}
+        out = {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+               if f.init and not _omitted(obj, f)}
+        out.update({name: to_dict(value) for name, value in _declared_items(obj)})
+        return out
     if isinstance(obj, (list, tuple)):
         return [to_dict(v) for v in obj]
     return obj
@@ -156,8 +160,10 @@ def to_dict(obj):
 def field_paths(cls, prefix=""):
     """Every settable dotted path of a (nested) dataclass, for suggestions in error messages."""
     hints = typing.get_type_hints(cls)
-    out = []
+    out = [f"{prefix}{name}" for name in getattr(cls, "declared", {})]
     for f in dataclasses.fields(cls):
+        if f.metadata.get("declared"):
+            continue
         p = f"{prefix}{f.name}"
         tp = hints[f.name]
         if typing.get_origin(tp) is typing.Union:
@@ -212,3 +218,165 @@ class SceneDict:
         if kind != cls.kind:
             raise SceneError("kind", kind, f"this is not a {cls.kind} scene", f'use kind = "{cls.kind}"')
         return from_dict(cls, data)
+
+
+# -- fields declared by registered parts -------------------------------------------------------
+#
+# A force term owns its scene fields: it declares them into a table of the scene (``Chains``)
+# with :func:`declare`, and the table -- made :func:`extensible` -- accepts, converts, checks,
+# stores, hashes and documents them as it does its own.  Their values are kept in the table's
+# hidden ``declared_values`` field (sorted (name, value) pairs, defaults dropped, so that equal
+# tables compare equal); ``table.name`` reads one.  They are written into dicts as fields of the
+# table, left out at their default, so a term moved out of the table's class body keeps every
+# hash.
+
+
+@dataclass(frozen=True)
+class Declared:
+    """One scene field declared by a registered part (a force term), into ``table``.
+
+    name      the key in the table (``bending`` of ``chains``: ``chains.bending``).
+    type      float, int, bool or str (Optional[...] for a field that is unset by default).
+    default   its value when not given; at it, the field is left out of dicts and hashes (the
+              field is ADDITIVE: its default must reproduce the behaviour without the part).
+    doc       what it means, its units and the reason for its default (added to the table's
+              docstring, so it is in ``help()`` and the API reference).
+    check     ``check(value, table)``: raise :class:`SceneError` (use :func:`require`) for a
+              value the part refuses; None: any value of the type.
+    packing   whether the preparation (placement, FIRE) reads it: then it is part of the
+              prepared packing's identity (:func:`packing_fields`).  None: the registering
+              part decides (a force term: whether FIRE includes it, ``Term.in_relax``).
+    additive  left out of dicts at its default (True, the rule for a field added after results
+              were first stored); False: always written (an observable stored since the start).
+    owner     the part's name, for messages.
+    """
+
+    name: str
+    type: object
+    default: object
+    doc: str
+    check: Optional[Callable] = None
+    packing: Optional[bool] = None
+    additive: bool = True
+    owner: str = ""
+
+
+#: the hidden field of an extensible table
+DECLARED_VALUES = "declared_values"
+
+
+def extensible(cls):
+    """Class decorator (after ``@dataclass(frozen=True)``, whose last field must be
+    ``declared_values: tuple = field(default=(), metadata=fields.DECLARED)``): let registered
+    parts declare fields into the table (:func:`declare`).  The table's constructor and
+    ``dataclasses.replace`` take them as keywords, ``table.name`` reads them (their default when
+    not given), and its ``__post_init__`` should call :func:`check_declared`."""
+    cls.declared = {}
+    init = cls.__init__
+
+    def __init__(self, *args, **kwargs):
+        values = dict(kwargs.pop(DECLARED_VALUES, ()))
+        for name in [k for k in kwargs if k in cls.declared]:
+            values[name] = kwargs.pop(name)
+        kept = []
+        for name, value in values.items():
+            d = cls.declared.get(name)
+            if d is None:  # a part no longer registered (a test's): its value is kept as given
+                kept.append((name, value))
+                continue
+            value = _convert(d.type, value, name)
+            if value != d.default:
+                kept.append((name, value))
+        init(self, *args, **kwargs, **{DECLARED_VALUES: tuple(sorted(kept))})
+
+    def __getattr__(self, name):
+        if name.startswith("__") or name == DECLARED_VALUES:
+            raise AttributeError(name)
+        d = cls.declared.get(name)
+        if d is None:
+            raise AttributeError(f"{cls.__name__!r} object has no attribute {name!r}")
+        return dict(object.__getattribute__(self, DECLARED_VALUES)).get(name, d.default)
+
+    base_repr = cls.__repr__
+
+    def __repr__(self):
+        given = ", ".join(f"{name}={value!r}" for name, value in getattr(self, DECLARED_VALUES))
+        text = base_repr(self)
+        return text if not given else text[:-1] + (", " if text[-2] != "(" else "") + given + ")"
+
+    __init__.__doc__ = init.__doc__
+    cls.__init__ = __init__
+    cls.__getattr__ = __getattr__
+    cls.__repr__ = __repr__
+    cls.__base_doc__ = cls.__doc__
+    return cls
+
+
+#: field metadata of an extensible table's hidden ``declared_values`` field
+DECLARED = {"declared": True}
+
+
+def declare(table, d):
+    """Declare field ``d`` (:class:`Declared`) into the :func:`extensible` table class ``table``;
+    returns it.  A name the table or another part has already is refused."""
+    if not hasattr(table, "declared"):
+        raise TypeError(f"{table.__name__} does not take declared fields")
+    if d.name in table.declared or d.name in {f.name for f in dataclasses.fields(table)}:
+        raise ValueError(f"{table.__name__} has a field named {d.name!r} already")
+    table.declared[d.name] = d
+    _document(table)
+    return d
+
+
+def undeclare(table, name):
+    """Remove a declared field (a test's own part, after the test)."""
+    table.declared.pop(name)
+    _document(table)
+
+
+def _document(table):
+    lines = []
+    for d in table.declared.values():
+        doc = " ".join(d.doc.split()) + (f" (declared by ``{d.owner}``)" if d.owner else "")
+        lines.append(textwrap.fill(doc, 100, initial_indent=f"    {d.name:14s} ", subsequent_indent=" " * 19))
+    table.__doc__ = (table.__base_doc__ or "").rstrip() + "\n\n" + "\n".join(lines) + "\n"
+
+
+def check_declared(table):
+    """Run the checks of the fields declared into ``table`` (call it from ``__post_init__``)."""
+    for d in type(table).declared.values():
+        if d.check is not None:
+            d.check(getattr(table, d.name), table)
+
+
+def _declared_items(obj, packing=False):
+    """[(name, value)] of the declared fields of ``obj`` that its dict holds (``packing``: those
+    that shape the packing), in declaration order, then any of a part no longer registered."""
+    declared = getattr(type(obj), "declared", None)
+    if declared is None:
+        return []
+    given = dict(getattr(obj, DECLARED_VALUES))
+    out = []
+    for name, d in declared.items():
+        if (packing and not d.packing) or (d.additive and name not in given):
+            continue
+        out.append((name, given.get(name, d.default)))
+    out += [(name, v) for name, v in given.items() if name not in declared and not packing]
+    return out
+
+
+def names_of(cls_or_obj):
+    """The settable field names of a table (its own and the declared ones), in order."""
+    cls = cls_or_obj if isinstance(cls_or_obj, type) else type(cls_or_obj)
+    own = [f.name for f in dataclasses.fields(cls) if f.init and not f.metadata.get("declared")]
+    return own + list(getattr(cls, "declared", {}))
+
+
+def is_omitted(obj, name):
+    """Whether field ``name`` of table ``obj`` is left out of its dict (an ADDITIVE field, or a
+    declared one, at its default)."""
+    d = getattr(type(obj), "declared", {}).get(name)
+    if d is not None:
+        return d.additive and getattr(obj, name) == d.default
+    f = {f.name: f for f in dataclasses.fields(obj)}[name]
+    return bool(f.metadata.get("omit_if_default")) and getattr(obj, name) == _default(f)

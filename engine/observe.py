@@ -15,9 +15,12 @@ from numba import njit
 from . import terms
 from .catalogue import PER_PARTICLE, PROFILE, Catalogue, Observable, Variable
 from .sampling import ProfileSampling, Sampling, StressSampling
+from .scene import Observables
 from .space import displacement
 
-SHEARED = Catalogue("sheared_packing", unit="strain")
+#: the sheared packing's observables; each declaration below declares its field of the scene's
+#: ``observables`` table (:class:`engine.scene.Observables`)
+SHEARED = Catalogue("sheared_packing", unit="strain", table=Observables)
 
 
 # -- kernels ----------------------------------------------------------------------------------

@@ -29,6 +29,7 @@ from .space import wrap_range
 from .stability import dt_bound, omega_max
 from .status import LIST_FULL, NOT_CONVERGED, OK
 from .terms import assemble, split
+from .terms import reach as term_reach
 from .threads import threaded, using
 from .terms.base import MONOMER
 from .topology import Topology
@@ -132,12 +133,13 @@ def check_placement(scene):
     """Refuse, before anything runs, a packing that cannot be built."""
     L = scene.box_length
     r_max = max(max(scene.radii), scene.chains.bead_radius if scene.chains.active else 0.0)
-    ncx, ncy = grid_shape(L, L, r_max, scene.numerics.skin)
+    reach = term_reach(scene)
+    ncx, ncy = grid_shape(L, L, r_max, scene.numerics.skin, reach)
     if ncx < 3 or ncy < 3:
-        need = 3 * (2 * r_max + scene.numerics.skin)
+        need = 3 * (2 * r_max + scene.numerics.skin + reach)
         raise SceneError("n_particles", scene.n_particles,
                          f"the box ({L:.3g} wide) is too small for the neighbour-list cut-off "
-                         f"(needs at least 3 cells of 2 r_max + skin = {need / 3:.3g})",
+                         f"(needs at least 3 cells of 2 r_max + skin + the force terms' reach = {need / 3:.3g})",
                          f"use more particles (box >= {need:.3g}) or a smaller numerics.skin")
     if not scene.chains.active:
         return
@@ -325,6 +327,18 @@ fire = njit(cache=True, nogil=True)(_fire)
 fire_threaded = threaded(_fire, "fire_threaded", pair_forces=pair_forces_threaded)
 
 
+def neighbor_list(scene, rad, Lx, Ly, topology, relax=False):
+    """The neighbour list of ``scene`` for particles of radii ``rad`` in an Lx x Ly box [length]
+    with ``topology``'s exclusions: the scene's skin, plane rows and blocks, the reach of the
+    terms it declares (``relax``: those FIRE uses; FIRE's list moves no particle to the plane
+    part, ``fast_deviation`` 0).  The one place a list is made from a scene."""
+    fast = 0.0 if relax else scene.numerics.fast_deviation
+    return NeighborList(rad.shape[0], Lx, Ly, float(rad.max()), scene.numerics.skin,
+                        plane_rows=scene.numerics.plane_rows, fast_deviation=fast, excl_prev=topology.excl_prev,
+                        excl_next=topology.excl_next, block_rows=scene.numerics.block_rows,
+                        reach=term_reach(scene, relax))
+
+
 def relax(scene, pos, rad, chain_start, chain_len, mobile, threads=1):
     """Run FIRE on ``pos`` in place (growing the neighbour list as needed) on ``threads``
     threads, with the force terms the scene declares for preparation.  Returns (status, steps,
@@ -332,9 +346,7 @@ def relax(scene, pos, rad, chain_start, chain_len, mobile, threads=1):
     L = float(scene.box_length)
     topo = Topology.build(rad, chain_start, chain_len, exclude_bonded=not scene.chains.bonded_contacts)
     pair, others = split(*assemble(scene, topo, alarms=False, relax=True))
-    nl = NeighborList(pos.shape[0], L, L, float(rad.max()), scene.numerics.skin,
-                      plane_rows=scene.numerics.plane_rows, excl_prev=topo.excl_prev, excl_next=topo.excl_next,
-                      block_rows=scene.numerics.block_rows)
+    nl = neighbor_list(scene, rad, L, L, topo, relax=True)
     kernel = fire if threads == 1 else fire_threaded
     # FIRE's inertia is free (only the minimum matters): the chain beads get the mass that brings
     # their vibration down to the monomers' frequency, so both stages step at the monomers' bound

@@ -1,10 +1,11 @@
 """Partition: Verlet neighbour lists built from a cell grid, under Lees-Edwards boundaries.
 
-The list holds each pair whose distance is below r_i + r_j + skin exactly once, in pair arrays
+The list holds each pair whose distance is below r_i + r_j + reach + skin exactly once (reach:
+how far beyond contact the scene's force terms act, 0 for the paper's repulsive contacts), in pair arrays
 ``pi``, ``pj`` whose order depends only on the positions and the list's history (by block, then
 by i, then by cell; see "Blocks" below), in two parts:
 the bulk and the rows at the sliding plane, rebuilt separately (see :func:`refresh`).  Cells are at
-least 2 r_max + skin wide, so a particle's partners lie in the 3 x 3 cells around it; for the
+least 2 r_max + skin + reach wide, so a particle's partners lie in the 3 x 3 cells around it; for the
 rows across the sliding plane the three columns are centred on x -/+ offset instead of x.
 
 When to rebuild ("local-frame skin check").  The usual test, rebuild when twice the largest
@@ -13,7 +14,7 @@ sliding plane move at +-rate*Ly/2 while their neighbours move with them.  What m
 change of each pair's separation.  We split the box into the cell rows; d_i is the displacement
 of particle i since the build, a_r the mean displacement of row r and D_r the largest deviation
 |d_i - a_r| in row r.  A pair that was not listed needs its separation to change by more than
-max(skin, g*h - 2 r_max) to come into contact, where g is the number of whole rows between the
+max(skin, g*h - 2 r_max - reach) to come into range, where g is the number of whole rows between the
 two particles' rows and h the row height; the change is at most D_a + D_b + |a_a - a_b| (plus
 the offset change for pairs across the sliding plane).  The list is rebuilt when any row pair
 violates that -- a rigorous test that lets band particles travel far between rebuilds.
@@ -65,7 +66,9 @@ Reference = namedtuple("Reference", ["pos", "row", "strain"])
 #: scratch arrays of the skin check: per-row mean displacement (rows, 2), count (rows,),
 #: largest deviation (rows,), and each particle's displacement (N, 2)
 Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
-#: the neighbour list.  skin, r_max [length]; ncx, ncy cells; plane_rows cell rows per side of
+#: the neighbour list.  skin, r_max [length]; reach [length]: how far beyond contact (r_i + r_j)
+#: the declared force terms act (0 for repulsive contacts; ``Term.reach``), so a pair is listed
+#: while closer than r_i + r_j + reach + skin; ncx, ncy cells; plane_rows cell rows per side of
 #: the sliding plane in the often-rebuilt part; fast: a bulk particle deviating from its row by
 #: more than fast x skin joins that part when the bulk goes stale (0: never; :func:`zone_fast`);
 #: cells: the particles sorted by cell (:class:`Cells`); zone (N,) particles of that part; pi,
@@ -76,7 +79,7 @@ Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
 #: slack [length]; excl_prev, excl_next (N,) bonded partners left out of the list (-1: none), or
 #: None when nothing is excluded; spare: :class:`Pairs` the plane part's search writes into,
 #: which :func:`arrange` then sorts into ``pi``/``pj``/``pc`` by block; blocks: :class:`Blocks`.
-NList = namedtuple("NList", ["skin", "r_max", "ncx", "ncy", "plane_rows", "fast", "cells", "zone", "pi", "pj", "pc",
+NList = namedtuple("NList", ["skin", "r_max", "reach", "ncx", "ncy", "plane_rows", "fast", "cells", "zone", "pi", "pj", "pc",
                              "counts", "bulk", "cross", "margin", "scratch", "excl_prev", "excl_next", "spare",
                              "blocks"])
 
@@ -127,9 +130,9 @@ def _cells(n, ncells):
                  np.zeros(n, dtype=np.bool_))
 
 
-def grid_shape(Lx, Ly, r_max, skin):
-    """Number of cells (ncx, ncy) for the list cut-off 2 r_max + skin; both must be >= 3."""
-    rc = 2.0 * r_max + skin
+def grid_shape(Lx, Ly, r_max, skin, reach=0.0):
+    """Number of cells (ncx, ncy) for the list cut-off 2 r_max + skin + reach; both must be >= 3."""
+    rc = 2.0 * r_max + skin + reach
     return int(math.floor(Lx / rc)), int(math.floor(Ly / rc))
 
 
@@ -147,8 +150,8 @@ class NeighborList:
     (``nl.pi``, ``nl.counts``, ...).  ``npairs`` is -1 when the list must be rebuilt."""
 
     def __init__(self, n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=None, excl_next=None,
-                 fast_deviation=0.0, block_rows=2):
-        ncx, ncy = grid_shape(Lx, Ly, r_max, skin)
+                 fast_deviation=0.0, block_rows=2, reach=0.0):
+        ncx, ncy = grid_shape(Lx, Ly, r_max, skin, reach)
         if ncx < 3 or ncy < 3:
             raise ValueError("box too small for the neighbour-list cut-off")
         cap = capacity or max(64, int(12 * n))
@@ -161,7 +164,7 @@ class NeighborList:
             excl_prev = np.full(n, -1, dtype=np.int32)
             excl_next = np.full(n, -1, dtype=np.int32)
         self.t = NList(
-            skin=float(skin), r_max=float(r_max), ncx=ncx, ncy=ncy, plane_rows=int(min(plane_rows, ncy // 3)),
+            skin=float(skin), r_max=float(r_max), reach=float(reach), ncx=ncx, ncy=ncy, plane_rows=int(min(plane_rows, ncy // 3)),
             fast=float(fast_deviation),
             cells=_cells(n, ncx * ncy),
             zone=np.zeros(n, dtype=np.bool_), pi=np.empty(cap, dtype=np.int32), pj=np.empty(cap, dtype=np.int32),
@@ -303,7 +306,7 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
     nstrips = first.shape[0] - 1
     cstart, cell, rank, sskip, order = cells.start, cells.cell, cells.rank, cells.skip, cells.order
     sx, sy, sr = cells.x, cells.y, cells.r
-    skin = nl.skin
+    skin = nl.skin + nl.reach  # the listing distance beyond contact (reach 0: the skin, bit for bit)
     last = pi.shape[0] - 1  # past the capacity every write lands here; the count goes on
     n = pos.shape[0]
     if skip is not None:
@@ -395,7 +398,7 @@ def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
     particle, the sliding plane included), each pair once, written from ``start`` of ``nl.spare``."""
     ncx, ncy, cells, zone, (pi, pj, pc) = nl.ncx, nl.ncy, nl.cells, nl.zone, nl.spare
     cstart, order, sx, sy, sr = cells.start, cells.order, cells.x, cells.y, cells.r
-    skin = nl.skin
+    skin = nl.skin + nl.reach  # the listing distance beyond contact (reach 0: the skin, bit for bit)
     last = pi.shape[0] - 1
     n = pos.shape[0]
     cw = Lx / ncx
@@ -476,7 +479,7 @@ def slack(nl, ref, pos, Lx, Ly, offset, strain, skip, use_skip):
     marked in ``skip`` (every particle when ``use_skip`` is false: the cross part's test).
     Negative: the list may miss a contact now.  Uses the list's scratch arrays.  ``skip`` is
     always an array, never None, so that both parts' tests share one compiled specialisation."""
-    skin, r_max = nl.skin, nl.r_max
+    skin, r_max, reach = nl.skin, nl.r_max, nl.reach
     row_sum, row_cnt, row_dev, disp = nl.scratch
     ref_pos, ref_row = ref.pos, ref.row
     nrows = row_cnt.shape[0]
@@ -544,7 +547,7 @@ def slack(nl, ref, pos, Lx, Ly, offset, strain, skip, use_skip):
             if b >= nrows:
                 b -= nrows
                 sx = shift
-            thresh = max(skin, g * h - 2.0 * r_max)
+            thresh = max(skin, g * h - 2.0 * r_max - reach)
             if thresh > worst:
                 least = min(least, thresh - worst)  # no farther pair can have less slack
                 break

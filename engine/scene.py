@@ -24,7 +24,7 @@ from . import fields
 from . import kinds
 from .errors import SceneError
 from .fields import require
-from .observe import SHEARED
+from .catalogue import Table
 
 #: the largest system and the longest run a scene may declare (beyond them a value is a typo, or
 #: a run that would not end: 1e11 steps of N = 4096 are ~6 core-months here)
@@ -35,6 +35,7 @@ MAX_STEPS = 10**11
 # Pieces of a scene
 
 
+@fields.extensible
 @dataclass(frozen=True)
 class Chains:
     """Flexible chains of bonded disks, placed before the monomers.
@@ -74,14 +75,10 @@ class Chains:
                    the paper says chain beads have the contact force with the "surrounding"
                    disks plus the bond force with their chain neighbours; with false the bond
                    is a symmetric harmonic spring of constant k_c k_g about r_i + r_k.
-    bending        bending rigidity, dimensionless: a harmonic angle term kappa_b / 2 psi^2 on
-                   the turning angle psi between consecutive bonds, kappa_b = bending k_g b^2
-                   (b = 2 bead_radius; see ``engine.terms.bending``).  Default 0 (off): the
-                   paper's chains are flexible and its k_c is a stretching stiffness.  A bead's
-                   sideways stiffness is 16 bending k_g, so 1/16 matches one contact.
-    break_strain   a bond breaks, permanently, when stretched beyond (1 + break_strain) x its
-                   rest length (see ``engine.terms.breaking``).  Default unset (= false): the
-                   paper's bonds never break.  Does not change the prepared packing.
+
+    Further fields are declared by the force terms that read them (``engine.terms``: each term
+    owns its fields, their checks and docs): ``bending`` (:mod:`engine.terms.bending`) and
+    ``break_strain`` (:mod:`engine.terms.breaking`), listed below when the terms are loaded.
     """
 
     count: int = field(default=1, metadata=fields.PACKING)
@@ -94,8 +91,7 @@ class Chains:
     bonded_contacts: bool = field(default=False, metadata=fields.PACKING)
     placement: str = field(default="helix", metadata=fields.PACKING_ADDITIVE)
     zigzag_run: int = field(default=8, metadata=fields.PACKING_ADDITIVE)
-    bending: float = field(default=0.0, metadata=fields.PACKING_ADDITIVE)
-    break_strain: Optional[float] = field(default=None, metadata=fields.RUN_ONLY)
+    declared_values: tuple = field(default=(), metadata=fields.DECLARED, repr=False)
 
     def __post_init__(self):
         require(self.count >= 0, "count", self.count, "must be >= 0", "use 0 for a chain-free packing")
@@ -109,14 +105,11 @@ class Chains:
         require(self.wrap_spacing > 0, "wrap_spacing", self.wrap_spacing, "must be > 0", "use e.g. 8.0")
         require(self.placement in ("helix", "zigzag"), "placement", self.placement, "unknown placement",
                 'use "helix" (default) or "zigzag"')
-        require(self.break_strain is None or self.break_strain > 0, "break_strain", self.break_strain,
-                "must be > 0", "give the bond strain at which a bond breaks, e.g. 0.2, or leave it unset")
-        require(self.bending >= 0, "bending", self.bending, "must be >= 0",
-                "use 0 for flexible chains (the paper), e.g. 0.1 for semiflexible ones")
         require(self.zigzag_run >= 2, "zigzag_run", self.zigzag_run, "a run needs at least 2 beads", "use e.g. 8")
         require(self.placement == "helix" or self.orientation == 90.0, "placement", self.placement,
                 f"a zigzag is laid only for a perpendicular chain (orientation is {self.orientation})",
                 'use orientation = 90, or placement = "helix"')
+        fields.check_declared(self)
 
     @property
     def active(self):
@@ -182,12 +175,15 @@ class Protocol:
         return self.strain if self.kind == "steady" else 4.0 * self.amplitude * self.cycles
 
 
-#: which observables a sheared-packing scene records: one optional field per declared observable
-#: (engine/observe.py), made from the declarations
-Observables = SHEARED.table_class(
-    "Observables", __name__,
-    """Observables of a sheared packing, each off (omitted or ``= false``) or a sampling.  Chain
-    observables are recorded only when the scene has chains.""")
+@fields.extensible
+@dataclass(frozen=True)
+class Observables(Table):
+    """Observables of a sheared packing, each off (omitted or ``= false``) or a sampling in
+    strain units.  Chain observables are recorded only when the scene has chains.  Each
+    observable declares its field here (``engine.observe``: its variables, units and measuring
+    function in one declaration):"""
+
+    declared_values: tuple = field(default=(), metadata=fields.DECLARED, repr=False)
 
 
 def composition(scene):

@@ -7,6 +7,7 @@ and the neighbour list) and its registration.
 chains never compiles or runs bond code.
 """
 
+import collections
 import dataclasses
 
 import numpy as np
@@ -15,8 +16,8 @@ from . import kinds, terms
 from .errors import InstabilityError, SceneError
 from .integrate import Drive, Particles, advance, advance_threaded
 from .observe import SHEARED
-from .packing import PREPARATION, Packing, check_placement, prepare
-from .partition import CROSS, FULL, NeighborList
+from .packing import PREPARATION, Packing, check_placement, neighbor_list, prepare
+from .partition import CROSS, FULL
 from .scene import Protocol, Relax, Scene
 from .space import strain_and_rate, wrapped_offset
 from .stability import check_scene, dt_bound, omega_max
@@ -45,10 +46,7 @@ class ShearedPacking:
         self.topology = Topology.of(packing, scene)
         self.terms, self.params = terms.assemble(scene, self.topology)
         self.pair, self.others = terms.split(self.terms, self.params)
-        self.nl = NeighborList(packing.n, self.Lx, self.Ly, float(self.rad.max()), scene.numerics.skin,
-                               plane_rows=scene.numerics.plane_rows, fast_deviation=scene.numerics.fast_deviation,
-                               excl_prev=self.topology.excl_prev,
-                               excl_next=self.topology.excl_next, block_rows=scene.numerics.block_rows)
+        self.nl = neighbor_list(scene, self.rad, self.Lx, self.Ly, self.topology)
         p = scene.protocol
         self.particles = Particles(self.pos, self.vel, self.force, self.rad)
         self.drive = Drive(float(scene.numerics.dt), float(scene.mass), float(scene.damping), float(self.Lx),
@@ -221,7 +219,7 @@ def _check(scene):
 
 kinds.register(kinds.SceneKind(
     name=Scene.kind, scene_class=Scene, model=ShearedPacking, catalogue=SHEARED, sample_dim=_sample_dim,
-    axes={
+    axes=collections.ChainMap({  # the kind's own axes, then the registered force terms' (a live view)
         "chain_length": ("chains.length", "1", "beads per chain L"),
         "chain_stiffness": ("chains.stiffness", "1", "bond stiffness k_c (x k_g)"),
         "rate": ("protocol.rate", "1/time", "shear rate"),
@@ -235,8 +233,7 @@ kinds.register(kinds.SceneKind(
         "final_strain": ("protocol.strain", "1", "final strain"),
         "amplitude": ("protocol.amplitude", "1", "cyclic strain amplitude"),
         "damping": ("damping", "mass/time", "damping eta"),
-        **{name: axis for term in terms.REGISTRY.values() for name, axis in term.axes.items()},
-    },
+    }, terms.AXES),
     warm_up=_warm_up, prepare=prepare, packing_class=Packing, cost=_cost,
     extent=lambda scene: scene.protocol.strain_path, trajectory=_trajectory, check=_check,
     features=lambda scene: {t.name for t in terms.declared(scene)}, omega_max=omega_max, preparation=PREPARATION))

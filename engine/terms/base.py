@@ -28,11 +28,17 @@ code: numba specialises ``advance`` on the tuple's types.
 [length].
 """
 
+import dataclasses
+import typing
 from collections import namedtuple
+from collections.abc import Mapping
 
 import numpy as np
 from numba import literal_unroll, njit
 from numba.extending import overload
+
+from .. import fields as _fields
+from ..scene import Scene
 
 Frame = namedtuple("Frame", ["pos", "rad", "Lx", "Ly", "offset", "pi", "pj", "pc", "npairs"])
 
@@ -64,6 +70,13 @@ class Term:
                   the prepared packing is the same whatever the threshold).
     axes          named sweep axes the term adds to studies: {name: (dotted scene path, units,
                   long_name)}.
+    fields        the scene fields the term owns: {table path: (engine.fields.Declared, ...)},
+                  e.g. {"chains": (Declared("bending", float, 0.0, doc, check),)}.  Registering
+                  the term declares them into that table of the scene (its constructor, study
+                  files, dicts and hashes, the docs, the error messages then know them); a field
+                  shapes the packing when FIRE includes the term (``in_relax``), unless it says.
+    example       scene field values {dotted path: value} that switch the term on in a small
+                  chain scene (the generic term tests build their scene from the registry's).
     switch        the scene field that declares the term (for messages), e.g. "chains.bending".
     lammps_refusal  for a term with no faithful LAMMPS form: (problem, fix) of the refusal;
                   a term that neither overrides :meth:`lammps` nor says why is refused too.
@@ -80,6 +93,8 @@ class Term:
     params_class = None
     forces = energy = virial = topology = None
     in_relax = True
+    fields = {}
+    example = {}
     axes = {}
     switch = ""
     lammps_refusal = None
@@ -100,6 +115,13 @@ class Term:
         :mod:`engine.stability`).  Terms that only remove stiffness return {}."""
         return {}
 
+    def reach(self, scene):
+        """How far beyond contact (r_i + r_j) the term acts between a pair [length]: the
+        neighbour list lists every pair closer than r_i + r_j + reach + skin, the largest reach
+        of the declared terms.  0 (the default): the term acts only between overlapping
+        disks, or not on pairs at all."""
+        return 0.0
+
     def state(self, params):
         """{name: array} of the term's mutable state, carried by checkpoints (default: none)."""
         return {}
@@ -118,19 +140,61 @@ REGISTRY = {}      # name -> Term, in registration order
 _BY_PARAMS = {}    # params class -> Term
 
 
+class _Axes(Mapping):
+    """The sweep axes of the registered terms, {name: (dotted scene path, units, long_name)}: a
+    live view, so that a term registered later (a test's) is a study axis too."""
+
+    def _all(self):
+        return {name: axis for term in REGISTRY.values() for name, axis in term.axes.items()}
+
+    def __getitem__(self, name):
+        return self._all()[name]
+
+    def __iter__(self):
+        return iter(self._all())
+
+    def __len__(self):
+        return len(self._all())
+
+
+#: the registered terms' sweep axes (a live view; see :class:`_Axes`)
+AXES = _Axes()
+
+
+def _table(path):
+    """The scene's table class at dotted ``path`` ("chains": :class:`engine.scene.Chains`)."""
+    cls = Scene
+    for part in path.split("."):
+        cls = typing.get_type_hints(cls)[part]
+    return cls
+
+
 def register(term):
-    """Add a term to the registry (once per name); returns it."""
+    """Add a term to the registry (once per name) and declare its scene fields; returns it."""
     if term.name in REGISTRY:
         raise ValueError(f"a force term named {term.name!r} is registered already")
+    declared = []
+    for path, decls in term.fields.items():
+        for d in decls:
+            packing = term.in_relax if d.packing is None else d.packing
+            if packing and not term.in_relax:
+                raise ValueError(f"{term.name}: field {d.name!r} would shape the packing, but FIRE leaves the term out")
+            declared.append((_table(path), dataclasses.replace(d, packing=packing, owner=term.name)))
+    for table, d in declared:
+        _fields.declare(table, d)
     REGISTRY[term.name] = term
     _BY_PARAMS[term.params_class] = term
     return term
 
 
 def unregister(name):
-    """Remove a term from the registry (a test's own term, after the test); returns it."""
+    """Remove a term from the registry, and its scene fields (a test's own term, after the
+    test); returns it."""
     term = REGISTRY.pop(name)
     _BY_PARAMS.pop(term.params_class, None)
+    for path, decls in term.fields.items():
+        for d in decls:
+            _fields.undeclare(_table(path), d.name)
     return term
 
 
@@ -139,6 +203,12 @@ def declared(scene, relax=False):
     # a term FIRE leaves out is not asked (its fields are not the preparation's: see fields.PACKING)
     out = [t for t in REGISTRY.values() if (t.in_relax or not relax) and t.declared(scene)]
     return sorted(out, key=lambda t: t.order)
+
+
+def reach(scene, relax=False):
+    """The largest :meth:`Term.reach` of the terms ``scene`` declares (``relax``: those FIRE
+    uses) [length]: how far beyond contact the neighbour list must look."""
+    return max([float(t.reach(scene)) for t in declared(scene, relax)], default=0.0)
 
 
 def assemble(scene, topology, alarms=True, relax=False):

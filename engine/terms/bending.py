@@ -29,6 +29,7 @@ from collections import namedtuple
 from numba import njit
 
 from ..space import displacement
+from ..fields import Declared, require
 from .base import BEAD, Term, register
 
 #: ia, ib, ic (angles,) bead indices (ib the centre); ab, bc (angles,) indices of its two bonds;
@@ -124,6 +125,15 @@ class Bending(Term):
     energy = energy
     virial = virial
     axes = {"chain_bending": ("chains.bending", "1", "bending rigidity kappa_b / (k_g b^2)")}
+    example = {"chains.bending": 0.3}
+    fields = {"chains": (Declared(
+        "bending", float, 0.0,
+        """bending rigidity, dimensionless: a harmonic angle term kappa_b / 2 psi^2 on the turning
+        angle psi between consecutive bonds, kappa_b = bending k_g b^2 (b = 2 bead_radius).
+        Default 0 (off): the paper's chains are flexible and its k_c is a stretching stiffness.
+        A bead's sideways stiffness is 16 bending k_g, so 1/16 matches one contact.""",
+        check=lambda v, chains: require(v >= 0, "bending", v, "must be >= 0",
+                                        "use 0 for flexible chains (the paper), e.g. 0.1 for semiflexible ones")),)}
 
     def declared(self, scene):
         return scene.chains.active and scene.chains.bending > 0

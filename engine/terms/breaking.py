@@ -18,9 +18,11 @@ follow the original bead sequence of a broken chain.
 """
 
 from collections import namedtuple
+from typing import Optional
 
 from numba import njit
 
+from ..fields import Declared, require
 from .base import Term, register
 from .bonds import _bond
 
@@ -61,6 +63,14 @@ class BondBreaking(Term):
     topology = topology
     in_relax = False
     axes = {"break_strain": ("chains.break_strain", "1", "bond strain at which a bond breaks")}
+    example = {"chains.break_strain": 10.0}  # set, but never reached in the generic checks
+    fields = {"chains": (Declared(
+        "break_strain", Optional[float], None,
+        """a bond breaks, permanently, when stretched beyond (1 + break_strain) x its rest length.
+        Default unset (= false): the paper's bonds never break.  Does not change the prepared
+        packing (FIRE never breaks a bond).""",
+        check=lambda v, chains: require(v is None or v > 0, "break_strain", v, "must be > 0",
+                                        "give the bond strain at which a bond breaks, e.g. 0.2, or leave it unset")),)}
     switch = "chains.break_strain"
     lammps_refusal = ("fix bond/break breaks on distance every N steps, after the forces, which is not "
                       "chainshear's rule", "leave chains.break_strain unset for a LAMMPS cross-check")

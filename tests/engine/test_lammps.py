@@ -143,39 +143,19 @@ def test_the_pulled_chain_is_refused():
 
 
 def test_a_force_term_without_a_lammps_form_is_refused_by_its_name():
-    """A term registered from outside engine/terms/ (here an attractive "sticky" pair term of a
-    test) that says nothing of LAMMPS is refused, by name, before LAMMPS would run a model
-    without it; the built-in terms each write their own styles."""
-    from collections import namedtuple
-
+    """A term registered from outside engine/terms/ (the attractive "sticky" term of
+    tests/engine/sticky.py) that says nothing of LAMMPS is refused, by name, before LAMMPS would
+    run a model without it; the built-in terms each write their own styles."""
     from chainshear.engine import terms as T
-    from chainshear.engine.terms.base import Term, register, unregister
+    from tests.engine import sticky
 
-    StickyParams = namedtuple("StickyParams", ["eps"])
-
-    class Sticky(Term):
-        name = "sticky"
-        order = 40
-        params_class = StickyParams
-        switch = "chains.bonded_contacts"
-
-        def declared(self, scene):
-            return scene.chains.active and scene.chains.bonded_contacts
-
-        def params(self, scene, topology, alarms=True):
-            return StickyParams(0.1)
-
-    scene = Scene(n_particles=256, chains=Chains(count=1, length=16, bonded_contacts=True))
-    L.check_expressible(scene)  # bonded contacts alone: expressible
-    register(Sticky())
-    try:
+    with sticky.registered():
+        scene = Scene(n_particles=256, chains=Chains(count=1, length=16, stickiness=0.05))
         with pytest.raises(L.NotExpressible) as err:
             L.check_expressible(scene)
-        assert "force term 'sticky'" in str(err.value) and "chains.bonded_contacts" in str(err.value)
+        assert "force term 'sticky'" in str(err.value) and "chains.stickiness" in str(err.value)
         assert "lammps()" in str(err.value)
-    finally:
-        unregister("sticky")
-    L.check_expressible(scene)
+        L.check_expressible(scene.replace(chains=Chains(count=1, length=16)))  # switched off: expressible
     assert set(T.REGISTRY) == {"contacts", "bonds", "bending", "bond_breaking"}
     with pytest.raises(L.NotExpressible, match="force term 'bond_breaking'"):
         L.check_expressible(Scene(n_particles=256, chains=Chains(count=1, length=16, break_strain=0.3)))

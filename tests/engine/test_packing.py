@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from chainshear.engine import Chains, PlacementError, Relax, Scene, SceneError, prepare, scene_from_dict
+from chainshear.engine import Chains, PlacementError, Relax, Scene, SceneError, fields, prepare, scene_from_dict
 from chainshear.engine.packing import _closest_nonbonded, chain_beads, composition
 
 
@@ -142,7 +142,7 @@ class _Recorder:
         path = f"{self._path}.{name}" if self._path else name
         if dataclasses.is_dataclass(v) and not isinstance(v, type):
             return _Recorder(v, path, self._log)
-        if name in {f.name for f in dataclasses.fields(self._obj)}:
+        if name in fields.names_of(self._obj):  # its own fields and those the force terms declare
             self._log.add(path)
         return v
 
@@ -171,14 +171,11 @@ def test_every_field_the_preparation_reads_is_part_of_the_packings_identity(chai
     identity = _identity_paths(scene.packing_dict())
     assert log, "the recorder saw nothing"
     def at_omitted_default(path):  # an ADDITIVE field at its default is in the identity by its absence
-        import dataclasses
-
         *parents, name = path.split(".")
         obj = scene
         for part in parents:
             obj = getattr(obj, part)
-        f = {f.name: f for f in dataclasses.fields(obj)}[name]
-        return f.metadata.get("omit_if_default") and getattr(obj, name) == f.default
+        return fields.is_omitted(obj, name)
 
     missing = sorted(p for p in log if p not in identity and not at_omitted_default(p)
                      and not (p.startswith("chains.") and not chains.active))

@@ -1,6 +1,10 @@
 """Every registered force term, checked the same way: forces against energy gradients, momentum
 conservation, the virial against dE/dgamma -- across the sliding plane at offsets over the whole
-period; its share of the stability bound against the integrator; and 'absent, never compiled'."""
+period; its share of the stability bound against the integrator; and 'absent, never compiled'.
+
+"Every registered term" includes one the engine does not ship: the sticky term of
+``tests/engine/sticky.py`` (docs/extending.md's worked example), registered by this module's
+fixture for the duration of its tests, and checked like the engine's own."""
 
 import subprocess
 import sys
@@ -15,16 +19,39 @@ from chainshear.engine.space import displacement
 from chainshear.engine.sheared import ShearedPacking
 from chainshear.engine.terms import REGISTRY
 from chainshear.engine.topology import Topology
+from chainshear.engine import scene_from_dict
 from tests.conftest import random_config
+from tests.engine import sticky
 
 L = 12.0
-#: a scene that declares every term (its fields set the terms' constants)
-ALL = Scene(n_particles=256, chains=Chains(count=1, length=10, bending=0.3, break_strain=10.0))
-FORCE_TERMS = [name for name, t in REGISTRY.items() if t.forces is not None]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def sticky_registered():
+    """The registry, while this module's tests run: the engine's terms and the sticky one."""
+    with sticky.registered():
+        yield
+
+
+#: the terms the generic checks below run over (the registry while the fixture holds)
+TERMS = [*REGISTRY, sticky.STICKY.name]
+FORCE_TERMS = [name for name, t in {**REGISTRY, sticky.STICKY.name: sticky.STICKY}.items() if t.forces is not None]
+
+
+def every_term():
+    """A small chain scene that declares every registered term: each term's ``example`` fields
+    switch it on (and set its constants)."""
+    d = {"kind": "sheared_packing", "n_particles": 256, "chains": {"count": 1, "length": 10}}
+    for term in REGISTRY.values():
+        for path, value in term.example.items():
+            table, key = path.split(".")
+            d.setdefault(table, {})[key] = value
+    return scene_from_dict(d)
 
 
 def test_the_scene_declares_every_registered_term():
-    assert ALL.features() == set(REGISTRY)
+    assert set(REGISTRY) == set(TERMS)
+    assert every_term().features() == set(REGISTRY)
 
 
 def _system(seed, offset):
@@ -50,7 +77,8 @@ def _system(seed, offset):
     pos[:, 0] %= L
     pos[:, 1] %= L
     topo = Topology.build(rad, np.array([0]), np.array([10]))
-    pairs = np.array(brute_force_pairs(pos, rad, L, L, offset, 0.5, topo.excl_prev, topo.excl_next),
+    skin = 0.5 + terms.reach(every_term())  # every pair within reach of a term, and some beyond
+    pairs = np.array(brute_force_pairs(pos, rad, L, L, offset, skin, topo.excl_prev, topo.excl_next),
                      dtype=np.int32).reshape(-1, 2)
     return pos, rad, pairs, topo
 
@@ -60,7 +88,7 @@ def _frame(pos, rad, pairs, offset):
 
 
 def _params(name, topo):
-    return (REGISTRY[name].params(ALL, topo, alarms=False),)
+    return (REGISTRY[name].params(every_term(), topo, alarms=False),)
 
 
 OFFSETS = [0.0, 1e-3, L / 3, 0.5 * L - 1e-3, 0.5 * L, 0.5 * L + 1e-3, L - 1e-3]
@@ -109,7 +137,7 @@ def test_virial_is_the_energy_derivative_under_affine_shear(name, offset):
 
 def test_a_broken_bond_adds_nothing_and_frees_its_beads():
     pos, rad, pairs, topo = _system(3, 0.0)
-    brk = REGISTRY["bond_breaking"].params(ALL, topo)
+    brk = REGISTRY["bond_breaking"].params(every_term(), topo)
     # bond lengths as laid are within 5 % of rest, except the one we stretch now
     pos[7:] += 0.3 * (pos[7] - pos[6])  # bond 6-7 stretched by 30 %, the rest of the chain moved along
     p = REGISTRY["bond_breaking"].params_class(brk.bi, brk.bj, brk.rest, 1.2, brk.alive, brk.excl_prev,
@@ -131,7 +159,7 @@ def test_a_broken_bond_adds_nothing_and_frees_its_beads():
     split = Topology.build(rad, np.array([0, 7]), np.array([7, 3]))
     out = []
     for t in (topo, split):
-        both = (REGISTRY["bonds"].params(ALL, t), REGISTRY["bending"].params(ALL, t))
+        both = (REGISTRY["bonds"].params(every_term(), t), REGISTRY["bending"].params(every_term(), t))
         f = np.zeros_like(pos)
         terms.compute_forces(both, fr, f)
         out.append((f, terms.potential_energy(both, fr), terms.virial(both, fr)))
@@ -145,7 +173,7 @@ def test_breaking_has_no_force_energy_or_virial_of_its_own():
     f = np.ones_like(pos)
     assert terms.compute_forces(p, fr, f) == 0 and np.all(f == 0)
     assert terms.potential_energy(p, fr) == 0.0 and terms.virial(p, fr) == (0.0, 0.0, 0.0, 0.0)
-    assert REGISTRY["bond_breaking"].stiffness(ALL) == {}
+    assert REGISTRY["bond_breaking"].stiffness(every_term()) == {}
 
 
 def test_bending_share_of_the_bound_is_the_zigzag_mode_of_a_long_chain():
@@ -325,3 +353,20 @@ def test_freed_beads_meet_as_disks_and_the_list_stays_complete():
     freed = {(int(topo.bi[b]), int(topo.bj[b])) for b in broken}
     everything = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, 1e6, topo.excl_prev, topo.excl_next))
     assert freed <= everything
+
+
+def test_a_term_fire_leaves_out_cannot_declare_a_field_that_shapes_the_packing():
+    """One fact, stated once: a term's fields shape the packing exactly when FIRE includes the
+    term (``in_relax``); a term that FIRE leaves out and declares a packing field is refused."""
+    from chainshear.engine.fields import Declared
+    from chainshear.engine.terms.base import Term, register
+
+    class Rule(Term):
+        name = "rule_for_this_test"
+        in_relax = False
+        fields = {"chains": (Declared("rule_threshold", float, 0.0, "a test's field", packing=True),)}
+
+    with pytest.raises(ValueError, match="shape the packing"):
+        register(Rule())
+    assert "rule_for_this_test" not in REGISTRY and "rule_threshold" not in Chains.declared
+    assert Chains.declared["break_strain"].packing is False and Chains.declared["bending"].packing is True
