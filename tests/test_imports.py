@@ -168,11 +168,11 @@ def test_no_pipeline_function_is_longer_than_sixty_lines():
 
 def test_the_scene_describes_and_imports_no_preparation_stability_or_force_term():
     """engine/scene.py describes a run: the checks that need placement, FIRE, the stability bound
-    or the force terms are its kind's (engine/sheared.py: SceneKind.check), so the description
-    sits below the algorithms in the import layers.  (It still imports the observables'
-    declarations, engine/observe.py, whose table of observables it holds.)"""
+    or the force terms are its kind's (engine/sheared.py: SceneKind.check), and the force terms
+    and observables declare their fields into its tables (engine.fields.declare), so the
+    description sits below the algorithms in the import layers."""
     deps = _graph()["chainshear.engine.scene"]
     algorithms = {f"chainshear.engine.{m}" for m in ("packing", "stability", "terms", "terms.base", "partition",
-                                                      "integrate", "simulate", "topology", "sheared")}
+                                                      "integrate", "simulate", "topology", "sheared", "observe")}
     assert not deps & algorithms, sorted(deps & algorithms)
     assert "chainshear.engine.scene" in _graph()["chainshear.engine.packing"]  # the layers run that way
