@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from . import analysis as an
-from .plotkinds import kind, subplots
+from .plotstyles import style, subplots
 
 
 def metrics(ds):
@@ -150,7 +150,7 @@ def _table_beside(ds, spec, stem):
     return [path]
 
 
-@kind("accuracy", ("default_dt",), side_output=_table_beside)
+@style("accuracy", ("default_dt",), side_output=_table_beside)
 def accuracy(ds, spec, ax=None):
     rows, g_d, order, g_w = table(ds)
     default = spec.get("default_dt", 0.005)
@@ -245,7 +245,7 @@ def _convergence_table(ds, spec, stem):
     return [path]
 
 
-@kind("convergence", side_output=_convergence_table)
+@style("convergence", side_output=_convergence_table)
 def convergence_plot(ds, spec, ax=None):
     """The integrator's convergence order: error against dt, log-log, in the deterministic window
     (:func:`deterministic_window`), each seed and the mean, with the fitted slope."""
@@ -257,7 +257,7 @@ def convergence_plot(ds, spec, ax=None):
     return fig
 
 
-@kind("skin")
+@style("skin")
 def skin(ds, spec, ax=None):
     fig, axes = subplots(1, 2, figsize=(11, 4.2))
     s = ds.sigma_xy
@@ -279,7 +279,7 @@ def skin(ds, spec, ax=None):
     return fig
 
 
-@kind("seed_spread")
+@style("seed_spread")
 def seed_spread(ds, spec, ax=None):
     s = ds.sigma_xy
     pk = an.peak(s.sel(strain=slice(0, 2.5))).value

@@ -80,7 +80,7 @@ def cmd_run(args):
 class _Figures:
     """The figures of ``chainshear run``'s studies, drawn in one background thread (in study
     order) when ``background``, else by ``run_study`` itself.  Figures use no pyplot state
-    (``plotkinds.subplots``), and the thread never touches a netCDF file: HDF5 is not
+    (``plotstyles.subplots``), and the thread never touches a netCDF file: HDF5 is not
     thread-safe (a version that let the thread read the study's dataset while the main thread
     wrote the next study's tasks segfaulted in libhdf5 in its first run of the paper, silently:
     the kernel log held the only trace), so the main thread reads the study's datasets into

@@ -1,23 +1,23 @@
-"""Figures from study datasets.  A study declares them in ``[[plot]]`` tables; each kind is a
+"""Figures from study datasets.  A study declares them in ``[[plot]]`` tables; each style is a
 function here, and the same functions take any dataset in a notebook.
 
 Common keys: ``name`` (file name part), ``title``, ``sel`` (a table of dimension = value to
 select first), ``xlim``, ``ylim``, ``logx``, ``logy``.
-    kind = "lines"        y vs the sample dimension (``x``), one line per ``hue`` value, the mean
+    style = "lines"       y vs the sample dimension (``x``), one line per ``hue`` value, the mean
                           over ``spread`` (e.g. seed) with a +-1 standard deviation band;
                           ``col`` makes one panel per value of another dimension.
-    kind = "peaks"        the peak of ``y`` (inside ``window`` of the sample coordinate) and where
+    style = "peaks"       the peak of ``y`` (inside ``window`` of the sample coordinate) and where
                           it occurs, against the sweep dimension ``x``; mean +- sd over ``spread``
                           (for a study with an accuracy target on them: mean +- the achieved
                           standard error, with each point's number of seeds).
-    kind = "profile"      velocity profile |v_x| vs distance from the sliding plane at strain
+    style = "profile"     velocity profile |v_x| vs distance from the sliding plane at strain
                           ``at``, per ``hue``, with exponential fits (Fig. 3c).
-    kind = "snapshots"    particle configurations (monomers open, chains filled, velocity
+    style = "snapshots"   particle configurations (monomers open, chains filled, velocity
                           arrows) at the snapshot strains of one task (Fig. 2); ``animate``
                           also writes a GIF of all frames.
-    kind = "beads"        pulled-chain configurations at several times (Fig. 3d); ``frame =
+    style = "beads"       pulled-chain configurations at several times (Fig. 3d); ``frame =
                           "driven"`` draws x relative to the driven bead (default "lab").
-    kind = "accuracy", "skin", "seed_spread"   the accuracy-cost figures (pipeline.accuracy).
+    style = "accuracy", "skin", "seed_spread"  the accuracy-cost figures (pipeline.accuracy).
 Figures go to ``<store>/figures/<study>-<name>.png`` and ``.pdf``.
 """
 
@@ -27,8 +27,8 @@ import numpy as np
 import xarray as xr
 
 from . import analysis as an
-from .plotkinds import (CHOICES, COMMON_KEYS, KEYS, KINDS, REQUIRED, SIDE_OUTPUTS,  # noqa: F401
-                        cmap_colors, kind, subplots)
+from .plotstyles import (CHOICES, COMMON_KEYS, KEYS, REQUIRED, SIDE_OUTPUTS, STYLES,  # noqa: F401
+                         cmap_colors, style, subplots)
 
 
 def _label(da):
@@ -80,7 +80,7 @@ def _finish(fig, ax, spec):
     fig.tight_layout()
 
 
-@kind("lines", ("y", "x", "hue", "spread", "col"))
+@style("lines", ("y", "x", "hue", "spread", "col"))
 def lines(ds, spec, ax=None):
     y = spec.get("y", "sigma_xy")
     da = ds[y]
@@ -128,7 +128,7 @@ def lines(ds, spec, ax=None):
     return fig
 
 
-@kind("peaks", ("y", "x", "spread", "window"), required=("x",))
+@style("peaks", ("y", "x", "spread", "window"), required=("x",))
 def peaks(ds, spec, ax=None):
     """Peak height (left panel) and where it occurs (right) of ``y`` against the sweep dimension
     ``x``; the peak is taken inside ``window = [lo, hi]`` of the sample coordinate; mean +- sd
@@ -195,7 +195,7 @@ def _targeted(ds, y, window):
     return out
 
 
-@kind("profile", ("at", "box_y", "hue", "spread", "fit_range"))
+@style("profile", ("at", "box_y", "hue", "spread", "fit_range"))
 def profile(ds, spec, ax=None):
     """|v_x| against the distance from the sliding plane, with exponential fits."""
     v = ds["v_x"]
@@ -258,7 +258,7 @@ def _draw_frame(a, p, k, dim, arrows=True):
     a.set_title(rf"$\gamma$ = {float(p[dim].values[k]):.3g}", fontsize=9)
 
 
-@kind("snapshots", ("at", "animate"))
+@style("snapshots", ("at", "animate"))
 def snapshots(ds, spec, ax=None, particles=None):
     p = particles
     if p is None:
@@ -290,7 +290,7 @@ def animate(p, path, fps=8):
     return path
 
 
-@kind("beads", ("frame",), choices={"frame": ("lab", "driven")})
+@style("beads", ("frame",), choices={"frame": ("lab", "driven")})
 def beads(ds, spec, ax=None, particles=None):
     p = particles if particles is not None and "bead_x" in particles else ds
     dim = [d for d in p["bead_x"].dims if d != "bead"][0]
@@ -318,7 +318,7 @@ class FigureError(RuntimeError):
     def __init__(self, study, failures, written):
         self.failures = failures
         self.written = written
-        lines = [f"figure {k} ({kind}) of {study}: {msg}" for k, kind, msg in failures]
+        lines = [f"figure {k} ({style_}) of {study}: {msg}" for k, style_, msg in failures]
         super().__init__("; ".join(lines) + ". The data are saved; fix the [[plot]] table and run "
                          "'chainshear plot' on the study to redraw")
 
@@ -354,7 +354,7 @@ def draw_study(study, ds, particles, store_root):
         try:
             written.extend(_one_plot(study, k, spec, ds, particles, out_dir))
         except Exception as err:  # one figure that cannot be drawn must not stop the others
-            failures.append((k, spec.get("kind", "lines"), f"{type(err).__name__}: {err}"))
+            failures.append((k, spec.get("style", "lines"), f"{type(err).__name__}: {err}"))
     if failures:
         raise FigureError(study.name, failures, written)
     return written
@@ -363,7 +363,7 @@ def draw_study(study, ds, particles, store_root):
 def _one_plot(study, k, spec, ds, particles, out_dir):
     """Draw plot number ``k`` of a study; returns the files written."""
     written = []
-    fn = KINDS[spec.get("kind", "lines")]
+    fn = STYLES[spec.get("style", "lines")]
     sub = _select(ds, spec.get("sel"))
     psub = _select(particles, spec.get("sel")) if particles is not None else None
     if psub is not None:
@@ -371,16 +371,16 @@ def _one_plot(study, k, spec, ds, particles, out_dir):
             psub = psub.isel({d: 0})  # one task's particles
     kwargs = {"particles": psub} if fn in (snapshots, beads) else {}
     fig = fn(sub, spec, **kwargs)
-    stem = os.path.join(out_dir, f"{study.name}-{spec.get('name', spec.get('kind', 'lines') + str(k))}")
+    stem = os.path.join(out_dir, f"{study.name}-{spec.get('name', spec.get('style', 'lines') + str(k))}")
     for ext in ("png", "pdf"):
         fig.savefig(f"{stem}.{ext}", dpi=130)
     written.append(f"{stem}.png")
     if spec.get("animate") and psub is not None:
         written.append(animate(psub, f"{stem}.gif"))
-    side = SIDE_OUTPUTS.get(spec.get("kind", "lines"))
+    side = SIDE_OUTPUTS.get(spec.get("style", "lines"))
     if side is not None:
         written.extend(side(sub, spec, os.path.join(out_dir, study.name)))
     return written
 
 
-from . import accuracy  # noqa: E402,F401  (its plot kinds register themselves)
+from . import accuracy  # noqa: E402,F401  (its plot styles register themselves)

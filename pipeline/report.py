@@ -124,7 +124,7 @@ def time_steps(study):
 
 
 def _figures(store, st):
-    names = st.report.get("figures") or [p.get("name", p.get("kind", "lines") + str(k))
+    names = st.report.get("figures") or [p.get("name", p.get("style", "lines") + str(k))
                                          for k, p in enumerate(st.plots)]
     files = [f"{st.name}-{n}.png" for n in names]
     return [f"![{f}](figures/{f})" for f in files if os.path.exists(os.path.join(store, "figures", f))]

@@ -183,7 +183,7 @@ def _check_values(where, name, values, unique=True):
 _RANGE_KEYS = ("xlim", "ylim", "window", "fit_range")
 _BOOL_KEYS = ("logx", "logy", "animate")
 _NUMBER_KEYS = ("box_y", "default_dt")
-_STRING_KEYS = ("title", "name", "y", "x", "hue", "spread", "col", "frame", "kind")
+_STRING_KEYS = ("title", "name", "y", "x", "hue", "spread", "col", "frame", "style")
 
 
 def _check_plot_values(where, k, spec, dims, extra, variables):
@@ -377,7 +377,7 @@ def _parse_report(where, raw, plots):
             _fail(where, f"report.{key}", v, "unknown key", f"did you mean '{close[0]}'?" if close else
                   "valid keys are " + "; ".join(f"{k} ({d})" for k, d in REPORT_KEYS.items()))
         if key == "figures":
-            names = [p.get("name", p.get("kind", "lines") + str(k)) for k, p in enumerate(plots) if isinstance(p, dict)]
+            names = [p.get("name", p.get("style", "lines") + str(k)) for k, p in enumerate(plots) if isinstance(p, dict)]
             if not isinstance(v, list) or any(f not in names for f in v):
                 _fail(where, "report.figures", v, "not a list of this study's figure names",
                       f"list some of {', '.join(names) or '(no [[plot]] here)'}")
@@ -549,18 +549,21 @@ def _tasks(where, kind, base, dims, points):
 
 
 def _check_plots(where, plots, dims, extra, variables):
-    """Each [[plot]] table against its kind's declaration (pipeline.plotkinds) and the study."""
-    from . import plots as _kinds  # noqa: F401  (registers the plot kinds; imports no matplotlib)
-    from .plotkinds import CHOICES, KEYS, KINDS, REQUIRED
+    """Each [[plot]] table against its style's declaration (pipeline.plotstyles) and the study."""
+    from . import plots as _styles  # noqa: F401  (registers the plot styles; imports no matplotlib)
+    from .plotstyles import CHOICES, KEYS, REQUIRED, STYLES
 
     for k, spec in enumerate(plots):
         if not isinstance(spec, dict):
             _fail(where, f"plot[{k}]", spec, "must be a table", "write [[plot]] followed by its keys")
-        pk = spec.get("kind", "lines")
-        if pk not in KINDS:
-            close = difflib.get_close_matches(str(pk), list(KINDS), n=1, cutoff=0.4)
-            _fail(where, f"plot[{k}].kind", pk, "unknown plot kind",
-                  f"did you mean '{close[0]}'?" if close else f"use one of {', '.join(KINDS)}")
+        if "kind" in spec:  # before 0.3 a figure's style was its "kind", the word for the scene kind
+            _fail(where, f"plot[{k}].kind", spec["kind"], "a figure's kind is called its style now",
+                  f"write style = {spec['kind']!r}")
+        pk = spec.get("style", "lines")
+        if pk not in STYLES:
+            close = difflib.get_close_matches(str(pk), list(STYLES), n=1, cutoff=0.4)
+            _fail(where, f"plot[{k}].style", pk, "unknown plot style",
+                  f"did you mean '{close[0]}'?" if close else f"use one of {', '.join(STYLES)}")
         for key in spec:
             if key not in KEYS[pk]:
                 close = difflib.get_close_matches(str(key), list(KEYS[pk]), n=1, cutoff=0.5)

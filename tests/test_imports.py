@@ -144,7 +144,7 @@ def test_the_source_tree_imported_as_a_top_level_package_is_refused(package):
 
 
 def test_parsing_a_study_imports_no_plotting_library():
-    """Validating a study (every scene built, every [[plot]] table checked) needs the plot kinds'
+    """Validating a study (every scene built, every [[plot]] table checked) needs the plot styles'
     declarations, not matplotlib: it is imported when a figure is drawn."""
     code = ("import sys\nfrom chainshear.pipeline import load_study\n"
             "load_study('studies/fig1_chain_length.toml')\nload_study('studies/accuracy_cost.toml')\n"

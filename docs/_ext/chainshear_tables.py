@@ -2,13 +2,13 @@
 
 The scene fields, sweep axes, observables (with every recorded variable), force terms, plot
 kinds, the quantities of targets and claims and the keys of a claim are read from the code
-(``engine.kinds``, the observable catalogues, ``engine.terms``, ``pipeline.plotkinds``,
+(``engine.kinds``, the observable catalogues, ``engine.terms``, ``pipeline.plotstyles``,
 ``pipeline.quantities``, ``pipeline.claims``), so the user guide lists exactly what this version accepts.  Directives:
 
     ```{chainshear-table} axes sheared_packing
     ```
 
-with the table name one of ``axes``, ``observables``, ``variables``, ``terms``, ``plot-kinds``,
+with the table name one of ``axes``, ``observables``, ``variables``, ``terms``, ``plot-styles``,
 ``fields``, ``quantities``, ``claim-keys`` and, where it applies, a scene kind (``sheared_packing``, ``pulled_chain``).
 """
 
@@ -30,7 +30,7 @@ def _table(head, rows):
 
 
 def _kind(name):
-    from chainshear import engine  # noqa: F401  (registers the kinds)
+    from chainshear import engine  # noqa: F401  (registers the styles)
     from chainshear.engine import kinds
 
     return kinds.get(name)
@@ -75,10 +75,10 @@ def terms(_kind_name=None):
     return _table(["term", "order (summation)", "module", "what", "sweep axes it adds"], rows)
 
 
-def plot_kinds(_kind_name=None):
-    from chainshear.pipeline import plots  # noqa: F401  (registers the kinds)
+def plot_styles(_name=None):
+    from chainshear.pipeline import plots  # noqa: F401  (registers the styles)
     from chainshear.pipeline import accuracy  # noqa: F401
-    from chainshear.pipeline.plotkinds import CHOICES, COMMON_KEYS, KEYS, REQUIRED
+    from chainshear.pipeline.plotstyles import CHOICES, COMMON_KEYS, KEYS, REQUIRED
 
     rows = []
     for name in sorted(KEYS):
@@ -87,8 +87,8 @@ def plot_kinds(_kind_name=None):
         ch = "; ".join(f"{k}: {', '.join(map(str, v))}" for k, v in CHOICES.get(name, {}).items())
         rows.append((f"`{name}`", ", ".join(f"`{k}`" + (" (required)" if k in req else "") for k in own) or "-",
                      ch or "-"))
-    return ["Every kind also takes " + ", ".join(f"`{k}`" for k in COMMON_KEYS if k != "kind") + ".", ""] + \
-        _table(["kind", "its own keys", "allowed values"], rows)
+    return ["Every style also takes " + ", ".join(f"`{k}`" for k in COMMON_KEYS if k != "style") + ".", ""] + \
+        _table(["style", "its own keys", "allowed values"], rows)
 
 
 def fields(kind):
@@ -135,7 +135,7 @@ def claim_keys(_kind_name=None):
 
 
 TABLES = {"quantities": quantities, "claim-keys": claim_keys, "axes": axes, "observables": observables, "variables": variables, "terms": terms,
-          "plot-kinds": plot_kinds, "fields": fields}
+          "plot-styles": plot_styles, "fields": fields}
 
 
 class ChainshearTable(Directive):

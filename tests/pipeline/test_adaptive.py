@@ -171,7 +171,7 @@ def test_a_malformed_target_exits_2_and_leaves_the_store_untouched(tmp_path, cap
 def test_an_accuracy_study_records_its_seeds_errors_and_targets(tmp_path, capsys):
     path = _study(tmp_path, strain=0.5, lo=3, hi=6, rel=0.03,
                   extra='[[accuracy.target]]\nquantity = "peak_strain"\nvariable = "sigma_xy"\nabsolute_error = 0.05\n'
-                        '[[plot]]\nkind = "peaks"\nx = "chain_stiffness"\nspread = "seed"\n')
+                        '[[plot]]\nstyle = "peaks"\nx = "chain_stiffness"\nspread = "seed"\n')
     out = str(tmp_path / "store")
     assert main(["run", path, "--out", out, "--scheduler", "sync", "--quiet"]) == 0
     text = capsys.readouterr().out

@@ -341,7 +341,7 @@ def test_a_seed_offset_moves_every_seed_and_changes_the_tasks(tmp_path):
     assert dict(b.dims)["seed"] == [3, 4, 5]
     assert sorted(t.scene["seed"] for t in b.tasks) == sorted(t.scene["seed"] + 3 for t in a.tasks)
     assert not {t.hash for t in a.tasks} & {t.hash for t in b.tasks}
-    plotted = write_study(tmp_path, STUDY.format(claims=GREATER) + '[[plot]]\nkind = "lines"\ny = "sigma_xy"\n'
+    plotted = write_study(tmp_path, STUDY.format(claims=GREATER) + '[[plot]]\nstyle = "lines"\ny = "sigma_xy"\n'
                           'sel = { seed = 0 }\n', "c")
     assert load_study(plotted, seed_offset=3).plots[0]["sel"] == {"seed": 3}  # the first seed stays the first
     pulled = write_study(tmp_path, 'kind = "pulled_chain"\n[scene]\nlength = 5\nduration = 10.0\n', "p")

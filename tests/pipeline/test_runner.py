@@ -357,7 +357,7 @@ def test_pulled_chain_study_over_drag_laws_matches_the_engine_and_plots(tmp_path
         sel = { drag_law = "horizontal" }
         [[plot]]
         name = "beads"
-        kind = "beads"
+        style = "beads"
         frame = "driven"
         sel = { drag_law = "projected", chain_length = 8 }
         """, "pull")

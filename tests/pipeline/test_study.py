@@ -120,11 +120,12 @@ BAD = {
     "dt_too_big": ('[scene]\nn_particles = 128\n[scene.numerics]\ndt = 0.05', "numerics.dt", "stability"),
     "unplaceable": ('[scene]\nn_particles = 1024\n[sweep]\nchain_length = [10, 400]', "chains.length", "do not fit"),
     "not_toml": ('[scene\nn = 1', "", "not valid TOML"),
-    "bad_plot": ('[scene]\nn_particles = 128\n[[plot]]\nkind = "line"', "plot[0].kind", "did you mean 'lines'"),
+    "bad_plot": ('[scene]\nn_particles = 128\n[[plot]]\nstyle = "line"', "plot[0].style", "did you mean 'lines'"),
+    "plot_kind_renamed": ('[scene]\nn_particles = 128\n[[plot]]\nkind = "peaks"', "plot[0].kind", "write style = 'peaks'"),
     "typo_plot_key": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_xy"\nxlims = [0, 1]', "plot[0].xlims", "did you mean 'xlim'"),
-    "peaks_without_x": ('[sweep]\nseed = [0, 1]\n[[plot]]\nkind = "peaks"', "plot[0].x", "add x = one of seed"),
-    "peaks_x_not_a_dim": ('[sweep]\nseed = [0, 1]\n[[plot]]\nkind = "peaks"\nx = "rate"', "plot[0].x", "use one of seed"),
-    "bad_frame": ('kind = "pulled_chain"\n[scene]\nlength = 10\n[[plot]]\nkind = "beads"\nframe = "bead"', "plot[0].frame", "'driven'"),
+    "peaks_without_x": ('[sweep]\nseed = [0, 1]\n[[plot]]\nstyle = "peaks"', "plot[0].x", "add x = one of seed"),
+    "peaks_x_not_a_dim": ('[sweep]\nseed = [0, 1]\n[[plot]]\nstyle = "peaks"\nx = "rate"', "plot[0].x", "use one of seed"),
+    "bad_frame": ('kind = "pulled_chain"\n[scene]\nlength = 10\n[[plot]]\nstyle = "beads"\nframe = "bead"', "plot[0].frame", "'driven'"),
     "bad_drag_law": ('kind = "pulled_chain"\n[scene]\ndrag_law = "projectd"', "drag_law", '"projected"'),
     # [[plot]] tables: every key and value, the selection against the sweep's own axes
     "sel_typo": ('[sweep]\nseed = [0, 1]\n[[plot]]\ny = "sigma_xy"\nsel = { sed = 0 }', "plot[0].sel.sed",
@@ -143,7 +144,7 @@ BAD = {
     "title_not_string": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_xy"\ntitle = 3', "plot[0].title", "expected a string"),
     "y_not_recorded": ('[scene]\nn_particles = 128\n[[plot]]\ny = "f_perp"', "plot[0].y", "no task of this study records"),
     "y_typo": ('[scene]\nn_particles = 128\n[[plot]]\ny = "sigma_yx"', "plot[0].y", "did you mean 'sigma_xy'"),
-    "profile_at_list_of_text": ('[scene.observables]\nvelocity_profile = { every = 0.5 }\n[[plot]]\nkind = "profile"\n'
+    "profile_at_list_of_text": ('[scene.observables]\nvelocity_profile = { every = 0.5 }\n[[plot]]\nstyle = "profile"\n'
                                 'at = ["end"]', "plot[0].at", "finite number"),
     # the study as a whole
     "empty_file": ('', "scene", "nothing to run"),
@@ -292,13 +293,13 @@ def test_each_cost_limit_refuses_on_its_own(per_task_days, n_tasks, refused):
 
 
 def test_a_figure_that_fails_after_the_run_is_an_error_and_the_data_stay(tmp_path, capsys, monkeypatch):
-    from chainshear.pipeline import plotkinds, plots  # noqa: F401 -- plots registers the kinds first,
+    from chainshear.pipeline import plotstyles, plots  # noqa: F401 -- plots registers the styles first,
     from chainshear.pipeline.cli import main  # or its import would undo the monkeypatch below
 
     def broken(ds, spec, **kw):
         raise ValueError("drawing failed on purpose")
 
-    monkeypatch.setitem(plotkinds.KINDS, "lines", broken)
+    monkeypatch.setitem(plotstyles.STYLES, "lines", broken)
     path = write_study(tmp_path, "[scene]\nn_particles = 128\n[scene.protocol]\nstrain = 0.1\n[[plot]]\ny = "
                        '"sigma_xy"', "fig")
     out = tmp_path / "s"
@@ -313,7 +314,7 @@ def test_several_studies_draw_their_figures_behind_the_next_one(tmp_path, capsys
     """With more than one study, ``run`` draws each study's figures in a background thread while
     the next one computes: every figure is still written and listed, in study order, and a
     figure that fails is still an error that names it, with the data kept."""
-    from chainshear.pipeline import plotkinds, plots  # noqa: F401 -- plots registers the kinds first,
+    from chainshear.pipeline import plotstyles, plots  # noqa: F401 -- plots registers the styles first,
     from chainshear.pipeline.cli import main  # or its import would undo the monkeypatch below
 
     text = '[scene]\nn_particles = 128\n[scene.protocol]\nstrain = 0.1\n[[plot]]\ny = "sigma_xy"\n'
@@ -326,14 +327,14 @@ def test_several_studies_draw_their_figures_behind_the_next_one(tmp_path, capsys
     assert all(os.path.getsize(out / "figures" / f"{n}-lines0.{ext}") > 0 for n in ("first", "second")
                for ext in ("png", "pdf"))
 
-    real = plotkinds.KINDS["lines"]
+    real = plotstyles.STYLES["lines"]
 
     def broken_for_second(ds, spec, **kw):
         if spec.get("title") == "broken":
             raise ValueError("drawing failed on purpose")
         return real(ds, spec, **kw)
 
-    monkeypatch.setitem(plotkinds.KINDS, "lines", broken_for_second)
+    monkeypatch.setitem(plotstyles.STYLES, "lines", broken_for_second)
     c = write_study(tmp_path, text.replace("0.1", "0.3") + 'title = "broken"\n', "third")
     assert main(["run", a, c, "--out", str(out), "--scheduler", "sync", "--quiet"]) == 1
     err = capsys.readouterr().err
@@ -379,7 +380,7 @@ def _parse(text, **kw):
     ('report = 3\n', "report", "must be a table"),
 ])
 def test_a_report_table_is_checked_key_by_key(report, field, words):
-    text = (report if report.startswith("report =") else "") + TINY + '[[plot]]\nkind = "lines"\ny = "sigma_xy"\n' + \
+    text = (report if report.startswith("report =") else "") + TINY + '[[plot]]\nstyle = "lines"\ny = "sigma_xy"\n' + \
         ("" if report.startswith("report =") else report)
     with pytest.raises(StudyError) as err:
         _parse(text)
@@ -387,7 +388,7 @@ def test_a_report_table_is_checked_key_by_key(report, field, words):
 
 
 def test_a_valid_report_table_is_kept():
-    st = _parse(TINY + '[[plot]]\nkind = "lines"\ny = "sigma_xy"\n[report]\nsection = "Mine"\nfigures = ["lines0"]\n'
+    st = _parse(TINY + '[[plot]]\nstyle = "lines"\ny = "sigma_xy"\n[report]\nsection = "Mine"\nfigures = ["lines0"]\n'
                 'fixed_seeds_study = "other"\nseed_spread_study = "spread"\n')
     assert st.report == {"section": "Mine", "figures": ["lines0"], "fixed_seeds_study": "other",
                          "seed_spread_study": "spread"}
@@ -403,7 +404,7 @@ def test_a_seed_offset_moves_the_seed_axis_cases_the_base_seed_and_a_plots_seed(
     assert _parse(base, seed_offset=3).tasks[0].scene["seed"] == 7
     assert _parse(TINY, seed_offset=3).tasks[0].scene["seed"] == 3  # the default seed 0, moved
     assert _parse(TINY).tasks[0].scene["seed"] == 0
-    plotted = sweep + '[[plot]]\nkind = "lines"\ny = "sigma_xy"\nsel = { seed = 1 }\n'
+    plotted = sweep + '[[plot]]\nstyle = "lines"\ny = "sigma_xy"\nsel = { seed = 1 }\n'
     assert _parse(plotted, seed_offset=5).plots[0]["sel"] == {"seed": 6}
     acc = TINY + "[sweep]\nrate = [0.2, 0.3]\n[accuracy]\nmin_seeds = 2\nmax_seeds = 3\n[[accuracy.target]]\n" \
         'quantity = "peak"\nvariable = "sigma_xy"\nrelative_error = 0.1\n'
