@@ -45,7 +45,11 @@ def _stored_study(ds, name):
     from .study import parse_study
 
     text = ds.attrs["study_text"]
-    return parse_study(tomllib.loads(text), where=f"{name}.nc (its study text)", text=text,
+    data = tomllib.loads(text)
+    for spec in data.get("plot", []):  # written before a figure's "kind" became its "style"
+        if isinstance(spec, dict) and "kind" in spec and "style" not in spec:
+            spec["style"] = spec.pop("kind")
+    return parse_study(data, where=f"{name}.nc (its study text)", text=text,
                        default_name=ds.attrs.get("study_name", name))
 
 
