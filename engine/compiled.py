@@ -70,15 +70,15 @@ def tolerate_foreign_entries():
 
 def _probe():
     """The dispatcher whose cache entry stands for the whole engine: the time loop."""
-    from .integrate import advance
+    from .integrate import time_loop
 
-    return advance
+    return time_loop
 
 
 def cache_is_cold():
     """Whether numba's on-disk cache holds no compiled time loop for this engine's source yet.
 
-    Reads the index file numba keeps for :func:`engine.integrate.advance` (its location is
+    Reads the index file numba keeps for :func:`engine.integrate.time_loop` (its location is
     numba's choice: ``__pycache__`` beside the source, or ``NUMBA_CACHE_DIR``).  None when numba
     does not say where it caches (a numba whose internals changed): the caller then announces
     nothing in advance and relies on :func:`on_first_compile`."""

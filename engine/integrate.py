@@ -16,8 +16,8 @@ bonded structure do so (a bond breaking), then keeps the neighbour list valid (s
 returns a status code of :mod:`engine.status`: OK, NONFINITE, OVERLAP, SPEED, or LIST_FULL
 (grow the list, redo the returned rebuild mode, call again).
 
-Threads.  The kernel is compiled twice from one source: :func:`advance` on one thread and
-:func:`advance_threaded` (numba ``parallel=True``; its thread count is numba's, set by the
+Threads.  The kernel is compiled twice from one source: :func:`time_loop` on one thread and
+:func:`time_loop_threaded` (numba ``parallel=True``; its thread count is numba's, set by the
 caller).  Both run the same work in the same units, fixed by the scene and never by the thread
 count: the pair term block by block (two colours of blocks, each colour's blocks at once; see
 "Blocks" in :mod:`engine.partition`), the other terms whole, and the leap-frog step in chunks of
@@ -31,7 +31,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
-from .partition import CHECK, FULL, refresh
+from .partition import CHECK, FULL, try_refresh
 from .space import strain_and_rate, wrap_range, wrapped_offset
 from .status import LIST_FULL, NONFINITE, OK, OVERLAP, SPEED
 from .terms import Frame, add_forces, update_topology
@@ -128,7 +128,7 @@ def _leapfrog(pos, vel, force, zone, lo, hi, a, inv, dtm, dt, c2, affine, rnow, 
     return vz2, vb2, tot
 
 
-def _advance(particles, drive, nl, params, pair, others, step0, nsteps):
+def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
     """Advance from step ``step0`` by ``nsteps``.  ``params``: every declared term's params (for
     the topology changes); ``pair`` and ``others`` the same split by :func:`engine.terms.split`.
     Returns (status, steps done, pairs needed, full rebuilds, cross rebuilds, rebuild mode to
@@ -161,7 +161,7 @@ def _advance(particles, drive, nl, params, pair, others, step0, nsteps):
         if update_topology(params, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, nl.pc, 0)) > 0:
             counts[0] = -1  # the bonded structure changed: rebuild the list with the new exclusions
         if counts[0] < 0:
-            what, need = refresh(nl, pos, rad, Lx, Ly, offset, strain, FULL)
+            what, need = try_refresh(nl, pos, rad, Lx, Ly, offset, strain, FULL)
             if need > nl.pi.shape[0]:
                 return LIST_FULL, k, need, full, cross, FULL
             full += 1
@@ -197,7 +197,7 @@ def _advance(particles, drive, nl, params, pair, others, step0, nsteps):
         vb = math.sqrt(vb2) * dt
         margin[0] -= 2.0 * vb
         margin[1] -= vz + max(vz, vb) + abs(rate2) * Ly * dt
-        what, need = refresh(nl, pos, rad, Lx, Ly, offset2, strain2, CHECK)
+        what, need = try_refresh(nl, pos, rad, Lx, Ly, offset2, strain2, CHECK)
         if need > nl.pi.shape[0]:
             return LIST_FULL, k + 1, need, full, cross, what
         if what == FULL:
@@ -208,6 +208,6 @@ def _advance(particles, drive, nl, params, pair, others, step0, nsteps):
 
 
 #: the time loop on one thread
-advance = njit(cache=True, nogil=True)(_advance)
+time_loop = njit(cache=True, nogil=True)(_time_loop)
 #: the same loop, its blocks and chunks shared by numba's threads (``numba.set_num_threads``)
-advance_threaded = threaded(_advance, "advance_threaded", pair_forces=pair_forces_threaded)
+time_loop_threaded = threaded(_time_loop, "time_loop_threaded", pair_forces=pair_forces_threaded)

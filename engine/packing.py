@@ -23,7 +23,7 @@ from numba import njit, prange
 
 from .errors import PlacementError, SceneError
 from .scene import composition  # noqa: F401  (the composition is the scene's; kept importable here)
-from .partition import CHECK, FULL, NeighborList, grid_shape, refresh
+from .partition import CHECK, FULL, NeighborList, grid_shape, try_refresh
 from .integrate import CHUNK, chunks, pair_forces, pair_forces_threaded
 from .space import wrap_range
 from .stability import dt_bound, omega_max
@@ -272,7 +272,7 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
     dt = 0.1 * dt_max
     alpha = 0.1
     npos = 0
-    what, need = refresh(nl, pos, rad, Lx, Ly, 0.0, 0.0, FULL)
+    what, need = try_refresh(nl, pos, rad, Lx, Ly, 0.0, 0.0, FULL)
     if need > nl.pi.shape[0]:
         return LIST_FULL, 0, np.inf
     fmax = np.inf
@@ -316,7 +316,7 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
             _fire_move(pos, vel, force, inv_mass, lo, min(lo + CHUNK, n), keep, mix, dt, max_move, Lx, Ly)
         nl.margin[0] = -1.0  # FIRE's steps are irregular: test every iteration
         nl.margin[1] = -1.0
-        what, need = refresh(nl, pos, rad, Lx, Ly, 0.0, 0.0, CHECK)
+        what, need = try_refresh(nl, pos, rad, Lx, Ly, 0.0, 0.0, CHECK)
         if need > nl.pi.shape[0]:
             return LIST_FULL, step, fmax
     return NOT_CONVERGED, settings.max_steps, fmax

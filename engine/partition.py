@@ -4,7 +4,7 @@ The list holds each pair whose distance is below r_i + r_j + reach + skin exactl
 how far beyond contact the scene's force terms act, 0 for the paper's repulsive contacts), in pair arrays
 ``pi``, ``pj`` whose order depends only on the positions and the list's history (by block, then
 by i, then by cell; see "Blocks" below), in two parts:
-the bulk and the rows at the sliding plane, rebuilt separately (see :func:`refresh`).  Cells are at
+the bulk and the rows at the sliding plane, rebuilt separately (see :func:`try_refresh`).  Cells are at
 least 2 r_max + skin + reach wide, so a particle's partners lie in the 3 x 3 cells around it; for the
 rows across the sliding plane the three columns are centred on x -/+ offset instead of x.
 
@@ -36,7 +36,8 @@ stably, after each of its rebuilds.
 
 State travels as one named structure, :class:`NList` (a namedtuple of arrays and scalars that
 numba passes by value; the arrays are mutated in place).  Every caller keeps the list valid the
-same way: ``refresh(nl, pos, rad, Lx, Ly, offset, strain, mode)``.  Lengths are in small-disk
+same way: ``try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode)`` (and, from Python,
+:meth:`NeighborList.refresh`, which grows the list until it fits).  Lengths are in small-disk
 radii; ``pos`` is (N, 2), ``rad`` (N,).
 """
 
@@ -48,16 +49,16 @@ from numba import njit
 
 from .space import displacement
 
-#: what :func:`refresh` does / did: test only, rebuild the sliding-plane part, rebuild everything.
+#: what :func:`try_refresh` does / did: test only, rebuild the sliding-plane part, rebuild everything.
 #: numpy integers, not Python ints: numba types a Python int constant as a literal and compiles a
-#: separate specialisation of ``refresh`` for every literal mode a caller passes (three per kernel
+#: separate specialisation of ``try_refresh`` for every literal mode a caller passes (three per kernel
 #: set, ~1.6 s of a first run's compilation each); an ``int64`` constant shares one.
 CHECK, CROSS, FULL = np.int64(0), np.int64(1), np.int64(2)
 # Kernels that only other kernels call (fill_cells, build, build_cross, set_reference, slack,
 # zone_fast) are compiled without numba's CPython wrapper (``no_cpython_wrapper=True``): the
 # wrapper unboxes every array of the ``NList`` argument from Python objects, and for a structure
 # of ~30 arrays that code roughly doubled each kernel's compile time.  Calling one of them from
-# Python raises a TypeError; call :func:`refresh` instead (tests: tests/engine/lists.py).
+# Python raises a TypeError; call :func:`try_refresh` instead (tests: tests/engine/lists.py).
 #: :func:`slack`'s ``use_skip``, as numpy booleans for the same reason
 SKIP_MARKED, SKIP_NONE = np.bool_(True), np.bool_(False)
 
@@ -198,9 +199,10 @@ class NeighborList:
         self.t = self.t._replace(pi=pi, pj=pj, pc=pc, spare=_pairs(cap))
 
     def refresh(self, pos, rad, Lx, Ly, offset, strain, mode):
-        """Run :func:`refresh` (growing the arrays until the list fits); returns what it rebuilt."""
+        """Run :func:`try_refresh`, growing the arrays until the list fits; returns what it
+        rebuilt (CHECK, CROSS or FULL)."""
         while True:
-            what, need = refresh(self.t, pos, rad, Lx, Ly, offset, strain, mode)
+            what, need = try_refresh(self.t, pos, rad, Lx, Ly, offset, strain, mode)
             if need <= self.t.pi.shape[0]:
                 return what
             self.grow(need)
@@ -708,10 +710,11 @@ def arrange(nl, start, n, seg):
 
 
 @njit(cache=True, nogil=True)
-def refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
-    """Keep the two-part list valid.  Returns (what was rebuilt: CHECK nothing, CROSS the
-    sliding-plane part, FULL everything; pairs needed).  If the pairs needed exceed the
-    capacity, grow and call again with the same ``mode`` as returned.
+def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
+    """Keep the two-part list valid, if it fits.  Returns (what was rebuilt: CHECK nothing,
+    CROSS the sliding-plane part, FULL everything; pairs needed).  If the pairs needed exceed
+    the capacity, nothing valid was written: grow and call again with the returned ``what`` as
+    ``mode`` (which :meth:`NeighborList.refresh` does, in Python; jitted callers return to it).
 
     The list is a bulk part (pairs between particles outside the sliding-plane ``zone``: the
     ``plane_rows`` top and bottom cell rows at the last full build) and a cross part (every

@@ -221,7 +221,7 @@ def pulled_params(scene):
 
 
 @njit(cache=True, nogil=True)
-def pulled_advance(pos, vel, step0, nsteps, params):
+def pulled_time_loop(pos, vel, step0, nsteps, params):
     """Advance the pulled chain by ``nsteps`` steps of ``params.dt`` (in place).
 
     ``law``: 0 horizontal (x drag c|dy|), 1 isotropic (c|dy| on x and y), 2 projected (c|dy| on x,
@@ -311,7 +311,7 @@ class PulledChain:
         if nsteps <= 0:
             return
         e = self.step + nsteps
-        st = pulled_advance(self.pos, self.vel, self.step, nsteps, self.params)
+        st = pulled_time_loop(self.pos, self.vel, self.step, nsteps, self.params)
         if st != OK:
             raise InstabilityError("non-finite positions", e, e * s.dt * s.velocity, s.dt, s.dt / 2)
         self.step = e

@@ -14,7 +14,7 @@ import numpy as np
 
 from . import kinds, terms
 from .errors import InstabilityError, SceneError
-from .integrate import Drive, Particles, advance, advance_threaded
+from .integrate import Drive, Particles, time_loop, time_loop_threaded
 from .observe import SHEARED
 from .packing import PREPARATION, Packing, check_placement, neighbor_list, prepare
 from .partition import CROSS, FULL
@@ -88,7 +88,7 @@ class ShearedPacking:
     # -- stepping -----------------------------------------------------------------------------
     def advance(self, nsteps):
         num, nl = self.scene.numerics, self.nl
-        kernel = advance if self.threads == 1 else advance_threaded
+        kernel = time_loop if self.threads == 1 else time_loop_threaded
         while nsteps > 0:
             with using(self.threads):
                 status, done, need, full, cross, retry = kernel(self.particles, self.drive, nl.t, self.params,

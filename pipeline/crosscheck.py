@@ -13,7 +13,7 @@ import time
 import numpy as np
 import xarray as xr
 
-from chainshear.engine import lammps as L
+from chainshear.engine import lammps
 from chainshear.engine import StressSampling, prepare, run
 
 from . import analysis as an
@@ -50,7 +50,7 @@ def _both(scene, packing, every):
     ours = run(scene, packing=packing)
     t_ours = time.perf_counter() - t0
     t0 = time.perf_counter()
-    with L.LammpsRun(scene, packing) as lr:
+    with lammps.LammpsRun(scene, packing) as lr:
         strain, theirs = lr.shear(every=every)
     t_lmp = time.perf_counter() - t0
     if not np.allclose(strain, ours.strain):
@@ -60,7 +60,7 @@ def _both(scene, packing, every):
 
 def _scene_for(task, seed=None):
     scene = task.build_scene()
-    L.check_expressible(scene)
+    lammps.check_expressible(scene)
     obs = scene.observables
     every = obs.sigma_xy.every if obs.sigma_xy is not None and obs.sigma_xy.every > 0 else 0.01
     scene = scene.replace(observables=obs.__class__(sigma_xy=StressSampling(every=every)))
@@ -71,18 +71,18 @@ def _scene_for(task, seed=None):
 
 def crosscheck(study, sel, out_dir, tol=0.02, seeds=0, log=print):
     """Run the cross-check; returns a dict of what it found (and writes the figure)."""
-    if not L.available():
+    if not lammps.available():
         raise StudyError('crosscheck needs LAMMPS. Fix: pip install ".[lammps]" (the lammps and mpich wheels)')
     task = select_task(study, sel, allow_free=("seed",) if seeds else ())
     scene, every = _scene_for(task)
     label = ", ".join(f"{k}={v}" for k, v in task.coords.items()) or "the base scene"
     log(f"{study.name} ({label}): N = {scene.n_particles}, rate {scene.protocol.rate:g}, dt {scene.numerics.dt:g}, "
-        f"to strain {scene.protocol.strain:g}; LAMMPS {L.version()}")
+        f"to strain {scene.protocol.strain:g}; LAMMPS {lammps.version()}")
     t0 = time.perf_counter()
     packing = prepare(scene)
     log(f"  preparation (FIRE, once for both engines): {time.perf_counter() - t0:.1f} s")
     g, ours, theirs, t_ours, t_lmp = _both(scene, packing, every)
-    window = L.agreement_window(g, ours, theirs, tol)
+    window = lammps.agreement_window(g, ours, theirs, tol)
     scale = float(np.abs(theirs).max())
     inside = g <= (window if np.isfinite(window) else -1.0)
     worst = float(np.abs(ours - theirs)[inside].max()) if inside.any() else float("nan")

@@ -34,7 +34,9 @@ MODULES = {
     "store": ["tests/pipeline/test_store.py"],
     "convert": ["tests/pipeline/test_runner.py", "tests/pipeline/test_cf.py"],
     "study": ["tests/pipeline/test_study.py"],
-    "adaptive": ["tests/pipeline/test_adaptive.py"],
+    # the claims' rounds are adaptive's too; the synthetic-dataset tests of both decide in seconds
+    "adaptive": ["tests/pipeline/test_adaptive.py", "tests/pipeline/test_claims.py",
+                 "-k", "not sigkill and not exits_2 and not runs_and_reports"],
     "runner": ["tests/pipeline/test_runner.py"],
     # the synthetic-dataset tests decide in milliseconds; the whole runs (kill, CLI) are left out
     "claims": ["tests/pipeline/test_claims.py", "-k", "not sigkill and not exits_2 and not runs_and_reports"],

@@ -40,10 +40,10 @@ def module(name, what, install):
 
 def lammps():
     """The engine's LAMMPS bridge when LAMMPS runs here, else :func:`missing`."""
-    from chainshear.engine import lammps as L
+    from chainshear.engine import lammps
 
     try:
-        L._lammps_module()
+        lammps._lammps_module()
     except Exception as err:
         missing("LAMMPS (the lammps and mpich wheels)", 'pip install ".[lammps]"', f"{type(err).__name__}: {err}")
-    return L
+    return lammps

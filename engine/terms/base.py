@@ -20,7 +20,7 @@ The integrator, FIRE, the observables and the stability bound only ever see the 
 declared terms' params: :func:`compute_forces` (and friends) loop over it with
 ``numba.literal_unroll``, and each element dispatches at compile time, by its params class, to
 its own term's kernel.  So a scene without a term never compiles or runs any of that term's
-code: numba specialises ``advance`` on the tuple's types.
+code: numba specialises the time loop (``integrate.time_loop``) on the tuple's types.
 
 ``Frame`` is what every kernel sees of the configuration: positions (N, 2) [length], radii (N,)
 [length], the box Lx, Ly [length] and Lees-Edwards offset [length], the neighbour pairs

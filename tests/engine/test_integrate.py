@@ -1,6 +1,6 @@
 """The integrator against exact solutions, and each blow-up alarm on its own.
 
-The systems are hand-built packings run through the engine's own model and ``advance``: disks
+The systems are hand-built packings run through the engine's own model and its time loop: disks
 far apart (no contact) for the free particle, two bonded beads for the oscillator."""
 
 import math

@@ -12,7 +12,7 @@ from chainshear.engine import (Chains, Numerics, Observables, Protocol, Scene, S
                                prepare, run, terms)
 from tests import references
 
-L = references.lammps()  # CI fails without it; a local run without the extra skips this module
+lammps = references.lammps()  # CI fails without it; a local run without the extra skips this module
 
 FRACTIONS = [0.0, 1e-6, 0.25, 0.5 - 1e-3, 0.5, 0.5 + 1e-3, 0.75, 1.0 - 1e-3]
 SCENES = {
@@ -69,7 +69,7 @@ def test_forces_and_stress_agree_with_lammps_to_round_off(packings, name, frac):
     offset = frac * packings[name].box[0]
     pk = _sheared(packings[name], offset)
     f, sxy, p = _chainshear(scene, pk, offset)
-    with L.LammpsRun(scene, pk, offset=offset) as lr:
+    with lammps.LammpsRun(scene, pk, offset=offset) as lr:
         assert -0.5 * pk.box[0] <= lr.offset < 0.5 * pk.box[0]  # written as the flipped box past Lx/2
         fl, sl, pl = lr.forces(), lr.sigma_xy(), lr.pressure()
     # forces are sums of contact forces of order k_g x overlap that nearly cancel at rest, so
@@ -85,7 +85,7 @@ def test_forces_and_stress_agree_with_lammps_to_round_off(packings, name, frac):
 
 def test_the_writer_always_writes_lammps_canonical_tilt():
     for off, tilt in [(0.0, 0.0), (10.0, 10.0), (15.9, 15.9), (16.1, -15.9), (31.9, -0.1), (32.0, 0.0)]:
-        assert L.canonical_tilt(off, 32.0) == pytest.approx(tilt)
+        assert lammps.canonical_tilt(off, 32.0) == pytest.approx(tilt)
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +97,7 @@ def dynamics():
     for dt in (0.005, 0.0025):
         s = base.replace(numerics=Numerics(dt=dt))
         ours = run(s, packing=pk)
-        with L.LammpsRun(s, pk) as lr:
+        with lammps.LammpsRun(s, pk) as lr:
             strain, theirs = lr.shear(every=0.005)
         assert np.allclose(strain, ours.strain)
         out[dt] = (ours.strain, ours.sigma_xy, theirs)
@@ -130,16 +130,16 @@ def test_the_difference_shrinks_with_dt(dynamics):
     ("chains.break_strain", Scene(n_particles=256, chains=Chains(count=1, length=12, break_strain=0.2))),
 ])
 def test_options_lammps_cannot_express_are_refused(field, scene):
-    with pytest.raises(L.NotExpressible) as err:
-        L.check_expressible(scene)
+    with pytest.raises(lammps.NotExpressible) as err:
+        lammps.check_expressible(scene)
     assert err.value.field == field and "Fix:" in str(err.value)
 
 
 def test_the_pulled_chain_is_refused():
     from chainshear.engine import PulledChainScene
 
-    with pytest.raises(L.NotExpressible):
-        L.check_expressible(PulledChainScene())
+    with pytest.raises(lammps.NotExpressible):
+        lammps.check_expressible(PulledChainScene())
 
 
 def test_a_force_term_without_a_lammps_form_is_refused_by_its_name():
@@ -151,11 +151,11 @@ def test_a_force_term_without_a_lammps_form_is_refused_by_its_name():
 
     with sticky.registered():
         scene = Scene(n_particles=256, chains=Chains(count=1, length=16, stickiness=0.05))
-        with pytest.raises(L.NotExpressible) as err:
-            L.check_expressible(scene)
+        with pytest.raises(lammps.NotExpressible) as err:
+            lammps.check_expressible(scene)
         assert "force term 'sticky'" in str(err.value) and "chains.stickiness" in str(err.value)
         assert "lammps()" in str(err.value)
-        L.check_expressible(scene.replace(chains=Chains(count=1, length=16)))  # switched off: expressible
+        lammps.check_expressible(scene.replace(chains=Chains(count=1, length=16)))  # switched off: expressible
     assert set(T.REGISTRY) == {"contacts", "bonds", "bending", "bond_breaking"}
-    with pytest.raises(L.NotExpressible, match="force term 'bond_breaking'"):
-        L.check_expressible(Scene(n_particles=256, chains=Chains(count=1, length=16, break_strain=0.3)))
+    with pytest.raises(lammps.NotExpressible, match="force term 'bond_breaking'"):
+        lammps.check_expressible(Scene(n_particles=256, chains=Chains(count=1, length=16, break_strain=0.3)))

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from chainshear.engine import PulledChainScene, SceneError, run
-from chainshear.engine.pulled import DRAG_LAWS, PulledParams, pulled_advance
+from chainshear.engine.pulled import DRAG_LAWS, PulledParams, pulled_time_loop
 
 
 def _peak(**kw):
@@ -102,7 +102,7 @@ def test_drag_law_uses_the_segment_extent_it_names(law, drag_x, drag_y):
     pos = np.array([[0.0, 10.0] + i * seg for i in range(n)])
     vel = np.tile([0.3, -0.2], (n, 1))
     v0 = vel.copy()
-    assert pulled_advance(pos, vel, 0, 1, PulledParams(dt, 1.0, 0.3, 1.0, c, eta, 0.0, 10.0, True, DRAG_LAWS[law])) == 0
+    assert pulled_time_loop(pos, vel, 0, 1, PulledParams(dt, 1.0, 0.3, 1.0, c, eta, 0.0, 10.0, True, DRAG_LAWS[law])) == 0
     ext = {"dx": 0.6, "dy": 0.8, None: 0.0}
     for axis, name in ((0, drag_x), (1, drag_y)):
         g = (eta + c * ext[name]) * dt / 2
@@ -160,7 +160,7 @@ def test_runs_only_its_own_effects_and_declared_observables():
 
     code = ("from chainshear.engine import PulledChainScene, run, integrate, partition\n"
             "r = run(PulledChainScene(length=5, duration=10.0, observables={'force': {'every': 1.0}, 'f_perp': None}))\n"
-            "print(sorted(r.samples), len(integrate.advance.signatures), len(partition.build.signatures))\n")
+            "print(sorted(r.samples), len(integrate.time_loop.signatures), len(partition.build.signatures))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["['force']", "0", "0"]

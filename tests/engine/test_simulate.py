@@ -71,7 +71,7 @@ def test_results_do_not_depend_on_skin(chain_scene, chain_packing, skin):
 
 def test_chain_free_scene_compiles_without_bond_code():
     """In a fresh interpreter, a chain-free run assembles only the contact term, and the bond
-    kernels are never compiled (numba specialised ``advance`` on the tuple of declared terms)."""
+    kernels are never compiled (numba specialised ``integrate.time_loop`` on the tuple of declared terms)."""
     import subprocess
     import sys
 

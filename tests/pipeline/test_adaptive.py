@@ -3,6 +3,7 @@ malformed targets refused before anything runs, resumable bit for bit after a SI
 
 import math
 import os
+import re
 import signal
 
 import numpy as np
@@ -11,7 +12,7 @@ import xarray as xr
 
 from chainshear.pipeline import StudyError, load_study, run_study
 from chainshear.pipeline import analysis as an
-from chainshear.pipeline.adaptive import next_count, replay
+from chainshear.pipeline.adaptive import dataset_variables, describe, next_count, partial_dataset, replay
 from chainshear.pipeline.cli import main
 from tests.pipeline.conftest import cli, write_study
 from tests.pipeline.test_runner import _same, _start, _values, _wait_for
@@ -53,6 +54,7 @@ def test_next_count_asks_for_what_the_error_says_but_at_most_double():
     assert next_count(4, 1.01, 30) == 5           # at least one more
     assert next_count(10, 3.0, 12) == 12          # never beyond max_seeds
     assert next_count(3, math.inf, 30) == 6       # an unknown error: double
+    assert next_count(4, 0.5, 30) == 5            # asked for fewer (a claim's factor below 1): one more
 
 
 def test_replay_adds_seeds_only_where_the_target_is_missed(tmp_path):
@@ -83,12 +85,109 @@ def test_replay_adds_seeds_only_where_the_target_is_missed(tmp_path):
     assert {p.coords["chain_stiffness"]: p.state for p in points3}[10.0] == "failed" and not todo3
 
 
+def _by_stiffness(st):
+    pts = {}
+    for t in st.tasks:
+        pts.setdefault(t.coords["chain_stiffness"], []).append(t)
+    return pts
+
+
+def _peak_ds(v, strain=(0.0, 0.2, 0.4)):
+    return xr.Dataset({"sigma_xy": ("strain", [0.5 * v, v, 0.5 * v])}, coords={"strain": list(strain)})
+
+
+def test_an_error_between_one_and_two_targets_is_still_missed(tmp_path):
+    """A relative error of 3 % against a 2 % target (ratio 1.5) is a miss: the point gets
+    ceil(3 x 1.5^2) = 7 -> at most 2 x 3 = 6 seeds (a ratio rounded down to 1 would call it met)."""
+    st = load_study(_study(tmp_path, lo=3, hi=8, rel=0.02))
+    sd = 0.3 * math.sqrt(3)  # the standard error of the three values is 0.3, 3 % of their mean 10
+    results = {t.hash: _peak_ds(v) for pool in _by_stiffness(st).values() for t, v in zip(pool, (10 - sd, 10.0, 10 + sd))}
+    points, todo = replay(st, results)
+    assert all(p.state == "running" and p.planned == 6 for p in points) and len(todo) == 6
+    assert points[0].error["sigma_xy_peak"] / points[0].mean["sigma_xy_peak"] == pytest.approx(0.03)
+
+
+def test_the_partial_dataset_holds_the_done_seeds_and_marks_the_rest(tmp_path):
+    st = load_study(_study(tmp_path, lo=3, hi=8, rel=0.02))
+    pts = _by_stiffness(st)
+    results = {t.hash: _peak_ds(10.0 + k) for pool in pts.values() for k, t in enumerate(pool[:3])}
+    failed = {pts[10.0][2].hash}
+    points, _ = replay(st, results, failed=failed)
+    ds = partial_dataset(st, points, {h: r for h, r in results.items() if h not in failed}, failed)
+    status = ds.task_status.sel(chain_stiffness=5.0).values
+    assert list(status[:3]) == [1, 1, 1] and ds.task_status.sel(chain_stiffness=10.0, seed=2) == -1
+    assert np.allclose(ds.sigma_xy.sel(chain_stiffness=5.0, seed=1).values, [5.5, 11.0, 5.5])
+    assert np.isnan(ds.sigma_xy.sel(chain_stiffness=10.0, seed=2).values).all()  # failed: no values
+    flags = ds.task_status.attrs["flag_values"]
+    assert set(np.unique(ds.task_status.values)) <= set(flags.tolist())
+
+
+def test_what_run_and_status_print_for_each_point(tmp_path):
+    st = load_study(_study(tmp_path, lo=3, hi=8, rel=0.02))
+    pts = _by_stiffness(st)
+    tight = [10.0, 10.01, 9.99]
+    loose = [10.0, 11.0, 9.0, 10.5, 9.5, 10.2]
+    results = {t.hash: _peak_ds(v) for t, v in zip(pts[5.0], tight)}
+    results.update({t.hash: _peak_ds(v) for t, v in zip(pts[10.0], loose)})
+    points, todo = replay(st, results)  # 10.0: 3 seeds, then 6 done, still missed: a third round
+    lines = describe(points, st.accuracy.targets)
+    by = dict(zip((p.coords["chain_stiffness"] for p in points), lines))
+    assert by[5.0].startswith("  chain_stiffness=5.0: target met; 3 of 3 seed(s) done after 1 round(s); ")
+    rel = np.std(tight, ddof=1) / math.sqrt(3) / np.mean(tight)
+    assert f"({rel:.1%})" in by[5.0] and "[relative error <= 0.02]" in by[5.0]
+    p10 = [p for p in points if p.coords["chain_stiffness"] == 10.0][0]
+    assert p10.rounds == 2 and f"6 of {p10.planned} seed(s) done after 3 round(s)" in by[10.0]
+
+
+def test_a_sweep_axis_named_after_seed_is_kept_in_the_points(tmp_path):
+    """The seed dimension is the only one taken out of a point's coordinates (an axis whose name
+    sorts after 'seed', such as skin, is a coordinate like any other)."""
+    text = BASE.format(strain=0.5, lo=2, hi=4, rel=0.5).replace("chain_stiffness = [5.0, 10.0]", "skin = [0.8, 1.0]")
+    st = load_study(write_study(tmp_path, text, "skin"))
+    results = {t.hash: _peak_ds(10.0 + 0.01 * t.coords["seed"]) for t in st.tasks if t.coords["seed"] < 2}
+    points, todo = replay(st, results)
+    assert [p.coords for p in points] == [{"skin": 0.8}, {"skin": 1.0}] and not todo
+    out = dataset_variables(st, points)
+    assert out["n_seeds"].dims == ("skin",) and list(out["n_seeds"].values) == [2, 2]
+    met = out["target_met"]
+    assert list(met.attrs["flag_values"]) == [-2, -1, 0, 1] and list(met.values) == [1, 1]
+    assert met.attrs["flag_meanings"].split() == ["failed", "incomplete", "stopped_at_max_seeds", "met"]
+
+
+def test_a_window_from_zero_and_the_default_max_seeds(tmp_path):
+    text = BASE.format(strain=0.5, lo=3, hi=8, rel=0.05).replace('quantity = "peak"', 'quantity = "plateau"')
+    st = load_study(write_study(tmp_path, text.replace("relative_error = 0.05", "relative_error = 0.05\n"
+                                                       "window = [0.0, 0.3]").replace("max_seeds = 8\n", ""), "w"))
+    assert st.accuracy.max_seeds == 30 and st.accuracy.targets[0].window == (0.0, 0.3)
+    # the window is what the target measures: the plateau over strain 0 ... 0.3 only
+    ds = xr.Dataset({"sigma_xy": ("strain", [1.0, 2.0, 3.0, 100.0])}, coords={"strain": [0.0, 0.1, 0.2, 0.4]})
+    assert st.accuracy.targets[0].measure(ds) == pytest.approx(2.0)
+
+
+def test_claims_unresolved_get_no_seeds_unless_the_study_asks_for_it(tmp_path):
+    """With targets met and ``resolve_claims`` false, an unresolved claim adds no round."""
+    from tests.pipeline.test_claims import GREATER, RESOLVE, _task_ds
+
+    target = '[[accuracy.target]]\nquantity = "peak"\nvariable = "sigma_xy"\nrelative_error = 0.9\n'
+    on = RESOLVE.format(claims=GREATER, strain=0.6, hi=10) + target
+    off = on.replace("resolve_claims = true", "resolve_claims = false")
+    wide = [5.0, 7.0, 3.0]
+    for text, more in ((off, False), (on, True)):
+        st = load_study(write_study(tmp_path, text, "r"))
+        results = {t.hash: _task_ds(wide[t.coords["seed"]]) for t in st.tasks if t.coords["seed"] < 2}
+        points, todo = replay(st, results)
+        assert bool(todo) == more, text
+    lines = describe(points, ())
+    assert any("seed(s) after 2 round(s) (for the claims)" in line for line in lines), lines
+
+
 # --- malformed targets: refused before anything runs -----------------------------------------
 
 TARGET = '[[accuracy.target]]\nquantity = "peak"\nvariable = "sigma_xy"\nrelative_error = 0.05\n'
 BAD = [
     ("unknown accuracy key", lambda s: s.replace("min_seeds = 3", "min_seed = 3"), "accuracy.min_seed", "min_seeds"),
-    ("min_seeds 1", lambda s: s.replace("min_seeds = 3", "min_seeds = 1"), "accuracy.min_seeds", "2"),
+    ("min_seeds 1", lambda s: s.replace("min_seeds = 3", "min_seeds = 1"), "accuracy.min_seeds", "write min_seeds = 3"),
+    ("max_seeds 1", lambda s: s.replace("max_seeds = 8", "max_seeds = 1"), "accuracy.max_seeds", "write max_seeds = 30"),
     ("min_seeds float", lambda s: s.replace("min_seeds = 3", "min_seeds = 3.5"), "accuracy.min_seeds", "whole"),
     ("max below min", lambda s: s.replace("max_seeds = 8", "max_seeds = 2"), "accuracy.max_seeds", "min_seeds"),
     ("max huge", lambda s: s.replace("max_seeds = 8", "max_seeds = 100000"), "accuracy.max_seeds", "1000"),
@@ -100,11 +199,11 @@ BAD = [
     ("unknown target key", lambda s: s.replace("relative_error = 0.05", "relative_eror = 0.05"),
      "accuracy.target[0].relative_eror", "relative_error"),
     ("unknown quantity", lambda s: s.replace('quantity = "peak"', 'quantity = "peek"'),
-     "accuracy.target[0].quantity", "peak"),
+     "accuracy.target[0].quantity", "did you mean 'peak'"),
     ("quantity not a string", lambda s: s.replace('quantity = "peak"', "quantity = 3"),
      "accuracy.target[0].quantity", "use one of"),
     ("variable not recorded", lambda s: s.replace('variable = "sigma_xy"', 'variable = "pressure"'),
-     "accuracy.target[0].variable", "scene.observables"),
+     "accuracy.target[0].variable", "no task of this study records that variable"),
     ("misspelt variable", lambda s: s.replace('variable = "sigma_xy"', 'variable = "sigma_yx"'),
      "accuracy.target[0].variable", "sigma_xy"),
     ("profile variable", lambda s: s.replace('variable = "sigma_xy"', 'variable = "v_x"'),
@@ -120,15 +219,19 @@ BAD = [
      "accuracy.target[0].relative_error", "between 0 and 1"),
     ("absolute negative", lambda s: s.replace("relative_error = 0.05", "absolute_error = -0.1"),
      "accuracy.target[0].absolute_error", "positive"),
+    ("absolute zero", lambda s: s.replace("relative_error = 0.05", "absolute_error = 0.0"),
+     "accuracy.target[0].absolute_error", "positive"),
+    ("resolve without claims", lambda s: s.replace("max_seeds = 8", "max_seeds = 8\nresolve_claims = true"),
+     "accuracy.resolve_claims", "no [[claim]] to resolve"),
     ("absolute inf", lambda s: s.replace("relative_error = 0.05", "absolute_error = inf"),
      "accuracy.target[0].absolute_error", "positive"),
     ("relative as string", lambda s: s.replace("relative_error = 0.05", 'relative_error = "3%"'),
      "accuracy.target[0].relative_error", "between 0 and 1"),
     ("plateau without window", lambda s: s.replace('quantity = "peak"', 'quantity = "plateau"'),
-     "accuracy.target[0].window", "needs it"),
+     "accuracy.target[0].window", "add window = [2.0, 3.0]"),
     ("crossing without level", lambda s: s.replace('quantity = "peak"\nvariable = "sigma_xy"',
                                                    'quantity = "crossing"\nvariable = "f_perp"'),
-     "accuracy.target[0].level", "needs it"),
+     "accuracy.target[0].level", "add level = 0.5"),
     ("level on a peak", lambda s: s.replace("relative_error = 0.05", "relative_error = 0.05\nlevel = 0.5"),
      "accuracy.target[0].level", "takes no level"),
     ("window after the run", lambda s: s.replace("relative_error = 0.05", "relative_error = 0.05\nwindow = [2.0, 3.0]"),
@@ -150,7 +253,7 @@ def test_malformed_targets_are_refused_with_field_and_fix(tmp_path, label, mutat
         load_study(path)
     msg = str(err.value)
     assert f"{field} = " in msg or f"{field}: " in msg, msg
-    assert "Fix:" in msg and fix in msg.split("Fix:")[0] + msg.split("Fix:")[1], msg
+    assert "Fix:" in msg and re.search(re.escape(fix) + r"(?!\d)", msg), msg  # "= 3" is not "= 30"
 
 
 def test_a_malformed_target_exits_2_and_leaves_the_store_untouched(tmp_path, capsys):

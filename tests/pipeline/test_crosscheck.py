@@ -8,7 +8,7 @@ from chainshear.pipeline.cli import main
 from tests import references
 from tests.pipeline.conftest import write_study
 
-L = references.lammps()  # CI fails without it; a local run without the extra skips this module
+lammps = references.lammps()  # CI fails without it; a local run without the extra skips this module
 
 STUDY = """
 name = "xc"
