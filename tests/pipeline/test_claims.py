@@ -395,6 +395,8 @@ def test_claims_sharing_a_point_each_ask_from_the_seeds_they_were_decided_on(tmp
     points, todo = replay(st, results)
     # both claims unresolved at 2 seeds with no difference at all: each asks for 2 n = 4, no more
     assert {p.coords["chain_stiffness"]: p.planned for p in points} == {5.0: 4, 10.0: 4, 20.0: 4}
+    # each point was raised once: the second claim found k_c = 5 at its demand already
+    assert {p.coords["chain_stiffness"]: p.claim_rounds for p in points} == {5.0: 1, 10.0: 1, 20.0: 1}
 
 
 def test_a_claim_still_unresolved_at_max_seeds_says_so_with_its_numbers(tmp_path):
