@@ -30,6 +30,7 @@ if __name__ != "chainshear.engine":  # the source tree imported as top-level "en
 from . import compiled
 
 compiled.tolerate_foreign_entries()  # before any cached kernel loads: see its docstring
+compiled.lock_cache_saves()  # processes may compile at once (the pipeline's parallel warm-up)
 
 from . import pulled, sheared  # noqa: E402, F401  (each scene kind registers itself)
 from .errors import InstabilityError, PlacementError, SceneError

@@ -9,13 +9,15 @@ differ only in numbers share one.  Observables add small kernels of their own.
     cache_is_cold()              True when numba's cache holds no compiled engine yet (first
                                  run after an install), False when it does, None if unknown
     kernel_sets(scenes)          the distinct kernel sets some scenes need
-    compile_seconds(sets, threaded)  about how long compiling those sets (and the threaded twins
-                                 of some) takes on one core
+    compile_seconds(sets, threaded, processes)  about how long compiling those sets (and the
+                                 threaded twins of some) takes, on one core or in processes at once
     on_first_compile(callback)   a context manager: ``callback()`` once, as soon as numba starts
                                  compiling (not loading) any kernel inside it
     tolerate_foreign_entries()   let a cache index that names a class this process cannot
                                  import count as empty instead of failing (installed when the
                                  engine is imported; see its docstring)
+    lock_cache_saves()           make numba's cache saves safe for processes compiling at once
+                                 (installed when the engine is imported)
 
 Nothing here runs a simulation; the pipeline's warm-up uses it to say what it is doing.
 """
@@ -68,6 +70,42 @@ def tolerate_foreign_entries():
     return True
 
 
+def lock_cache_saves():
+    """Serialise numba's cache saves across processes with an exclusive file lock per function's
+    index (``<index>.lock`` beside it), so that processes compiling kernel sets at the same time
+    (the pipeline's parallel warm-up) cannot lose each other's entries or give two entries one
+    data file: numba's ``IndexDataCacheFile.save`` reads the index, adds the entry and writes it
+    back with no lock of its own.  Patches that private method (numba 0.58 ... 0.68); returns
+    False, changing nothing, where it is absent or the platform has no ``fcntl``."""
+    try:
+        import fcntl
+
+        from numba.core.caching import IndexDataCacheFile
+    except ImportError:
+        return False
+    original = getattr(IndexDataCacheFile, "save", None)
+    if original is None:
+        return False
+    if getattr(original, "locked", False):
+        return True
+
+    def save(self, key, data):
+        try:
+            fh = open(self._index_path + ".lock", "a")
+        except OSError:  # a read-only cache location: numba's own save handles (or reports) it
+            return original(self, key, data)
+        with fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+            try:
+                return original(self, key, data)
+            finally:
+                fcntl.flock(fh, fcntl.LOCK_UN)
+
+    save.locked = True
+    IndexDataCacheFile.save = save
+    return True
+
+
 def _probe():
     """The dispatcher whose cache entry stands for the whole engine: the time loop."""
     from .integrate import time_loop
@@ -96,10 +134,16 @@ def kernel_sets(scenes):
     return {(s.kind, tuple(sorted(s.features())) if hasattr(s, "features") else ()) for s in scenes}
 
 
-def compile_seconds(sets, threaded=()):
-    """Estimated core-seconds to compile ``sets`` (from :func:`kernel_sets`) from an empty cache,
-    and the threaded twins of the ``threaded`` sets: the first set of a kind brings the kernels
-    every set of that kind shares."""
+def compile_seconds(sets, threaded=(), processes=1):
+    """Estimated seconds to compile ``sets`` (from :func:`kernel_sets`) from an empty cache, and
+    the threaded twins of the ``threaded`` sets: on one core, the first set of a kind brings
+    the kernels every set of that kind shares; in ``processes`` > 1 processes at once (one set
+    each, as the pipeline's parallel warm-up does), every process compiles those shared kernels
+    itself, and the wall time is the sets' sum over the processes, at least the longest."""
+    if processes > 1:
+        jobs = [SECONDS_FIRST_SET.get(kind, 20.0) for kind, _ in sets]
+        jobs += [SECONDS_FIRST_SET.get(kind, 20.0) + SECONDS_THREADED_SET.get(kind, 10.0) for kind, _ in threaded]
+        return max(max(jobs, default=0.0), sum(jobs) / processes)
     total, seen = 0.0, set()
     for kind, _ in sorted(sets, key=repr):
         table = SECONDS_FURTHER_SET if kind in seen else SECONDS_FIRST_SET

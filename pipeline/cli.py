@@ -138,9 +138,10 @@ def _announce_compile(studies, store):
     todo = [t for st in studies for t in st.tasks if store is None or not os.path.exists(store.task_path(t.hash))]
     sets = compiled.kernel_sets([scene_from_dict(t.scene) for t in todo])
     if sets:
+        processes = min(len(sets), os.cpu_count() or 1)  # the warm-up compiles the sets at once (tasks.warm_up)
         print(f"first run after an install: the engine is compiled for this machine before the tasks start, "
-              f"{len(sets)} kernel set(s), about {compiled.compile_seconds(sets):.0f} s more than the estimate above "
-              "(numba caches it; later runs load it in under a second)")
+              f"{len(sets)} kernel set(s), about {compiled.compile_seconds(sets, processes=processes):.0f} s more "
+              "than the estimate above (numba caches it; later runs load it in under a second)")
 
 
 def _run_one(st, args, cluster, figures=None):

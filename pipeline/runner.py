@@ -138,13 +138,46 @@ class Cluster:
     def __init__(self, scheduler="local", workers=None):
         self.scheduler, self.workers = scheduler, workers
         self._client, self._owned = None, False
+        self._starting = None  # (thread, [client, owned] or [exception]) while started early
+
+    def start_early(self):
+        """Start the client in a background thread (while the driver waits on something else:
+        the warm-up's compiling processes); :meth:`client` then waits for it.  Nothing for the
+        sync scheduler, or once started."""
+        import threading
+
+        if self.scheduler == "sync" or self._client is not None or self._starting is not None:
+            return
+        out = []
+
+        def start():
+            try:
+                out.extend(make_client(self.scheduler, self.workers))
+            except BaseException as err:  # re-raised by client(), in the driver's thread
+                out.append(err)
+
+        thread = threading.Thread(target=start, name="chainshear-cluster", daemon=True)
+        thread.start()
+        self._starting = (thread, out)
 
     def client(self):
+        if self._client is None and self._starting is not None:
+            thread, out = self._starting
+            thread.join()
+            self._starting = None
+            if len(out) == 1:
+                raise out[0]
+            self._client, self._owned = out
         if self._client is None:
             self._client, self._owned = make_client(self.scheduler, self.workers)
         return self._client
 
     def close(self):
+        if self._starting is not None:
+            try:
+                self.client()
+            except Exception:
+                pass
         if self._client is None:
             return
         client, self._client = self._client, None
@@ -363,13 +396,15 @@ class _Compute:
 
     def _compute(self, todo, desc):
         from .cores import may_share
-        from .tasks import warm_up
+        from .tasks import compiled_cold, warm_up
 
         run = self.run
         if not todo:
             return
         # the tasks that may take more than one thread (the threads scheduler: none, see cores.py)
         sharing = {t.hash for t in todo if may_share(t)} if run.cluster.scheduler != "threads" else set()
+        if run.cluster.scheduler != "sync" and compiled_cold():
+            run.cluster.start_early()  # the cluster comes up while the warm-up's processes compile
         warm_up([t.scene for t in todo], log=None if run.quiet else run.log,
                 threaded=[t.scene for t in todo if t.hash in sharing])
         # the costliest first (by the cost estimate), so that no long task starts last while the

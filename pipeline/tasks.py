@@ -81,15 +81,42 @@ def run_task(scene_dict, task_hash, packing_arrays=None, checkpoint_path=None, c
     return ds, pds, resumed
 
 
-def warm_up(scene_dicts, log=None, threaded=()):
+def compiled_cold():
+    """Whether numba's cache holds no compiled engine yet (a first run after an install)."""
+    from chainshear.engine import compiled
+
+    return compiled.cache_is_cold() is True
+
+
+def _compile(tiny_dict, threads):
+    """Run one tiny warm-up scene (in a process of the parallel warm-up: its kernels go to
+    numba's on-disk cache, which the driver and the workers then load)."""
+    engine.run(scene_from_dict(tiny_dict), threads=threads)
+    return True
+
+
+def _compile_in_parallel(jobs, cores):
+    """Compile the kernel sets of ``jobs`` [(tiny scene dict, threads)] in up to ``cores``
+    processes at once (engine.compiled.lock_cache_saves makes their cache saves safe)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=min(len(jobs), cores), mp_context=multiprocessing.get_context("spawn")) as ex:
+        list(ex.map(_compile, *zip(*jobs)))
+
+
+def warm_up(scene_dicts, log=None, threaded=(), parallel=None):
     """Compile (or load from numba's cache) every kernel specialisation the given scenes need,
-    once, in the driver, before fanning out -- so workers only read the cache and never race to
-    write it.  Each scene kind makes a tiny scene with the same force terms and the same
-    observables (:attr:`engine.kinds.SceneKind.warm_up`); scenes that share one are compiled once.
+    once, before fanning out -- so workers only read the cache and never race to write it.
+    Each scene kind makes a tiny scene with the same force terms and the same observables
+    (:attr:`engine.kinds.SceneKind.warm_up`); scenes that share one are compiled once.
     ``log``: told once, when numba starts compiling rather than loading (a first run after an
     install, or a new combination of force terms), what is compiled and about how long it takes.
     ``threaded``: the scenes (among ``scene_dicts``) that may run on several threads, whose
-    kernels' threaded twins are compiled too."""
+    kernels' threaded twins are compiled too.  ``parallel``: compile the kernel sets in
+    processes of their own, one per core, at once (default: when the cache is cold and there
+    is more than one set and one core: a first run after an install); the driver then loads
+    them from the cache."""
     from chainshear.engine import compiled
     from chainshear.engine.threads import available
 
@@ -108,13 +135,26 @@ def warm_up(scene_dicts, log=None, threaded=()):
     twins = tiny_scenes(threaded) if available() > 1 else []
     sets = compiled.kernel_sets([s for s, _ in scenes])
     twin_sets = compiled.kernel_sets([s for s, _ in twins])
+    jobs = [(tiny.to_dict(), 1) for _, tiny in scenes] + [(tiny.to_dict(), 2) for _, tiny in twins]
+    cores = os.cpu_count() or 1
+    if parallel is None:
+        parallel = len(jobs) > 1 and cores > 1 and compiled.cache_is_cold() is True
 
     def announce():
         if log is not None:
             extra = f" and {len(twin_sets)} threaded" if twin_sets else ""
-            log(f"compiling the engine for this machine now: {len(sets)} kernel set(s){extra}, about "
-                f"{compiled.compile_seconds(sets, twin_sets):.0f} s (numba caches them for later runs)")
+            at_once = f", {min(len(jobs), cores)} at once" if parallel else ""
+            seconds = compiled.compile_seconds(sets, twin_sets, processes=min(len(jobs), cores) if parallel else 1)
+            log(f"compiling the engine for this machine now: {len(sets)} kernel set(s){extra}{at_once}, about "
+                f"{seconds:.0f} s (numba caches them for later runs)")
 
+    if parallel:
+        announce()
+        announce = lambda: None  # noqa: E731  (said once; what follows loads, or compiles a rest)
+        try:
+            _compile_in_parallel(jobs, cores)
+        except Exception:  # e.g. a force term registered only in this process: compiled below, here
+            pass
     with compiled.on_first_compile(announce):
         for _, tiny in scenes:
             engine.run(tiny)

@@ -65,3 +65,52 @@ def test_cache_is_cold_in_an_empty_cache_directory(tmp_path):
     cold, path = out.stdout.split()
     assert cold == "True"
     assert path.startswith(str(tmp_path))
+
+
+def test_parallel_compile_estimate_counts_the_shared_kernels_in_every_process():
+    sets = compiled.kernel_sets([Scene(n_particles=256), Scene(n_particles=256, chains=Chains(length=16))])
+    one = compiled.compile_seconds(sets)
+    two = compiled.compile_seconds(sets, processes=2)
+    first = compiled.SECONDS_FIRST_SET["sheared_packing"]
+    assert one == first + compiled.SECONDS_FURTHER_SET["sheared_packing"]
+    assert two == first < one  # each process compiles its set and the shared kernels, both at once
+
+
+FN = '''
+from numba import njit
+
+@njit(cache=True)
+def twice(x):
+    return 2 * x
+'''
+
+
+def test_a_cache_save_waits_for_the_lock_of_its_index(tmp_path):
+    """Processes compiling at once (the pipeline's parallel warm-up) save one function's cache
+    index in turn: a save holds an exclusive lock on ``<index>.lock``.  Here the test holds that
+    lock; a process compiling a new specialisation must wait for it, then save its entry."""
+    import fcntl
+    import time
+
+    assert compiled.lock_cache_saves()  # installed (by the engine's import), so True
+    (tmp_path / "twicemod.py").write_text(FN)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": str(tmp_path)}
+    code = ("import chainshear.engine, twicemod, sys\n"  # the engine's import installs the lock
+            "twicemod.twice({arg})\n"
+            "print(len(twicemod.twice.stats.cache_misses), twicemod.twice._cache._cache_file._index_path)\n")
+    first = subprocess.run([sys.executable, "-c", code.format(arg="1")], env=env, capture_output=True, text=True,
+                           timeout=120)
+    assert first.returncode == 0, first.stderr
+    index = first.stdout.split()[-1]
+    with open(index + ".lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        waiting = subprocess.Popen([sys.executable, "-c", code.format(arg="1.5")], env=env, stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, text=True)
+        time.sleep(4.0)
+        assert waiting.poll() is None, "the save did not wait for the index's lock"
+        fcntl.flock(fh, fcntl.LOCK_UN)
+    out, err = waiting.communicate(timeout=120)
+    assert waiting.returncode == 0, err
+    again = subprocess.run([sys.executable, "-c", code.format(arg="2.5")], env=env, capture_output=True, text=True,
+                           timeout=120)
+    assert again.stdout.split()[0] == "0"  # the float specialisation was saved, after the wait
