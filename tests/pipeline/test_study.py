@@ -432,3 +432,78 @@ def test_resolve_claims_turns_fixed_seeds_into_rounds_from_those_seeds():
         _parse(TINY + "[sweep]\ncases = [{seed = 0, rate = 0.2}, {seed = 1, rate = 0.3}]\n" +
                CLAIM.replace("of = { seed_free = 1 }", "of = { case = 1 }").replace("than = 0.0", "than = { case = 0 }"),
                resolve_claims=8)
+
+
+# --- from the second mutation sample of pipeline/study.py (2026-12-18) ------------------------
+
+def test_the_32_bit_range_of_integer_values_at_both_ends():
+    """Both limits of what a dataset coordinate holds are the limits of what is accepted: 2**31 - 1
+    and -(2**31 - 1) pass the study's own check (a negative seed is then the scene's to refuse),
+    2**31 and -2**31 do not."""
+    ok = _parse(TINY + "[sweep]\nseed = [0, 2147483647]\n")
+    assert dict(ok.dims)["seed"] == [0, 2147483647]
+    with pytest.raises(StudyError, match="32-bit"):
+        _parse(TINY + "[sweep]\nseed = [0, -2147483648]\n")
+    with pytest.raises(StudyError) as err:
+        _parse(TINY + "[sweep]\nseed = [0, -2147483647]\n")
+    assert "must be >= 0" in str(err.value) and "32-bit" not in str(err.value)
+
+
+def test_a_seed_offset_is_added_to_a_base_seed_and_leaves_cases_without_seeds():
+    assert _parse(TINY.replace("n_particles = 64", "n_particles = 64\nseed = 5"), seed_offset=3).tasks[0].scene["seed"] == 8
+    cases = _parse(TINY + "[sweep]\ncases = [{rate = 0.2}, {rate = 0.3}]\n", seed_offset=3)
+    assert [t.scene["seed"] for t in cases.tasks] == [3, 3]
+
+
+@pytest.mark.parametrize("plot,ok", [
+    ('logy = true\nylim = [0.5, 2.0]', True), ('logy = true\nylim = [0.0, 2.0]', False),
+    ('logy = true\nylim = [-1.0, 2.0]', False), ('logx = true\nxlim = [0.5, 2.0]', True),
+    ('xlim = [1.0, 1.0]', False), ('xlim = [0.0, 1.0]', True),
+])
+def test_plot_ranges_and_log_axes(plot, ok):
+    text = TINY + '[[plot]]\ny = "sigma_xy"\n' + plot + "\n"
+    if ok:
+        assert _parse(text).plots
+    else:
+        with pytest.raises(StudyError, match="plot\\[0\\]"):
+            _parse(text)
+
+
+def test_a_profile_plot_takes_numbers_and_a_list_of_strains():
+    text = TINY.replace("sigma_xy = { every = 0.05 }", "velocity_profile = { every = 0.1 }") + \
+        '[[plot]]\nstyle = "profile"\nat = [0.1, 0.2]\nbox_y = 0.5\n'
+    assert _parse(text).plots[0]["at"] == [0.1, 0.2]
+
+
+def test_the_base_scene_is_named_in_its_refusal_and_checkpoints_are_numbers():
+    with pytest.raises(StudyError, match="task \\(the base scene\\)"):
+        _parse("[scene]\nn_particles = 8\n")
+    with pytest.raises(StudyError, match="checkpoint_every"):
+        _parse("checkpoint_every = true\n" + TINY)
+
+
+def test_a_sweep_over_strain_is_pointed_to_final_strain_and_report_keys_are_listed(tmp_path):
+    with pytest.raises(StudyError, match="use final_strain"):
+        _parse(TINY + "[sweep]\nstrain = [0.1, 0.2]\n")
+    with pytest.raises(StudyError, match="valid keys are section"):
+        _parse(TINY + "[report]\nzzzzzzzz = 1\n")
+    with pytest.raises(StudyError, match="cannot read the study file"):
+        load_study(str(tmp_path / "missing.toml"))
+
+
+def test_resolving_claims_needs_a_list_of_seeds_and_takes_as_many_as_it_has():
+    claim = CLAIM.replace("of = { seed_free = 1 }", "of = { rate = 0.3 }").replace("than = 0.0", "than = { rate = 0.2 }")
+    text = TINY + "[sweep]\nrate = [0.2, 0.3]\nseed = [0, 1, 2]\n" + claim
+    assert _parse(text, resolve_claims=3).accuracy.max_seeds == 3  # exactly its own seeds: allowed
+    with pytest.raises(StudyError, match="sweep.seed"):
+        _parse(text.replace("seed = [0, 1, 2]", "seed = 3"), resolve_claims=8)
+
+
+def test_the_cost_on_several_workers_is_the_core_time_shared_out():
+    from chainshear.pipeline.study import _duration, describe_cost, estimate
+
+    st = _parse(TINY + "[sweep]\nseed = [0, 1, 2, 3]\n")
+    e = estimate(st)
+    assert f"(~{_duration(e['core_seconds'] / 2)} on 2 worker(s))" in describe_cost(st, 2)
+    assert _duration(3599.5) == "60 min" and _duration(3600.0) == "1 h" and _duration(59.0) == "59 s"
+    assert _duration(2 * 86400.0) == "2 days"
