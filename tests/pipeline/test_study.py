@@ -485,6 +485,9 @@ def test_the_base_scene_is_named_in_its_refusal_and_checkpoints_are_numbers():
 def test_a_sweep_over_strain_is_pointed_to_final_strain_and_report_keys_are_listed(tmp_path):
     with pytest.raises(StudyError, match="use final_strain"):
         _parse(TINY + "[sweep]\nstrain = [0.1, 0.2]\n")
+    with pytest.raises(StudyError) as err:  # another dataset dimension: no final_strain to point to
+        _parse(TINY + "[sweep]\ntime = [0.1, 0.2]\n")
+    assert "use the dotted scene path" in str(err.value) and "final_strain" not in str(err.value)
     with pytest.raises(StudyError, match="valid keys are section"):
         _parse(TINY + "[report]\nzzzzzzzz = 1\n")
     with pytest.raises(StudyError, match="cannot read the study file"):
