@@ -38,6 +38,24 @@ SECONDS_FURTHER_SET = {"sheared_packing": 8.0, "pulled_chain": 3.0}
 SECONDS_THREADED_SET = {"sheared_packing": 10.0, "pulled_chain": 0.0}
 
 
+def _patch_cache_file(method, wrap):
+    """Replace numba's private ``IndexDataCacheFile.<method>`` by ``wrap(original)``, once;
+    False (nothing changed) where numba has no such method."""
+    try:
+        from numba.core.caching import IndexDataCacheFile
+    except ImportError:
+        return False
+    original = getattr(IndexDataCacheFile, method, None)
+    if original is None:
+        return False
+    if getattr(original, "chainshear_patch", False):
+        return True
+    patched = wrap(original)
+    patched.chainshear_patch = True
+    setattr(IndexDataCacheFile, method, patched)
+    return True
+
+
 def tolerate_foreign_entries():
     """Make numba treat an on-disk cache index it cannot unpickle as empty (a cold cache, which it
     then rebuilds and rewrites) instead of raising.  Why: the engine's cached kernels (the time
@@ -49,25 +67,16 @@ def tolerate_foreign_entries():
     engine kernel with ``ModuleNotFoundError``.  Patches numba's private
     ``IndexDataCacheFile._load_index`` (numba 0.58 ... 0.68); returns False, changing nothing,
     where it is absent."""
-    try:
-        from numba.core.caching import IndexDataCacheFile
-    except ImportError:
-        return False
-    original = getattr(IndexDataCacheFile, "_load_index", None)
-    if original is None:
-        return False
-    if getattr(original, "tolerant", False):
-        return True
 
-    def _load_index(self):
-        try:
-            return original(self)
-        except (ImportError, AttributeError, EOFError, pickle.UnpicklingError):
-            return {}
+    def wrap(original):
+        def _load_index(self):
+            try:
+                return original(self)
+            except (ImportError, AttributeError, EOFError, pickle.UnpicklingError):
+                return {}
+        return _load_index
 
-    _load_index.tolerant = True
-    IndexDataCacheFile._load_index = _load_index
-    return True
+    return _patch_cache_file("_load_index", wrap)
 
 
 def lock_cache_saves():
@@ -79,31 +88,24 @@ def lock_cache_saves():
     False, changing nothing, where it is absent or the platform has no ``fcntl``."""
     try:
         import fcntl
-
-        from numba.core.caching import IndexDataCacheFile
     except ImportError:
         return False
-    original = getattr(IndexDataCacheFile, "save", None)
-    if original is None:
-        return False
-    if getattr(original, "locked", False):
-        return True
 
-    def save(self, key, data):
-        try:
-            fh = open(self._index_path + ".lock", "a")
-        except OSError:  # a read-only cache location: numba's own save handles (or reports) it
-            return original(self, key, data)
-        with fh:
-            fcntl.flock(fh, fcntl.LOCK_EX)
+    def wrap(original):
+        def save(self, key, data):
             try:
+                fh = open(self._index_path + ".lock", "a")
+            except OSError:  # a read-only cache location: numba's own save handles (or reports) it
                 return original(self, key, data)
-            finally:
-                fcntl.flock(fh, fcntl.LOCK_UN)
+            with fh:
+                fcntl.flock(fh, fcntl.LOCK_EX)
+                try:
+                    return original(self, key, data)
+                finally:
+                    fcntl.flock(fh, fcntl.LOCK_UN)
+        return save
 
-    save.locked = True
-    IndexDataCacheFile.save = save
-    return True
+    return _patch_cache_file("save", wrap)
 
 
 def _probe():

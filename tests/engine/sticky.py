@@ -45,17 +45,23 @@ def _radial(sp, s, d):
     return 0.0, 0.0
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _pair(sp, fr, p):
+    """(i, j, dx, dy, U, F / d) of listed pair ``p``: F / d = 0 for a pair of two beads or two
+    monomers, or two coincident disks; F_i = F / d (r_i - r_j) and U = 0 then."""
+    i, j = fr.pi[p], fr.pj[p]
+    if sp.is_bead[i] == sp.is_bead[j]:
+        return i, j, 0.0, 0.0, 0.0, 0.0
+    dx, dy = displacement(fr.pos[i, 0], fr.pos[i, 1], fr.pos[j, 0], fr.pos[j, 1], fr.Lx, fr.Ly, fr.offset)
+    d = math.sqrt(dx * dx + dy * dy)
+    u, du = _radial(sp, fr.pc[p], d)
+    return i, j, dx, dy, u, (-du / d if d > 1e-12 else 0.0)
+
+
 @njit(cache=True, nogil=True)
 def forces(sp, fr, force):
     for p in range(fr.npairs):
-        i, j = fr.pi[p], fr.pj[p]
-        if sp.is_bead[i] == sp.is_bead[j]:
-            continue
-        dx, dy = displacement(fr.pos[i, 0], fr.pos[i, 1], fr.pos[j, 0], fr.pos[j, 1], fr.Lx, fr.Ly, fr.offset)
-        d = math.sqrt(dx * dx + dy * dy)
-        if d < 1e-12:
-            continue
-        f = -_radial(sp, fr.pc[p], d)[1] / d  # F_i = -dU/dd (r_i - r_j) / d
+        i, j, dx, dy, _, f = _pair(sp, fr, p)
         force[i, 0] += f * dx
         force[i, 1] += f * dy
         force[j, 0] -= f * dx
@@ -67,11 +73,7 @@ def forces(sp, fr, force):
 def energy(sp, fr):
     e = 0.0
     for p in range(fr.npairs):
-        i, j = fr.pi[p], fr.pj[p]
-        if sp.is_bead[i] == sp.is_bead[j]:
-            continue
-        dx, dy = displacement(fr.pos[i, 0], fr.pos[i, 1], fr.pos[j, 0], fr.pos[j, 1], fr.Lx, fr.Ly, fr.offset)
-        e += _radial(sp, fr.pc[p], math.sqrt(dx * dx + dy * dy))[0]
+        e += _pair(sp, fr, p)[4]
     return e
 
 
@@ -82,14 +84,7 @@ def virial(sp, fr):
     wxy = 0.0
     wyx = 0.0
     for p in range(fr.npairs):
-        i, j = fr.pi[p], fr.pj[p]
-        if sp.is_bead[i] == sp.is_bead[j]:
-            continue
-        dx, dy = displacement(fr.pos[i, 0], fr.pos[i, 1], fr.pos[j, 0], fr.pos[j, 1], fr.Lx, fr.Ly, fr.offset)
-        d = math.sqrt(dx * dx + dy * dy)
-        if d < 1e-12:
-            continue
-        f = -_radial(sp, fr.pc[p], d)[1] / d
+        _, _, dx, dy, _, f = _pair(sp, fr, p)
         wxx += dx * f * dx
         wyy += dy * f * dy
         wxy += dx * f * dy
