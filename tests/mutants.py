@@ -32,12 +32,20 @@ MODULES = {
     "hashing": ["tests/pipeline/test_hashing.py", "tests/test_regression.py::test_demo_task_hashes_are_unchanged"],
     "cf": ["tests/pipeline/test_cf.py"],
     "store": ["tests/pipeline/test_store.py"],
-    "convert": ["tests/pipeline/test_runner.py", "tests/pipeline/test_cf.py"],
+    # the runs whose datasets convert builds and checks (every CF check, missing and failed tasks,
+    # cuts, the pulled chain, snapshots, an extension's axis): ~30 s, against ~120 s for all of
+    # test_runner.py
+    "convert": ["tests/pipeline/test_cf.py", "tests/pipeline/test_runner.py", "tests/test_extending.py", "-k",
+                "cf or calendar or reduced_units or checker or to_cf or missing_tasks or cut_from or pulled_chain_study "
+                "or snapshots_go or final_strain or preparation or sweeps_it"],
     "study": ["tests/pipeline/test_study.py"],
     # the claims' rounds are adaptive's too; the synthetic-dataset tests of both decide in seconds
     "adaptive": ["tests/pipeline/test_adaptive.py", "tests/pipeline/test_claims.py",
                  "-k", "not sigkill and not exits_2 and not runs_and_reports"],
-    "runner": ["tests/pipeline/test_runner.py"],
+    # the sync-scheduler runs of test_runner.py and the sharing of the cores (the local-cluster,
+    # distributed and kill tests are left out: minutes each, and they test dask more than runner)
+    "runner": ["tests/pipeline/test_runner.py", "-k", "second_run or changing_one or corrupt_task or failed_task or "
+               "missing_tasks or two_runs or cut_from or final_strain or share or long_task or preparation"],
     # the synthetic-dataset tests decide in milliseconds; the whole runs (kill, CLI) are left out
     "claims": ["tests/pipeline/test_claims.py", "-k", "not sigkill and not exits_2 and not runs_and_reports"],
 }
