@@ -84,6 +84,26 @@ def test_the_neighbour_list_follows_the_terms_reach(registered):
     assert beyond_contact and not near - listed
 
 
+def test_every_pair_within_reach_stays_listed_while_the_packing_shears(registered):
+    """The staleness test keeps the reach's margin too: at every check of a sheared run (band
+    moving, offset wrapping, the list rebuilt in parts) every pair closer than r_i + r_j +
+    reach is in the list."""
+    from chainshear.engine import Numerics, Protocol, prepare
+
+    scene = Scene(n_particles=512, chains=Chains(count=1, length=22, stickiness=0.02, sticky_range=0.5),
+                  protocol=Protocol(rate=0.2, strain=2.0), numerics=Numerics(skin=0.5))
+    reach = terms.reach(scene)
+    sim = ShearedPacking(scene, prepare(scene))
+    sim.ready()
+    for _ in range(25):
+        sim.advance(97)
+        nl = sim.nl
+        listed = {tuple(sorted(p)) for p in zip(nl.pi[: nl.npairs].tolist(), nl.pj[: nl.npairs].tolist())}
+        near = brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, sim.offset(), reach, nl.excl_prev, nl.excl_next)
+        assert {tuple(sorted(p)) for p in near} <= listed
+    assert sim.n_builds + sim.n_cross_builds > 2  # the list was rebuilt along the way
+
+
 def test_a_study_sweeps_it_into_a_dataset(registered, tmp_path):
     st = load_study(write_study(tmp_path, STUDY, "sticky"))
     run_study(st, str(tmp_path / "store"), scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
