@@ -64,10 +64,10 @@ def result_to_dataset(result, attrs=None):
             continue
         dims = (groups[obs],) + tuple(extra_dims)
         target = pvars if layout[obs] == PER_PARTICLE else data_vars
-        attrs = {"units": units, "long_name": long_name}
+        vattrs = {"units": units, "long_name": long_name}  # not ``attrs``: that is the caller's, for the dataset
         if symbol:
-            attrs["symbol"] = symbol
-        target[var] = xr.Variable(dims, result.data[var], attrs)
+            vattrs["symbol"] = symbol
+        target[var] = xr.Variable(dims, result.data[var], vattrs)
     for dim, (values, units, long_name) in result.coords.items():
         coords[dim] = xr.Variable(dim, values, {"units": units, "long_name": long_name})
     if pvars:

@@ -35,17 +35,22 @@ MODULES = {
     # the runs whose datasets convert builds and checks (every CF check, missing and failed tasks,
     # cuts, the pulled chain, snapshots, an extension's axis): ~30 s, against ~120 s for all of
     # test_runner.py
-    "convert": ["tests/pipeline/test_cf.py", "tests/pipeline/test_runner.py", "tests/test_extending.py", "-k",
-                "cf or calendar or reduced_units or checker or to_cf or missing_tasks or cut_from or pulled_chain_study "
-                "or snapshots_go or final_strain or preparation or sweeps_it"],
+    "convert": ["tests/pipeline/test_convert.py", "tests/pipeline/test_cf.py", "tests/pipeline/test_runner.py",
+                "tests/test_extending.py", "tests/test_regression.py", "-k",
+                "convert or cf or calendar or reduced_units or checker or to_cf or missing_tasks or cut_from "
+                "or same_length or pulled_chain_study or snapshots_go or final_strain or preparation or sweeps_it "
+                "or demo_task_hashes or cyclic_run or records_nothing or per_particle or counts_its or callers"],
     "study": ["tests/pipeline/test_study.py"],
     # the claims' rounds are adaptive's too; the synthetic-dataset tests of both decide in seconds
     "adaptive": ["tests/pipeline/test_adaptive.py", "tests/pipeline/test_claims.py",
                  "-k", "not sigkill and not exits_2 and not runs_and_reports"],
-    # the sync-scheduler runs of test_runner.py and the sharing of the cores (the local-cluster,
-    # distributed and kill tests are left out: minutes each, and they test dask more than runner)
-    "runner": ["tests/pipeline/test_runner.py", "-k", "second_run or changing_one or corrupt_task or failed_task or "
-               "missing_tasks or two_runs or cut_from or final_strain or share or long_task or preparation"],
+    # the sync-scheduler runs of test_runner.py, one of each dask scheduler, an accuracy study's
+    # rounds and the sharing of the cores (the distributed and kill tests are left out: minutes
+    # each, and they test dask more than the runner)
+    "runner": ["tests/pipeline/test_runner.py", "tests/pipeline/test_adaptive.py", "-k",
+               "identical_datasets or second_run or changing_one or corrupt_task or failed_task or missing_tasks or "
+               "two_runs or cut_from or same_length or final_strain or share or long_task or preparation or "
+               "snapshots_go or accuracy_study_records"],
     # the synthetic-dataset tests decide in milliseconds; the whole runs (kill, CLI) are left out
     "claims": ["tests/pipeline/test_claims.py", "-k", "not sigkill and not exits_2 and not runs_and_reports"],
 }

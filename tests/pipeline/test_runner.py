@@ -39,6 +39,10 @@ def test_sync_threads_and_local_cluster_give_identical_datasets(small_study, tmp
         results[sched] = _values(out / "small.nc")
     _same(results["sync"], results["threads"])
     _same(results["sync"], results["local"])
+    # the packings the workers prepared are in the store (one per chain length: rates share them)
+    st_packings = {t.packing_hash for t in st.tasks}
+    for sched in ("threads", "local"):
+        assert all(Store(str(tmp_path / sched)).load_packing(h) is not None for h in st_packings), sched
     ds = xr.open_dataset(tmp_path / "local" / "small.nc")
     assert ds.sigma_xy.dims == ("chain_length", "rate", "strain")
     assert ds.sigma_xy.attrs["units"] and ds.sigma_xy.attrs["long_name"]
@@ -523,6 +527,20 @@ def test_a_shorter_study_is_cut_from_stored_longer_runs_bitwise(tmp_path):
         os.unlink(store.task_path(t.hash))
     stale = run_study(short, str(tmp_path / "a"), scheduler="sync", **quiet)
     assert (stale["cut"], stale["computed"]) == (0, 6)
+
+
+def test_a_run_of_the_same_length_that_observes_less_is_cut_from_the_stored_one(tmp_path):
+    """A stored run as long as the task's, of the same trajectory but observing more (another
+    task), is a source too: the task is cut from it, bit for bit, not computed."""
+    quiet = {"quiet": True, "plot": False, "log": lambda *a: None}
+    same = LONG.replace('name = "long"', 'name = "same"').replace("chain_com = { every = 0.1 }\n", "")
+    run_study(load_study(write_study(tmp_path, LONG, "long")), str(tmp_path / "a"), scheduler="sync", **quiet)
+    summary = run_study(load_study(write_study(tmp_path, same, "same")), str(tmp_path / "a"), scheduler="sync", **quiet)
+    assert (summary["cut"], summary["computed"]) == (4, 0)
+    alone = run_study(load_study(write_study(tmp_path, same, "same")), str(tmp_path / "b"), scheduler="sync", **quiet)
+    a, b = _values(tmp_path / "a" / "same.nc"), _values(tmp_path / "b" / "same.nc")
+    a.pop("cut_from_task"), b.pop("cut_from_task")
+    _same(a, b)
 
 
 def test_nothing_is_cut_across_a_change_of_the_preparation(tmp_path, monkeypatch):
