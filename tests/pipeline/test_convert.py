@@ -79,3 +79,18 @@ def test_the_callers_attributes_reach_the_dataset_and_no_variables_attributes_do
     ds, _ = result_to_dataset(engine.run(scene), attrs={"engine_version": "x.y"})
     assert ds.attrs["engine_version"] == "x.y" and "units" not in ds.attrs and "long_name" not in ds.attrs
     assert ds.kinetic_energy.attrs["units"] == "energy"
+
+
+def test_no_cut_when_the_longer_run_laid_a_variable_on_another_sample_dimension():
+    """The longer run recorded energy at its own cadence (beside a finer sigma_xy: dimension
+    energy_strain); the shorter records energy alone (dimension strain). Their samples agree, but
+    the layouts do not: no cut (the task is computed instead)."""
+    long = Scene(n_particles=64, protocol=Protocol(rate=0.5, strain=0.2),
+                 observables=Observables(sigma_xy=StressSampling(every=0.02), energy=Sampling(every=0.05)))
+    short = long.replace(protocol=Protocol(rate=0.5, strain=0.1), observables=Observables(sigma_xy=None,
+                                                                                          energy=Sampling(every=0.05)))
+    plan = engine.prefix_samples(short, long)
+    assert plan is not None  # the same samples ...
+    ds, _ = result_to_dataset(engine.run(long))
+    assert ds.potential_energy.dims == ("energy_strain",)
+    assert cut(ds, short, plan) is None  # ... on another dimension
