@@ -641,3 +641,43 @@ def test_a_long_task_alone_runs_on_every_core_with_the_bits_of_one(tmp_path, mon
         assert a.sigma_xy.values.tobytes() == b.sigma_xy.values.tobytes()
         assert float(a.core_time.sum()) > 1.6 * float(a.wall_time.sum()), "the task did not run on two threads"
         assert float(b.core_time.sum()) == pytest.approx(float(b.wall_time.sum()), rel=0.05)
+
+
+def test_two_final_strains_of_one_trajectory_compute_one_run_and_say_how_long_it_took(tmp_path):
+    """The smallest group of runs of one trajectory (two final strains) computes the longer and
+    cuts the shorter; the dataset's run_elapsed_s is this invocation's wall time."""
+    import time
+
+    study = load_study(write_study(tmp_path, STRAINS.replace("[0.2, 0.5, 0.3]", "[0.2, 0.5]"), "strains"))
+    t0 = time.perf_counter()
+    summary = run_study(study, str(tmp_path / "a"), scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    wall = time.perf_counter() - t0
+    assert (summary["computed"], summary["cut"]) == (2, 2)
+    with xr.open_dataset(tmp_path / "a" / "strains.nc") as ds:
+        assert 0.0 < float(ds.attrs["run_elapsed_s"]) <= wall
+
+
+def test_a_cluster_started_early_is_the_one_the_run_gets():
+    """``Cluster.start_early`` brings the client up in a thread; ``client()`` waits for it and
+    returns it (and raises, in the caller's thread, what starting raised)."""
+    from chainshear.pipeline import runner
+
+    with runner.Cluster("threads", workers=1) as cluster:
+        cluster.start_early()
+        first = cluster.client()
+        assert first is cluster.client() and len(first.nthreads()) == 1
+
+    class Boom(Exception):
+        pass
+
+    def fail(*a):
+        raise Boom("no cluster")
+
+    cluster = runner.Cluster("local")
+    real, runner.make_client = runner.make_client, fail
+    try:
+        cluster.start_early()
+        with pytest.raises(Boom):
+            cluster.client()
+    finally:
+        runner.make_client = real
