@@ -56,17 +56,21 @@ def test_a_run_with_per_particle_data_is_not_cut_and_one_without_is():
 
 
 def test_an_assembled_dataset_counts_its_done_and_failed_tasks():
+    """Two done, one failed, two missing, one not needed: every count is of its own state (no
+    two states give the same count, so a count of the wrong ones shows)."""
     text = ('[scene]\nn_particles = 64\n[scene.protocol]\nrate = 0.5\nstrain = 0.1\n'
-            '[scene.observables]\nsigma_xy = { every = 0.05 }\n[sweep]\nseed = [0, 1, 2, 3]\n')
+            '[scene.observables]\nsigma_xy = { every = 0.05 }\n[sweep]\nseed = [0, 1, 2, 3, 4, 5]\n')
     st = parse_study(tomllib.loads(text), where="s.toml", text=text, default_name="s")
     t = st.tasks
     done = {x.hash: result_to_dataset(engine.run(x.build_scene()))[0] for x in t[:2]}
-    state = {t[0].hash: TaskState.DONE, t[1].hash: TaskState.DONE, t[2].hash: TaskState.FAILED,
-             t[3].hash: TaskState.MISSING}
-    ds = assemble(st, done, state, {})
-    assert (ds.attrs["n_tasks"], ds.attrs["n_done"], ds.attrs["n_failed"], ds.attrs["complete"]) == (4, 2, 1, 0)
-    assert list(ds.task_status.values) == [1, 1, -1, 0]
+    states = [TaskState.DONE, TaskState.DONE, TaskState.FAILED, TaskState.MISSING, TaskState.MISSING,
+              TaskState.NOT_NEEDED]
+    ds = assemble(st, done, {x.hash: s for x, s in zip(t, states)}, {})
+    assert (ds.attrs["n_tasks"], ds.attrs["n_done"], ds.attrs["n_failed"], ds.attrs["complete"]) == (6, 2, 1, 0)
+    assert list(ds.task_status.values) == [1, 1, -1, 0, 0, 2]
     assert np.isnan(ds.sigma_xy.sel(seed=2).values).all() and np.isfinite(ds.sigma_xy.sel(seed=0).values).all()
+    finished = assemble(st, done, {x.hash: s for x, s in zip(t, [1, 1, 2, 2, 2, 2])}, {})
+    assert finished.attrs["complete"] == 1  # done or not needed: complete
 
 
 def test_the_callers_attributes_reach_the_dataset_and_no_variables_attributes_do():
