@@ -50,7 +50,8 @@ MODULES = {
     "runner": ["tests/pipeline/test_runner.py", "tests/pipeline/test_adaptive.py", "-k",
                "identical_datasets or second_run or changing_one or corrupt_task or failed_task or missing_tasks or "
                "two_runs or cut_from or same_length or final_strain or share or long_task or preparation or "
-               "snapshots_go or accuracy_study_records or two_final_strains or started_early"],
+               "snapshots_go or accuracy_study_records or two_final_strains or started_early or every_task_failed or "
+               "fails_on_a_cluster or running_count"],
     # the synthetic-dataset tests decide in milliseconds; the whole runs (kill, CLI) are left out
     "claims": ["tests/pipeline/test_claims.py", "-k", "not sigkill and not exits_2 and not runs_and_reports"],
 }

@@ -681,3 +681,54 @@ def test_a_cluster_started_early_is_the_one_the_run_gets():
             cluster.client()
     finally:
         runner.make_client = real
+
+
+def test_a_plotted_study_whose_every_task_failed_draws_nothing_and_keeps_its_record(tmp_path):
+    """Nothing done, so no figure is drawn (a figure of no data would fail): the run ends with its
+    failures recorded, no figure and no figure error."""
+    path = write_study(tmp_path, """
+        name = "none"
+        [scene]
+        n_particles = 128
+        [scene.protocol]
+        strain = 0.3
+        [scene.numerics]
+        allow_unstable_dt = true
+        dt = 0.3
+        [[plot]]
+        y = "sigma_xy"
+        """, "none")
+    summary = run_study(load_study(path), str(tmp_path / "s"), scheduler="sync", quiet=True, log=lambda *a: None)
+    assert len(summary["failed"]) == 1 and summary["computed"] == 0
+    assert "figures" not in summary and "figure_error" not in summary  # not even tried
+    assert not os.path.exists(tmp_path / "s" / "figures" / "none-lines0.png")
+
+
+def test_a_preparation_that_fails_on_a_cluster_fails_its_tasks_not_the_run(tmp_path):
+    """FIRE given one iteration cannot converge: on a dask cluster the preparation's future ends
+    in error; its tasks are recorded as failed and the run finishes (nothing saved as a packing)."""
+    path = write_study(tmp_path, """
+        name = "unprepared"
+        [scene]
+        n_particles = 128
+        [scene.protocol]
+        strain = 0.1
+        [scene.relax]
+        max_steps = 1
+        [sweep]
+        rate = [0.1, 0.2]
+        """, "unprepared")
+    st = load_study(path)
+    summary = run_study(st, str(tmp_path / "s"), scheduler="threads", workers=2, quiet=True, plot=False,
+                        log=lambda *a: None)
+    assert len(summary["failed"]) == 2 and summary["computed"] == 0
+    assert Store(str(tmp_path / "s")).load_packing(st.tasks[0].packing_hash) is None
+
+
+def test_the_progress_keeps_the_running_count_it_is_given():
+    from chainshear.pipeline.runner import _Progress
+
+    p = _Progress(4, quiet=True, desc="d")
+    p.update(done=1, running=3)
+    p.update(done=1, failed=1)
+    assert (p.running, p.failed) == (3, 1)
