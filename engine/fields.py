@@ -233,7 +233,7 @@ class SceneDict:
 
 @dataclass(frozen=True)
 class Declared:
-    """One scene field declared by a registered part (a force term), into ``table``.
+    """One scene field declared by a registered part (a force term) into a scene's table.
 
     name      the key in the table (``bending`` of ``chains``: ``chains.bending``).
     type      float, int, bool or str (Optional[...] for a field that is unset by default).
@@ -378,5 +378,4 @@ def is_omitted(obj, name):
     d = getattr(type(obj), "declared", {}).get(name)
     if d is not None:
         return d.additive and getattr(obj, name) == d.default
-    f = {f.name: f for f in dataclasses.fields(obj)}[name]
-    return bool(f.metadata.get("omit_if_default")) and getattr(obj, name) == _default(f)
+    return bool(_omitted(obj, {f.name: f for f in dataclasses.fields(obj)}[name]))

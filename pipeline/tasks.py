@@ -138,7 +138,7 @@ def warm_up(scene_dicts, log=None, threaded=(), parallel=None):
     jobs = [(tiny.to_dict(), 1) for _, tiny in scenes] + [(tiny.to_dict(), 2) for _, tiny in twins]
     cores = os.cpu_count() or 1
     if parallel is None:
-        parallel = len(jobs) > 1 and cores > 1 and compiled.cache_is_cold() is True
+        parallel = len(jobs) > 1 and cores > 1 and compiled_cold()
 
     def announce():
         if log is not None:
@@ -149,13 +149,12 @@ def warm_up(scene_dicts, log=None, threaded=(), parallel=None):
                 f"{seconds:.0f} s (numba caches them for later runs)")
 
     if parallel:
-        announce()
-        announce = lambda: None  # noqa: E731  (said once; what follows loads, or compiles a rest)
+        announce()  # said once: what follows loads, or compiles a rest
         try:
             _compile_in_parallel(jobs, cores)
         except Exception:  # e.g. a force term registered only in this process: compiled below, here
             pass
-    with compiled.on_first_compile(announce):
+    with compiled.on_first_compile(announce if not parallel else (lambda: None)):
         for _, tiny in scenes:
             engine.run(tiny)
         for _, tiny in twins:

@@ -169,17 +169,21 @@ def _table(path):
     return cls
 
 
+def _term_fields(term):
+    """[(table class, Declared)] of the scene fields ``term`` owns."""
+    return [(_table(path), d) for path, decls in term.fields.items() for d in decls]
+
+
 def register(term):
     """Add a term to the registry (once per name) and declare its scene fields; returns it."""
     if term.name in REGISTRY:
         raise ValueError(f"a force term named {term.name!r} is registered already")
     declared = []
-    for path, decls in term.fields.items():
-        for d in decls:
-            packing = term.in_relax if d.packing is None else d.packing
-            if packing and not term.in_relax:
-                raise ValueError(f"{term.name}: field {d.name!r} would shape the packing, but FIRE leaves the term out")
-            declared.append((_table(path), dataclasses.replace(d, packing=packing, owner=term.name)))
+    for table, d in _term_fields(term):
+        packing = term.in_relax if d.packing is None else d.packing
+        if packing and not term.in_relax:
+            raise ValueError(f"{term.name}: field {d.name!r} would shape the packing, but FIRE leaves the term out")
+        declared.append((table, dataclasses.replace(d, packing=packing, owner=term.name)))
     for table, d in declared:
         _fields.declare(table, d)
     REGISTRY[term.name] = term
@@ -192,9 +196,8 @@ def unregister(name):
     test); returns it."""
     term = REGISTRY.pop(name)
     _BY_PARAMS.pop(term.params_class, None)
-    for path, decls in term.fields.items():
-        for d in decls:
-            _fields.undeclare(_table(path), d.name)
+    for table, d in _term_fields(term):
+        _fields.undeclare(table, d.name)
     return term
 
 
