@@ -9,7 +9,8 @@ The engine knows nothing of files, dask or studies: a scene in, arrays out.
 
 Pieces, by plain names:
     space       the Lees-Edwards box (minimum image, wrapping, the strain protocol)
-    partition   neighbour lists (one named structure, ``NList``, refreshed one way everywhere)
+    partition   neighbour lists (one named structure, ``NList``, handed to kernels as one
+                pointer, ``NListRef``; refreshed one way everywhere)
     terms/      force terms, one module each, registered (contacts, bonds, ...)
     topology    the bonded structure the terms share (bonds, angles, exclusions)
     integrate   the leap-frog loop over the scene's terms

@@ -11,6 +11,12 @@ differ only in numbers share one.  Observables add small kernels of their own.
     kernel_sets(scenes)          the distinct kernel sets some scenes need
     compile_seconds(sets, threaded, processes)  about how long compiling those sets (and the
                                  threaded twins of some) takes, on one core or in processes at once
+    ahead()                      the kernels every sheared-packing kernel set shares (the
+                                 neighbour list's, the leap-frog and FIRE helpers), each with
+                                 the argument types its callers pass: compiled first, they are
+                                 loaded by every set instead of compiled by each
+    split_ahead(parts)           ahead()'s names in ``parts`` groups of about equal work
+    compile_ahead(names)         compile (or load) those kernels in this process
     on_first_compile(callback)   a context manager: ``callback()`` once, as soon as numba starts
                                  compiling (not loading) any kernel inside it
     tolerate_foreign_entries()   let a cache index that names a class this process cannot
@@ -27,12 +33,16 @@ import os
 import pickle
 
 #: compile seconds from an empty cache on one core of the development machine (2-core AMD EPYC
-#: VM, 2026-12-17, numba 0.68; docs/measured/first-run.md), only for the estimate printed before
-#: a first run: the sheared packing's first kernel set ~20 s (the neighbour-list kernels, shared
-#: by every set since they have one type, are ~12 s of it), each further set ~8 s (its time loop,
-#: FIRE and force terms); the pulled chain's single kernel ~3 s
-SECONDS_FIRST_SET = {"sheared_packing": 20.0, "pulled_chain": 3.0}
-SECONDS_FURTHER_SET = {"sheared_packing": 8.0, "pulled_chain": 3.0}
+#: VM, numba 0.68; docs/measured/first-run.md, 2026-12-18), only for the estimate printed before
+#: a first run: the sheared packing's first kernel set ~17 s, of which the kernels every set
+#: shares (:func:`ahead`: the neighbour list's, the leap-frog and FIRE helpers) ~5 s; each
+#: further set ~6 s (its time loop, FIRE, force terms and observables); the pulled chain's
+#: single kernel ~3 s
+SECONDS_FIRST_SET = {"sheared_packing": 17.0, "pulled_chain": 3.0}
+SECONDS_SHARED = {"sheared_packing": 5.0, "pulled_chain": 0.0}
+SECONDS_FURTHER_SET = {"sheared_packing": 6.0, "pulled_chain": 3.0}
+#: starting a process of the parallel warm-up (Python, numba and the engine imported)
+SECONDS_PROCESS = 1.0
 #: each kernel set's threaded twins (engine.threads; numba parallel=True): ~10.6 s for the first
 #: sheared-packing set on the development machine, 2026-12-18 (the pulled chain has none)
 SECONDS_THREADED_SET = {"sheared_packing": 10.0, "pulled_chain": 0.0}
@@ -108,6 +118,42 @@ def lock_cache_saves():
     return _patch_cache_file("save", wrap)
 
 
+def ahead():
+    """[(name, kernel, numba argument types)] of the kernels every kernel set of the sheared
+    packing calls with the same types, whatever its force terms: the neighbour list's
+    (:func:`engine.partition.ahead`), the time loop's and FIRE's helpers.  They are ~40 % of a
+    set's compile; compiled once, ahead and spread over processes (the pipeline's parallel
+    warm-up), every set's time loop and FIRE then load them from numba's cache.  (The pulled
+    chain has no neighbour list and shares none of them.)"""
+    from . import integrate, packing, partition
+
+    return partition.ahead() + integrate.ahead() + packing.ahead()
+
+
+def split_ahead(parts):
+    """:func:`ahead`'s names in ``parts`` lists of about equal compile work, each kernel's
+    work taken as the length of its bytecode (a greedy split, largest first; deterministic)."""
+    parts = max(1, int(parts))
+    work = sorted(((len(kernel.py_func.__code__.co_code), name) for name, kernel, _ in ahead()), reverse=True)
+    groups, load = [[] for _ in range(parts)], [0] * parts
+    for size, name in work:
+        g = load.index(min(load))
+        groups[g].append(name)
+        load[g] += size
+    return [g for g in groups if g]
+
+
+def compile_ahead(names=None):
+    """Compile, or load from numba's cache, the kernels of :func:`ahead` named in ``names``
+    (None: all) for the argument types listed there, in this process; returns their names."""
+    done = []
+    for name, kernel, types in ahead():
+        if names is None or name in names:
+            kernel.compile(types)
+            done.append(name)
+    return done
+
+
 def _probe():
     """The dispatcher whose cache entry stands for the whole engine: the time loop."""
     from .integrate import time_loop
@@ -139,13 +185,20 @@ def kernel_sets(scenes):
 def compile_seconds(sets, threaded=(), processes=1):
     """Estimated seconds to compile ``sets`` (from :func:`kernel_sets`) from an empty cache, and
     the threaded twins of the ``threaded`` sets: on one core, the first set of a kind brings
-    the kernels every set of that kind shares; in ``processes`` > 1 processes at once (one set
-    each, as the pipeline's parallel warm-up does), every process compiles those shared kernels
-    itself, and the wall time is the sets' sum over the processes, at least the longest."""
+    the kernels every set of that kind shares; in ``processes`` > 1 processes at once (as the
+    pipeline's parallel warm-up does), first the shared kernels split over the processes, then
+    one set per process, and the wall time is the sets' sum over the processes, at least the
+    longest."""
     if processes > 1:
-        jobs = [SECONDS_FIRST_SET.get(kind, 20.0) for kind, _ in sets]
-        jobs += [SECONDS_FIRST_SET.get(kind, 20.0) + SECONDS_THREADED_SET.get(kind, 10.0) for kind, _ in threaded]
-        return max(max(jobs, default=0.0), sum(jobs) / processes)
+        kinds = {kind for kind, _ in sets} | {kind for kind, _ in threaded}
+        shared = sum(SECONDS_SHARED.get(kind, 0.0) for kind in kinds)
+
+        def rest(kind):
+            return SECONDS_FIRST_SET.get(kind, 20.0) - SECONDS_SHARED.get(kind, 0.0)
+
+        jobs = [rest(kind) for kind, _ in sets]
+        jobs += [rest(kind) + SECONDS_THREADED_SET.get(kind, 10.0) for kind, _ in threaded]
+        return SECONDS_PROCESS + shared / processes + max(max(jobs, default=0.0), sum(jobs) / processes)
     total, seen = 0.0, set()
     for kind, _ in sorted(sets, key=repr):
         table = SECONDS_FURTHER_SET if kind in seen else SECONDS_FIRST_SET

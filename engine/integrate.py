@@ -12,7 +12,7 @@ The kernel runs ``nsteps`` steps without returning to Python.  Forces come from 
 the scene's force terms (:mod:`engine.terms`), so numba compiles one version per set of
 declared terms, with no code of the absent ones.  Each step first lets terms that change the
 bonded structure do so (a bond breaking), then keeps the neighbour list valid (see
-:func:`engine.partition.refresh`), so that on return it is valid for the current positions.  It
+:func:`engine.partition.try_refresh`), so that on return it is valid for the current positions.  It
 returns a status code of :mod:`engine.status`: OK, NONFINITE, OVERLAP, SPEED, or LIST_FULL
 (grow the list, redo the returned rebuild mode, call again).
 
@@ -211,3 +211,20 @@ def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
 time_loop = njit(cache=True, nogil=True)(_time_loop)
 #: the same loop, its blocks and chunks shared by numba's threads (``numba.set_num_threads``)
 time_loop_threaded = threaded(_time_loop, "time_loop_threaded", pair_forces=pair_forces_threaded)
+
+
+def ahead():
+    """The time loop's helpers every kernel set calls, with the argument types the loop passes
+    (as :func:`engine.partition.ahead`): the leap-frog step, its wrap, the strain."""
+    import numba
+
+    from .space import wrap_range
+
+    a2, mask, x, k, flag = (numba.typeof(v) for v in (np.zeros((1, 2)), np.zeros(1, dtype=np.bool_), 0.0,
+                                                      np.int64(0), True))
+    return [("leapfrog", _leapfrog, (a2, a2, a2, mask, k, k, x, x, x, x, x, flag, x, x, x, x, x)),
+            ("wrap_range", wrap_range, (a2, a2, k, k, x, x, x, x)),
+            ("strain_and_rate", strain_and_rate, (x, k, x, x)),
+            ("wrapped_offset", wrapped_offset, (x, x, x)),
+            ("any_nonfinite", _any_nonfinite, (a2,)),
+            ("chunks", chunks, (k,))]

@@ -327,6 +327,17 @@ fire = njit(cache=True, nogil=True)(_fire)
 fire_threaded = threaded(_fire, "fire_threaded", pair_forces=pair_forces_threaded)
 
 
+def ahead():
+    """FIRE's helpers every kernel set calls, with the argument types FIRE passes (as
+    :func:`engine.partition.ahead`)."""
+    import numba
+
+    a2, a1, mask, x, k = (numba.typeof(v) for v in (np.zeros((1, 2)), np.zeros(1), np.zeros(1, dtype=np.bool_), 0.0,
+                                                    np.int64(0)))
+    return [("fire_sums", _fire_sums, (a2, a2, mask, k, k)),
+            ("fire_move", _fire_move, (a2, a2, a2, a1, k, k, x, x, x, x, x, x))]
+
+
 def neighbor_list(scene, rad, Lx, Ly, topology, relax=False):
     """The neighbour list of ``scene`` for particles of radii ``rad`` in an Lx x Ly box [length]
     with ``topology``'s exclusions: the scene's skin, plane rows and blocks, the reach of the

@@ -34,8 +34,8 @@ runs the blocks or sixteen.  The bulk search visits the particles strip by strip
 ``nl.spare``, and :func:`arrange` sorts those pairs into ``pi``/``pj``/``pc`` block by block,
 stably, after each of its rebuilds.
 
-State travels as one named structure, :class:`NList` (a namedtuple of arrays and scalars that
-numba passes by value; the arrays are mutated in place).  Every caller keeps the list valid the
+State travels as one named structure, :class:`NListRef` (a numba ``structref``: one pointer to
+the scalars and the named tuples of arrays of :class:`NList`; the arrays are mutated in place).  Every caller keeps the list valid the
 same way: ``try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode)`` (and, from Python,
 :meth:`NeighborList.refresh`, which grows the list until it fits).  Lengths are in small-disk
 radii; ``pos`` is (N, 2), ``rad`` (N,).
@@ -46,6 +46,8 @@ from collections import namedtuple
 
 import numpy as np
 from numba import njit
+from numba.core import types as nbtypes
+from numba.experimental import structref
 
 from .space import displacement
 
@@ -61,6 +63,11 @@ CHECK, CROSS, FULL = np.int64(0), np.int64(1), np.int64(2)
 # Python raises a TypeError; call :func:`try_refresh` instead (tests: tests/engine/lists.py).
 #: :func:`slack`'s ``use_skip``, as numpy booleans for the same reason
 SKIP_MARKED, SKIP_NONE = np.bool_(True), np.bool_(False)
+#: :func:`set_labels`'s ``only_zone`` and :func:`build`'s first index, for the same reason (a
+#: literal ``True``/``False`` gave set_labels two specialisations, and every argument type a
+#: caller passes is the one :func:`ahead` compiles)
+ONLY_ZONE, EVERY_PARTICLE = np.bool_(True), np.bool_(False)
+FROM_START = np.int64(0)
 
 #: positions, cell rows and strain at a build: the origin of the skin check
 Reference = namedtuple("Reference", ["pos", "row", "strain"])
@@ -83,6 +90,37 @@ Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
 NList = namedtuple("NList", ["skin", "r_max", "reach", "ncx", "ncy", "plane_rows", "fast", "cells", "zone", "pi", "pj", "pc",
                              "counts", "bulk", "cross", "margin", "scratch", "excl_prev", "excl_next", "spare",
                              "blocks"])
+
+
+
+@structref.register
+class NListType(nbtypes.StructRef):
+    """numba's type of :class:`NListRef` (fields: those of :class:`NList`)."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, nbtypes.unliteral(t)) for name, t in fields)
+
+
+class NListRef(structref.StructRefProxy):
+    """The list as the kernels take it: a numba ``structref`` holding the fields of
+    :class:`NList` (the same arrays), passed to a kernel as one pointer.  Why not the
+    namedtuple itself: numba passes a tuple by value, every one of its ~40 arrays unpacked into
+    arguments at every call, and a kernel taking it compiled ~7x slower (a loop over one of
+    its arrays: 1.3 s against 0.18 s); the list's kernels are most of a first run's compile.
+    Python reads the arrays from :attr:`NeighborList.parts`; this proxy exposes no attributes."""
+
+
+structref.define_proxy(NListRef, NListType, NList._fields)
+
+
+@njit(cache=True)
+def _as_ref(skin, r_max, reach, ncx, ncy, plane_rows, fast, cells, zone, pi, pj, pc, counts, bulk, cross, margin,
+            scratch, excl_prev, excl_next, spare, blocks):
+    """An :class:`NListRef` of these fields (compiled once and cached, unlike the proxy's own
+    constructor, which numba compiles afresh in every process)."""
+    return NListRef(skin, r_max, reach, ncx, ncy, plane_rows, fast, cells, zone, pi, pj, pc, counts, bulk, cross,
+                    margin, scratch, excl_prev, excl_next, spare, blocks)
+
 
 #: pair arrays: pi, pj (capacity,) int32, pc (capacity,) contact distances [length]
 Pairs = namedtuple("Pairs", ["pi", "pj", "pc"])
@@ -146,9 +184,10 @@ def _reference(n):
 
 
 class NeighborList:
-    """Python owner of an :class:`NList`: creation, growth and checkpoints.  No jitted code
-    inside; the kernels take ``self.t``.  Attribute reads fall through to the tuple
-    (``nl.pi``, ``nl.counts``, ...).  ``npairs`` is -1 when the list must be rebuilt."""
+    """Python owner of a list: creation, growth and checkpoints.  No jitted code inside; the
+    kernels take ``self.t`` (an :class:`NListRef`), Python reads ``self.parts`` (the
+    :class:`NList` of the same arrays), and attribute reads fall through to it (``nl.pi``,
+    ``nl.counts``, ...).  ``npairs`` is -1 when the list must be rebuilt."""
 
     def __init__(self, n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=None, excl_next=None,
                  fast_deviation=0.0, block_rows=2, reach=0.0):
@@ -164,7 +203,7 @@ class NeighborList:
             # every result, are the same bits.
             excl_prev = np.full(n, -1, dtype=np.int32)
             excl_next = np.full(n, -1, dtype=np.int32)
-        self.t = NList(
+        self._set(NList(
             skin=float(skin), r_max=float(r_max), reach=float(reach), ncx=ncx, ncy=ncy, plane_rows=int(min(plane_rows, ncy // 3)),
             fast=float(fast_deviation),
             cells=_cells(n, ncx * ncy),
@@ -172,20 +211,24 @@ class NeighborList:
             pc=np.empty(cap), counts=np.array([-1, 0], dtype=np.int64), bulk=_reference(n), cross=_reference(n),
             margin=np.full(2, -1.0),
             scratch=Scratch(np.zeros((ncy, 2)), np.zeros(ncy), np.zeros(ncy), np.zeros((n, 2))),
-            excl_prev=excl_prev, excl_next=excl_next, spare=_pairs(cap), blocks=_blocks(n, ncy, block_rows))
+            excl_prev=excl_prev, excl_next=excl_next, spare=_pairs(cap), blocks=_blocks(n, ncy, block_rows)))
+
+    def _set(self, parts):
+        self.parts = parts
+        self.t = _as_ref(*parts)
 
     def __getattr__(self, name):
-        return getattr(self.__dict__["t"], name)
+        return getattr(self.__dict__["parts"], name)
 
     @property
     def npairs(self):
         """Pairs in the list (bulk + cross), or -1 when it must be rebuilt."""
-        c = self.t.counts
+        c = self.parts.counts
         return -1 if c[0] < 0 else int(c[0] + c[1])
 
     def invalidate(self):
         """Force a full rebuild at the next refresh."""
-        self.t.counts[0] = -1
+        self.parts.counts[0] = -1
 
     def grow(self, needed):
         """Larger pair arrays, keeping the pairs (a rebuild at the same state refills them)."""
@@ -193,24 +236,25 @@ class NeighborList:
         pi = np.empty(cap, dtype=np.int32)
         pj = np.empty(cap, dtype=np.int32)
         pc = np.empty(cap)
-        pi[: self.t.pi.shape[0]] = self.t.pi[: cap]
-        pj[: self.t.pj.shape[0]] = self.t.pj[: cap]
-        pc[: self.t.pc.shape[0]] = self.t.pc[: cap]
-        self.t = self.t._replace(pi=pi, pj=pj, pc=pc, spare=_pairs(cap))
+        t = self.parts
+        pi[: t.pi.shape[0]] = t.pi[: cap]
+        pj[: t.pj.shape[0]] = t.pj[: cap]
+        pc[: t.pc.shape[0]] = t.pc[: cap]
+        self._set(t._replace(pi=pi, pj=pj, pc=pc, spare=_pairs(cap)))
 
     def refresh(self, pos, rad, Lx, Ly, offset, strain, mode):
         """Run :func:`try_refresh`, growing the arrays until the list fits; returns what it
         rebuilt (CHECK, CROSS or FULL)."""
         while True:
             what, need = try_refresh(self.t, pos, rad, Lx, Ly, offset, strain, mode)
-            if need <= self.t.pi.shape[0]:
+            if need <= self.parts.pi.shape[0]:
                 return what
             self.grow(need)
             mode = what
 
     def state(self):
         """Arrays needed to continue bit-for-bit from a checkpoint."""
-        t = self.t
+        t = self.parts
         n = max(self.npairs, 0)
         st = {"nl_pi": t.pi[:n].copy(), "nl_pj": t.pj[:n].copy(), "nl_pc": t.pc[:n].copy(),
               "nl_capacity": np.array(t.pi.shape[0])}
@@ -219,7 +263,7 @@ class NeighborList:
         return st
 
     def _state_arrays(self):
-        t = self.t
+        t = self.parts
         return {"zone": t.zone, "ref_pos": t.bulk.pos, "ref_row": t.bulk.row, "ref_strain": t.bulk.strain,
                 "cref_pos": t.cross.pos, "cref_row": t.cross.row, "cref_strain": t.cross.strain,
                 "counts": t.counts, "margin": t.margin, "label": t.blocks.label, "bulk_at": t.blocks.bulk,
@@ -227,15 +271,15 @@ class NeighborList:
 
     def restore(self, st):
         cap = int(st["nl_capacity"])
-        if cap != self.t.pi.shape[0]:  # same capacity as the saved run: overflows recur at the same steps
-            self.t = self.t._replace(pi=np.empty(cap, dtype=np.int32), pj=np.empty(cap, dtype=np.int32),
-                                     pc=np.empty(cap), spare=_pairs(cap))
+        if cap != self.parts.pi.shape[0]:  # same capacity as the saved run: overflows recur at the same steps
+            self._set(self.parts._replace(pi=np.empty(cap, dtype=np.int32), pj=np.empty(cap, dtype=np.int32),
+                                          pc=np.empty(cap), spare=_pairs(cap)))
         for key, arr in self._state_arrays().items():
             arr[...] = st[f"nl_{key}"]
         n = max(self.npairs, 0)
-        self.t.pi[:n] = st["nl_pi"]
-        self.t.pj[:n] = st["nl_pj"]
-        self.t.pc[:n] = st["nl_pc"]
+        self.parts.pi[:n] = st["nl_pi"]
+        self.parts.pj[:n] = st["nl_pj"]
+        self.parts.pc[:n] = st["nl_pc"]
 
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
@@ -750,11 +794,11 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
         for i in range(pos.shape[0]):
             r = min(int(pos[i, 1] / ch), ncy - 1)
             zone[i] = r < nl.plane_rows or r >= ncy - nl.plane_rows
-        set_labels(nl, False)
+        set_labels(nl, EVERY_PARTICLE)
         group(nl)
-        nb = build(nl, pos, rad, Lx, Ly, offset, zone, nl.excl_prev, nl.excl_next, 0)
+        nb = build(nl, pos, rad, Lx, Ly, offset, zone, nl.excl_prev, nl.excl_next, FROM_START)
     else:
-        set_labels(nl, True)
+        set_labels(nl, ONLY_ZONE)
         nb = counts[0]
     nc = build_cross(nl, pos, rad, Lx, Ly, offset, nl.excl_prev, nl.excl_next, nb)
     if nb + nc > nl.pi.shape[0]:
@@ -770,3 +814,30 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
     counts[0] = nb
     counts[1] = nc
     return mode, nb + nc
+
+
+def ahead():
+    """The kernels :func:`try_refresh` calls, each with the argument types it calls them with:
+    [(name, kernel, numba argument types)].  Every kernel set calls the same ones (the list has
+    one type for every scene), so a first run may compile them ahead, spread over processes
+    (``kernel.compile(types)`` loads or saves numba's cache like a call does); a later compile of
+    any caller then loads them.  ``tests/engine/test_compiled.py`` checks these are the types a
+    real run compiles."""
+    import numba
+
+    n = 8
+    nl = NeighborList(n, 10.0, 10.0, 1.0, 0.3)
+    t, typeof = nl.parts, numba.typeof
+    pos, rad, x, k = typeof(np.zeros((n, 2))), typeof(np.ones(n)), typeof(0.0), typeof(FROM_START)
+    ref, ref_t, excl, mask = typeof(nl.t), typeof(t.bulk), typeof(t.excl_prev), typeof(t.zone)
+    flag, seg = typeof(ONLY_ZONE), typeof(t.blocks.cross)
+    return [("fill_cells", fill_cells, (ref, pos, rad, x, x)),
+            ("set_labels", set_labels, (ref, flag)),
+            ("group", group, (ref,)),
+            ("build", build, (ref, pos, rad, x, x, x, mask, excl, excl, k)),
+            ("build_cross", build_cross, (ref, pos, rad, x, x, x, excl, excl, k)),
+            ("arrange", arrange, (ref, k, k, seg)),
+            ("set_reference", set_reference, (ref_t, pos, x, k, x)),
+            ("slack", slack, (ref, ref_t, pos, x, x, x, x, mask, flag)),
+            ("zone_fast", zone_fast, (ref, pos, x, x, x, x)),
+            ("as_ref", _as_ref, tuple(typeof(v) for v in t))]

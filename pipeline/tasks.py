@@ -95,13 +95,27 @@ def _compile(tiny_dict, threads):
     return True
 
 
-def _compile_in_parallel(jobs, cores):
+def _compile_ahead(names):
+    """Compile the shared kernels ``names`` (engine.compiled.ahead) in a warm-up process."""
+    from chainshear.engine import compiled
+
+    return compiled.compile_ahead(names)
+
+
+def _compile_in_parallel(jobs, cores, shared=True):
     """Compile the kernel sets of ``jobs`` [(tiny scene dict, threads)] in up to ``cores``
-    processes at once (engine.compiled.lock_cache_saves makes their cache saves safe)."""
+    processes at once (engine.compiled.lock_cache_saves makes their cache saves safe).  With
+    ``shared``, first the kernels every set shares (engine.compiled.ahead), split over the
+    processes, so that each set then loads them instead of compiling them itself."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(max_workers=min(len(jobs), cores), mp_context=multiprocessing.get_context("spawn")) as ex:
+    from chainshear.engine import compiled
+
+    workers = min(max(len(jobs), 2 if shared else 1), cores)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+        if shared:
+            list(ex.map(_compile_ahead, compiled.split_ahead(workers)))
         list(ex.map(_compile, *zip(*jobs)))
 
 
@@ -137,8 +151,9 @@ def warm_up(scene_dicts, log=None, threaded=(), parallel=None):
     twin_sets = compiled.kernel_sets([s for s, _ in twins])
     jobs = [(tiny.to_dict(), 1) for _, tiny in scenes] + [(tiny.to_dict(), 2) for _, tiny in twins]
     cores = os.cpu_count() or 1
+    shared = any(kind == "sheared_packing" for kind, _ in sets | twin_sets)
     if parallel is None:
-        parallel = len(jobs) > 1 and cores > 1 and compiled_cold()
+        parallel = (len(jobs) > 1 or shared) and cores > 1 and compiled_cold()
 
     def announce():
         if log is not None:
@@ -151,7 +166,7 @@ def warm_up(scene_dicts, log=None, threaded=(), parallel=None):
     if parallel:
         announce()  # said once: what follows loads, or compiles a rest
         try:
-            _compile_in_parallel(jobs, cores)
+            _compile_in_parallel(jobs, cores, shared)
         except Exception:  # e.g. a force term registered only in this process: compiled below, here
             pass
     with compiled.on_first_compile(announce if not parallel else (lambda: None)):

@@ -72,8 +72,13 @@ def test_parallel_compile_estimate_counts_the_shared_kernels_in_every_process():
     one = compiled.compile_seconds(sets)
     two = compiled.compile_seconds(sets, processes=2)
     first = compiled.SECONDS_FIRST_SET["sheared_packing"]
+    shared = compiled.SECONDS_SHARED["sheared_packing"]
     assert one == first + compiled.SECONDS_FURTHER_SET["sheared_packing"]
-    assert two == first < one  # each process compiles its set and the shared kernels, both at once
+    # the shared kernels split over the two processes, then one set in each, both at once
+    assert two == compiled.SECONDS_PROCESS + shared / 2 + (first - shared) < one
+    three = compiled.kernel_sets([Scene(n_particles=256), Scene(n_particles=256, chains=Chains(length=16)),
+                                  Scene(n_particles=256, chains=Chains(length=16, bending=1.0))])
+    assert compiled.compile_seconds(three, processes=2) == compiled.SECONDS_PROCESS + shared / 2 + 1.5 * (first - shared)
 
 
 FN = '''
@@ -114,3 +119,38 @@ def test_a_cache_save_waits_for_the_lock_of_its_index(tmp_path):
     again = subprocess.run([sys.executable, "-c", code.format(arg="2.5")], env=env, capture_output=True, text=True,
                            timeout=120)
     assert again.stdout.split()[0] == "0"  # the float specialisation was saved, after the wait
+
+
+AHEAD = '''
+from chainshear.engine import Chains, Observables, Protocol, Scene, StressSampling, compiled, kinds, run
+names = compiled.compile_ahead()
+scene = Scene(n_particles=256, chains=Chains(length=16), protocol=Protocol(rate=0.05, strain=0.2),
+              observables=Observables(sigma_xy=StressSampling(every=0.1)))
+run(kinds.of(scene).warm_up(scene))
+for name, kernel, types in compiled.ahead():
+    print(name, len(kernel.signatures), [tuple(s) for s in kernel.signatures] == [tuple(types)])
+'''
+
+
+def test_the_shared_kernels_are_compiled_ahead_for_the_types_a_run_calls_them_with(tmp_path):
+    """The parallel warm-up compiles :func:`compiled.ahead`'s kernels first, split over its
+    processes, so that every kernel set loads them.  That saves time only if the listed types
+    are the ones the time loop and FIRE call them with (a literal argument, say, would be a type
+    of its own): compiled ahead in an empty cache, a run of a chain scene adds no other
+    specialisation of any of them."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    out = subprocess.run([sys.executable, "-c", AHEAD], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    rows = [line.split(None, 1) for line in out.stdout.splitlines()]
+    assert len(rows) == len(compiled.ahead()) > 10
+    wrong = [name for name, verdict in rows if verdict != "1 True"]
+    assert not wrong, f"compiled for other argument types as well as the listed ones: {wrong}"
+
+
+def test_split_ahead_gives_every_shared_kernel_to_one_process():
+    names = [name for name, _, _ in compiled.ahead()]
+    for parts in (1, 2, 3, 64):
+        groups = compiled.split_ahead(parts)
+        assert sorted(sum(groups, [])) == sorted(names)
+        assert len(groups) == min(parts, len(names))
+    assert compiled.split_ahead(2) == compiled.split_ahead(2)  # deterministic
