@@ -42,8 +42,9 @@ from .threads import threaded
 Particles = namedtuple("Particles", ["pos", "vel", "force", "rad"])
 #: dt [time], mass [mass], eta [mass / time]; box Lx, Ly [length]; protocol (0 steady, 1 cyclic),
 #: rate [1 / time], amplitude [1]; affine (bool: damping against the streaming profile);
-#: vmax [length / time]: the speed alarm
-Drive = namedtuple("Drive", ["dt", "mass", "eta", "Lx", "Ly", "protocol", "rate", "amplitude", "affine", "vmax"])
+#: vmax [length / time]: the speed alarm; ramp [time]: a steady run's rate rises from 0 over it
+Drive = namedtuple("Drive", ["dt", "mass", "eta", "Lx", "Ly", "protocol", "rate", "amplitude", "affine", "vmax",
+                             "ramp"])
 
 #: particles per chunk of the leap-frog step: the unit the threads share.  A constant of the
 #: engine (never the thread count), so the combined partial results are the same bits on any
@@ -156,7 +157,7 @@ def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
         force[i, 1] = 0.0
     for k in range(nsteps):
         t = (step0 + k) * dt
-        strain, rnow = strain_and_rate(t, drive.protocol, drive.rate, drive.amplitude)
+        strain, rnow = strain_and_rate(t, drive.protocol, drive.rate, drive.amplitude, drive.ramp)
         offset = wrapped_offset(strain, Lx, Ly)
         if update_topology(params, Frame(pos, rad, Lx, Ly, offset, nl.pi, nl.pj, nl.pc, 0)) > 0:
             counts[0] = -1  # the bonded structure changed: rebuild the list with the new exclusions
@@ -170,7 +171,7 @@ def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
         if worst > 0:
             return OVERLAP, k, npairs, full, cross, CHECK
         t2 = (step0 + k + 1) * dt
-        strain2, rate2 = strain_and_rate(t2, drive.protocol, drive.rate, drive.amplitude)
+        strain2, rate2 = strain_and_rate(t2, drive.protocol, drive.rate, drive.amplitude, drive.ramp)
         offset2 = wrapped_offset(strain2, Lx, Ly)
         image_v = rate2 * Ly
         for q in prange(nchunks):
@@ -224,7 +225,7 @@ def ahead():
                                                       np.int64(0), True))
     return [("leapfrog", _leapfrog, (a2, a2, a2, mask, k, k, x, x, x, x, x, flag, x, x, x, x, x)),
             ("wrap_range", wrap_range, (a2, a2, k, k, x, x, x, x)),
-            ("strain_and_rate", strain_and_rate, (x, k, x, x)),
+            ("strain_and_rate", strain_and_rate, (x, k, x, x, x)),
             ("wrapped_offset", wrapped_offset, (x, x, x)),
             ("any_nonfinite", _any_nonfinite, (a2,)),
             ("chunks", chunks, (k,))]

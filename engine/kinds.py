@@ -20,6 +20,10 @@ driver (:mod:`engine.simulate`) and the pipeline need to know about it:
                   estimated core-seconds of its preparation) at this engine's measured speed
     extent        ``extent(scene)``: the sample coordinate the run ends at (final accumulated
                   strain; the pulled chain's duration), in the units of ``sample_dim``
+    clock         ``clock(scene)``: None when a step is ``per_step`` of the sample coordinate all
+                  run long, else a function from a sample value to how far the run has gone
+                  in ``per_step`` units when it is reached (a steady run with a ramped rate:
+                  :meth:`engine.scene.Protocol.elapsed`); the sample plan rounds that to steps
     trajectory    ``trajectory(scene)``: (key, per_step, features) when a run of the kind is,
                   bit for bit, the first part of any longer run with the same key: ``key`` a
                   dict of every scene field but the run's length and its observables,
@@ -58,6 +62,7 @@ class SceneKind:
     checkpoint_every: float = 0.5
     cost: Optional[Callable] = None
     extent: Optional[Callable] = None
+    clock: Optional[Callable] = None
     trajectory: Optional[Callable] = None
     check: Optional[Callable] = None
     features: Optional[Callable] = None

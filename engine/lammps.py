@@ -118,6 +118,9 @@ def check_expressible(scene):
     if scene.protocol.kind != "steady":
         raise NotExpressible("protocol.kind", scene.protocol.kind, "fix deform has no triangular strain wave",
                              'use protocol.kind = "steady" for a LAMMPS cross-check')
+    if scene.protocol.ramp:
+        raise NotExpressible("protocol.ramp", scene.protocol.ramp, "fix deform's erate is constant: no ramped start",
+                             "use protocol.ramp = 0 for a LAMMPS cross-check")
     probe = Types(np.ones(1), np.ones(1))
     for term in _terms.declared(scene):
         if term.lammps_refusal is not None or term.lammps(scene, probe) is None:

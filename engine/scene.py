@@ -150,6 +150,14 @@ class Protocol:
     strain     final strain of a steady run.
     amplitude  strain amplitude of a cyclic run.
     cycles     number of full cycles of a cyclic run.
+    ramp       strain over which a steady run's rate rises linearly from 0 to ``rate`` (0, the
+               default and the paper's reading: the boundary moves at ``rate * Ly`` from the
+               first step).  A large box needs one: its sliding plane's images would hit the
+               resting packing at ``rate * Ly`` (51 length units per time at N = 262144 and rate
+               5e-2, where a contact stops a disk only within ~2 diameters: disks pass through
+               each other).  The rate is then ``rate * t / t_r`` for ``t < t_r = 2 ramp /
+               rate``, and the strain ``rate * t - ramp`` after it; samples stay at their
+               nominal strains.
     """
 
     kind: str = "steady"
@@ -157,6 +165,7 @@ class Protocol:
     strain: float = 4.0
     amplitude: float = 1.0
     cycles: int = 3
+    ramp: float = field(default=0.0, metadata=fields.ADDITIVE)  # added after results were stored
 
     def __post_init__(self):
         require(self.kind in ("steady", "cyclic"), "kind", self.kind, "unknown protocol",
@@ -168,11 +177,31 @@ class Protocol:
         require(self.strain > 0, "strain", self.strain, "must be > 0", "give the final strain, e.g. 4.0")
         require(self.amplitude > 0, "amplitude", self.amplitude, "must be > 0", "e.g. 1.0")
         require(self.cycles >= 1, "cycles", self.cycles, "must be >= 1", "e.g. 3")
+        require(self.ramp >= 0, "ramp", self.ramp, "must be >= 0", "give the strain over which the rate rises, "
+                "e.g. 0.05, or 0 for none")
+        require(self.ramp == 0 or self.kind == "steady", "ramp", self.ramp, "a ramp applies to a steady run only",
+                "remove ramp, or use kind = \"steady\"")
+        require(self.ramp < self.strain or self.kind != "steady", "ramp", self.ramp,
+                f"the run (strain {self.strain:g}) would end before the full rate is reached",
+                f"use a ramp below the final strain, e.g. {self.strain / 20:g}")
 
     @property
     def strain_path(self):
         """Total accumulated |strain| of the run."""
         return self.strain if self.kind == "steady" else 4.0 * self.amplitude * self.cycles
+
+    @property
+    def ramp_time(self):
+        """The ramp's duration t_r = 2 ramp / rate [time] (0: none)."""
+        return 2.0 * self.ramp / self.rate
+
+    def elapsed(self, strain_path):
+        """rate x the time the run takes to reach ``strain_path`` (the strain path plus the
+        ramp's lag): one step is ``rate * dt`` of it."""
+        g = self.ramp
+        if g == 0.0:
+            return strain_path
+        return strain_path + g if strain_path >= g else 2.0 * (strain_path * g) ** 0.5
 
 
 @fields.extensible
@@ -362,7 +391,7 @@ class Scene(fields.SceneDict):
 
     def check_steps(self):
         """Refuse a run of more than MAX_STEPS steps (after the time step is resolved)."""
-        steps = self.protocol.strain_path / (self.protocol.rate * self.numerics.dt)
+        steps = self.protocol.elapsed(self.protocol.strain_path) / (self.protocol.rate * self.numerics.dt)
         field_ = "protocol.strain" if self.protocol.kind == "steady" else "protocol.cycles"
         require(steps <= MAX_STEPS, field_, getattr(self.protocol, field_.split(".")[1]),
                 f"the run would take {steps:.3g} time steps (at most {MAX_STEPS:.0e})",

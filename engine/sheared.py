@@ -51,7 +51,8 @@ class ShearedPacking:
         self.particles = Particles(self.pos, self.vel, self.force, self.rad)
         self.drive = Drive(float(scene.numerics.dt), float(scene.mass), float(scene.damping), float(self.Lx),
                            float(self.Ly), PROTOCOLS[p.kind], float(p.rate), float(p.amplitude),
-                           scene.drive == "affine", scene.numerics.max_speed * max(p.rate * self.Ly, 1.0))
+                           scene.drive == "affine", scene.numerics.max_speed * max(p.rate * self.Ly, 1.0),
+                           float(p.ramp_time))
         self.extent = p.strain_path
         self.per_step = p.rate * scene.numerics.dt
 
@@ -61,7 +62,7 @@ class ShearedPacking:
     # -- time ---------------------------------------------------------------------------------
     def strain_at(self, step):
         d = self.drive
-        return strain_and_rate(step * d.dt, d.protocol, d.rate, d.amplitude)[0]
+        return strain_and_rate(step * d.dt, d.protocol, d.rate, d.amplitude, d.ramp)[0]
 
     def offset_at(self, step):
         return wrapped_offset(self.strain_at(step), self.Lx, self.Ly)
@@ -146,7 +147,7 @@ class ShearedPacking:
         p = self.scene.protocol
         d = self.drive
         signed = (marks if p.kind == "steady" else
-                  np.array([strain_and_rate(m / p.rate, d.protocol, p.rate, p.amplitude)[0] for m in marks]))
+                  np.array([strain_and_rate(m / p.rate, d.protocol, p.rate, p.amplitude, 0.0)[0] for m in marks]))
         return {"step": steps, "time": steps * d.dt, "strain": signed, "strain_path": marks}
 
     def summary(self):
@@ -198,7 +199,7 @@ def _trajectory(scene):
 def _cost(scene):
     """(particle-steps, run core-seconds, preparation core-seconds) of a scene, estimated."""
     p = scene.protocol
-    steps = int(round(p.strain_path / (p.rate * scene.numerics.dt)))
+    steps = int(round(p.elapsed(p.strain_path) / (p.rate * scene.numerics.dt)))
     ps = steps * scene.n_particles
     chain = scene.chains.active
     prep = (PREP_4096_CHAIN if chain else PREP_4096_NO_CHAIN) * (scene.n_particles / 4096) ** 1.6
@@ -233,7 +234,9 @@ kinds.register(kinds.SceneKind(
         "final_strain": ("protocol.strain", "1", "final strain"),
         "amplitude": ("protocol.amplitude", "1", "cyclic strain amplitude"),
         "damping": ("damping", "mass/time", "damping eta"),
+        "ramp": ("protocol.ramp", "1", "strain over which the rate rises from zero"),
     }, terms.AXES),
     warm_up=_warm_up, prepare=prepare, packing_class=Packing, cost=_cost,
     extent=lambda scene: scene.protocol.strain_path, trajectory=_trajectory, check=_check,
+    clock=lambda scene: scene.protocol.elapsed if scene.protocol.ramp else None,
     features=lambda scene: {t.name for t in terms.declared(scene)}, omega_max=omega_max, preparation=PREPARATION))

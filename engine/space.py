@@ -73,11 +73,15 @@ def wrap_particles(pos, vel, Lx, Ly, offset, image_velocity):
 
 
 @njit(cache=True, nogil=True)
-def strain_and_rate(t, kind, rate, amplitude):
-    """Strain and strain rate at time t.  kind 0: steady; kind 1: triangular wave
-    0 -> +A -> -A -> 0 of amplitude A at |rate|."""
+def strain_and_rate(t, kind, rate, amplitude, ramp):
+    """Strain and strain rate at time t.  kind 0: steady, the rate rising linearly from 0 over
+    the first ``ramp`` [time] (0: at ``rate`` from the first step; the strain then lags
+    ``rate * ramp / 2`` behind ``rate * t``); kind 1: triangular wave 0 -> +A -> -A -> 0 of
+    amplitude A at |rate| (``ramp`` unused)."""
     if kind == 0:
-        return rate * t, rate
+        if t < ramp:
+            return 0.5 * rate * t * t / ramp, rate * t / ramp
+        return rate * t - 0.5 * rate * ramp, rate  # ramp 0: rate * t, bit for bit
     period = 4.0 * amplitude / rate
     s = (t - period * math.floor(t / period)) * rate
     if s < amplitude:

@@ -127,6 +127,7 @@ def test_the_difference_shrinks_with_dt(dynamics):
 @pytest.mark.parametrize("field, scene", [
     ("drive", Scene(n_particles=256, drive="affine")),
     ("protocol.kind", Scene(n_particles=256, protocol=Protocol(kind="cyclic"))),
+    ("protocol.ramp", Scene(n_particles=256, protocol=Protocol(rate=0.05, strain=1.0, ramp=0.05))),
     ("chains.break_strain", Scene(n_particles=256, chains=Chains(count=1, length=12, break_strain=0.2))),
 ])
 def test_options_lammps_cannot_express_are_refused(field, scene):

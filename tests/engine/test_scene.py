@@ -21,6 +21,9 @@ def test_round_trip_through_builtins():
     ({"chains": {"lenght": 3}}, "chains.lenght", "length"),
     ({"protocol": {"rate": -0.1}}, "protocol.rate", "positive"),
     ({"protocol": {"rate": "fast"}}, "protocol.rate", "number"),
+    ({"protocol": {"ramp": -0.1}}, "protocol.ramp", ">= 0"),
+    ({"protocol": {"kind": "cyclic", "ramp": 0.1}}, "protocol.ramp", "steady run only"),
+    ({"protocol": {"strain": 0.5, "ramp": 0.5}}, "protocol.ramp", "before the full rate"),
     ({"n_particles": 10.5}, "n_particles", "whole number"),
     ({"numerics": {"dt": 0.1}}, "numerics.dt", "stability"),
     ({"drive": "sideways"}, "drive", "boundary"),
@@ -33,6 +36,12 @@ def test_bad_input_names_field_value_and_fix(data, field, hint):
     assert err.value.field == field
     assert hint in str(err.value)
     assert "Fix:" in str(err.value)
+
+
+def test_a_ramp_of_zero_leaves_the_scene_dict_and_so_every_stored_hash_as_before():
+    assert "ramp" not in Scene().to_dict()["protocol"]
+    ramped = Scene(protocol=Protocol(ramp=0.05))
+    assert ramped.to_dict()["protocol"]["ramp"] == 0.05 and scene_from_dict(ramped.to_dict()) == ramped
 
 
 def test_observable_can_be_switched_off_with_false():

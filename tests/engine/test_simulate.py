@@ -104,6 +104,42 @@ def test_sample_grid_is_in_strain_units(chain_scene, chain_packing):
     assert res.x.shape == (1, 1024)
 
 
+def test_a_ramped_run_samples_at_its_nominal_strains(small_scene):
+    """With a ramp the strain is no longer rate x time, but samples are still taken at the step
+    nearest each nominal strain (the datasets' grid stays the same as without a ramp), and the
+    run ends when the final strain is reached: ramp / (rate dt) steps later."""
+    from chainshear.engine import kinds
+
+    obs = Observables(sigma_xy=StressSampling(every=0.05))
+    plain = small_scene.replace(observables=obs)
+    ramped = plain.replace(protocol=Protocol(rate=0.05, strain=0.5, ramp=0.1))
+    a, b = run(plain), run(ramped)
+    per_step = 0.05 * ramped.numerics.dt
+    assert b.n_steps == a.n_steps + round(0.1 / per_step)
+    assert np.array_equal(a.samples["sigma_xy"]["strain"], b.samples["sigma_xy"]["strain"])
+    model = kinds.of(ramped).model(ramped, None)
+    for step, nominal in zip(b.samples["sigma_xy"]["step"], b.samples["sigma_xy"]["strain"]):
+        # the strain at the sample's step is within half a step's strain of the nominal one
+        assert abs(model.strain_at(int(step)) - nominal) <= 0.5 * per_step + 1e-12
+    assert b.samples["sigma_xy"]["step"][1] > a.samples["sigma_xy"]["step"][1]  # strain 0.05 comes later
+    assert np.isfinite(b.sigma_xy).all()
+
+
+def test_a_ramp_starts_a_fast_boundary_that_from_rest_blows_up():
+    """The hard case a ramp is for: a boundary that starts at rate x Ly = 64 length units per
+    time (N = 1024 at rate 1) drives the sliding plane's images through the resting packing,
+    and the overlap alarm stops the run; the same scene with its rate ramped up over a strain
+    of 0.2 runs, and its stress is finite throughout."""
+    from chainshear.engine import InstabilityError
+
+    scene = Scene(n_particles=1024, protocol=Protocol(rate=1.0, strain=0.6), numerics=Numerics(dt=0.002),
+                  observables=Observables(sigma_xy=StressSampling(every=0.05)))
+    with pytest.raises(InstabilityError):
+        run(scene)
+    res = run(scene.replace(protocol=Protocol(rate=1.0, strain=0.6, ramp=0.2)))
+    assert np.isfinite(res.sigma_xy).all() and res.sigma_xy.size == 13
+
+
 def test_cyclic_protocol_reverses_the_stress(small_scene):
     scene = small_scene.replace(protocol=Protocol(kind="cyclic", rate=0.1, amplitude=0.25, cycles=1),
                                 observables=Observables(sigma_xy=StressSampling(every=0.05)))
@@ -139,7 +175,7 @@ def _all_observables_scene(chain_scene, protocol):
     return chain_scene.replace(chains=chains, protocol=protocol, observables=obs)
 
 
-@pytest.mark.parametrize("kind", ["steady", "cyclic"])
+@pytest.mark.parametrize("kind", ["steady", "cyclic", "ramped"])
 def test_a_shorter_run_is_the_bitwise_first_part_of_a_longer_one(chain_scene, kind):
     """What lets the pipeline cut a task from a stored longer run of the same scene: every
     variable of every observable, and the sample grid, equal the longer run's first samples."""
@@ -148,6 +184,9 @@ def test_a_shorter_run_is_the_bitwise_first_part_of_a_longer_one(chain_scene, ki
     if kind == "steady":
         long = _all_observables_scene(chain_scene, Protocol(rate=0.05, strain=0.5))
         short = long.replace(protocol=Protocol(rate=0.05, strain=0.23))
+    elif kind == "ramped":
+        long = _all_observables_scene(chain_scene, Protocol(rate=0.05, strain=0.5, ramp=0.1))
+        short = long.replace(protocol=Protocol(rate=0.05, strain=0.23, ramp=0.1))
     else:
         long = _all_observables_scene(chain_scene, Protocol(kind="cyclic", rate=0.1, amplitude=0.05, cycles=3))
         short = long.replace(protocol=Protocol(kind="cyclic", rate=0.1, amplitude=0.05, cycles=1))

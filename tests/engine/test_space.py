@@ -47,8 +47,33 @@ def test_cyclic_triangle_wave():
     period = 4 * A / rate
     for t, want, wr in [(0, 0, rate), (0.25 * period, A, None), (0.5 * period, 0.0, -rate),
                         (0.75 * period, -A, None), (period * 0.9, -0.4 * A, rate)]:
-        g, r = strain_and_rate(t, 1, rate, A)
+        g, r = strain_and_rate(t, 1, rate, A, 0.0)
         assert g == pytest.approx(want, abs=1e-9)
         if wr is not None:
             assert r == pytest.approx(wr)
-    assert strain_and_rate(3.0, 0, rate, A) == pytest.approx((0.3, rate))
+    assert strain_and_rate(3.0, 0, rate, A, 0.0) == pytest.approx((0.3, rate))
+
+
+def test_a_ramped_rate_rises_linearly_and_the_strain_then_lags_by_the_ramp():
+    """A steady run's ramp: the rate rises from 0 to ``rate`` over t_r, the strain is its
+    integral (continuous, with a continuous rate), and afterwards ``rate * t - ramp``; with no
+    ramp the strain is ``rate * t`` bit for bit (the regression reference holds it)."""
+    from chainshear.engine import Protocol
+
+    p = Protocol(rate=0.05, strain=1.0, ramp=0.1)
+    tr = p.ramp_time
+    assert tr == pytest.approx(4.0)
+    for t in (0.0, 1.0, 2.0, 3.999):
+        g, r = strain_and_rate(t, 0, p.rate, 1.0, tr)
+        assert r == pytest.approx(p.rate * t / tr)
+        assert g == pytest.approx(0.5 * p.rate * t * t / tr)
+    for t in (4.0, 5.0, 20.0):
+        assert strain_and_rate(t, 0, p.rate, 1.0, tr) == pytest.approx((p.rate * t - p.ramp, p.rate))
+    below, above = strain_and_rate(tr - 1e-9, 0, p.rate, 1.0, tr), strain_and_rate(tr, 0, p.rate, 1.0, tr)
+    assert below == pytest.approx(above, abs=1e-9)
+    for t in (0.0, 0.3, 17.0, 123.456):
+        assert strain_and_rate(t, 0, 0.05, 1.0, 0.0) == (0.05 * t, 0.05)
+    # the protocol's clock inverts it: rate x the time at which a strain is reached
+    for g in (0.0, 0.02, 0.1, 0.5, 1.0):
+        t = p.elapsed(g) / p.rate
+        assert strain_and_rate(t, 0, p.rate, 1.0, tr)[0] == pytest.approx(g, abs=1e-12)
