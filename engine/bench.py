@@ -32,6 +32,7 @@ import numpy as np
 from . import kinds
 from .observe import SHEARED
 from .packing import prepare
+from .stability import start_stop
 from .scene import Chains, Numerics, Observables, Protocol, Scene
 from .sheared import ShearedPacking
 from .simulate import schedule
@@ -234,8 +235,10 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
     a chain and with L = W (a chain of sqrt(N) beads across the sliding plane).  ``dt``: the time
     step (default: the scene's 0.005, except 0.0025 from N = 262144 on, where the sliding plane's
     start-up shock at rate x Ly overlaps disks past the alarm at 0.005).  ``rate``: the shear rate
-    (at 5e-2 a 262144-disk box is out of reach from rest: its images hit the packing at 51 length
-    units per time, faster than a contact can stop a disk); ``chains``: the L = W scenes too."""
+    (at 5e-2 a 262144-disk box cannot start from rest: its images hit the packing at 51 length
+    units per time, faster than a contact can stop a disk; such a scene is ramped up over a strain
+    of 0.05, ``protocol.ramp``, and LAMMPS, which has no ramp, is not run on it); ``chains``: the
+    L = W scenes too."""
     from . import lammps as lmp
     from .simulate import run
 
@@ -255,10 +258,16 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
     rows = []
     for n in sizes:
         step = dt or (0.0025 if n >= 262144 else 0.005)
-        base = Scene(n_particles=n, protocol=Protocol(rate=rate, strain=strain), observables=Observables(sigma_xy=None),
+        protocol = Protocol(rate=rate, strain=strain)
+        probe = Scene(n_particles=n, protocol=Protocol(rate=rate, strain=strain, ramp=min(0.05, strain / 2)))
+        if start_stop(probe) > probe.numerics.max_start_stop:
+            # from rest its disks would pass through each other (engine.stability.check_start):
+            # ramped, as studies/ext_size.toml runs it; LAMMPS (no ramp) is then left out
+            protocol = probe.protocol
+        base = Scene(n_particles=n, protocol=protocol, observables=Observables(sigma_xy=None),
                      numerics=Numerics(dt=step))
         w = int(round(math.sqrt(n)))
-        scenes = [(f"N = {n}, no chain", base)]
+        scenes = [(f"N = {n}, no chain" + (" (ramped)" if protocol.ramp else ""), base)]
         if chains:
             scenes.append((f"N = {n}, L = W = {w}", base.replace(chains=Chains(count=1, length=w))))
         for label, scene in scenes:
@@ -281,7 +290,9 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
                    "speedup": speedup, "efficiency": speedup / ceiling}
             line = f"  {label:22s} {prep:8.1f}" + "".join(f" {med[k]:10.2f}" for k in threads)
             line += f" {speedup:7.2f}x {ceiling:6.2f}x {100 * speedup / ceiling:5.0f}%"
-            if vs_lammps:
+            if vs_lammps and scene.protocol.ramp:
+                line += "  LAMMPS: not run (fix deform has no ramped start)"
+            elif vs_lammps:
                 try:
                     l1 = lmp.shear_on_ranks(scene, pk, 1)
                     lk = lmp.shear_on_ranks(scene, pk, top)

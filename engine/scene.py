@@ -289,6 +289,13 @@ class Numerics:
                  takes it to ~0.5 (more in the start-up shock of large boxes, where the images
                  hit the resting packing at rate * Ly); 0.9 is a disk through another.
     max_speed    blow-up when any speed exceeds this multiple of max(rate * Ly, 1).
+    max_start_stop  a run that starts at its full rate (no ``protocol.ramp``) is refused when a
+                 contact would need more than this many small-disk radii to stop a disk hit by
+                 the sliding plane's images, (rate * Ly) / sqrt(2 k_g / m): such a start drives
+                 disks through each other and stops on the overlap alarm within a few steps.  2
+                 from a scan (2026-12-18, docs/notes.md): N = 1024 ran at 2.0 and blew up at 2.4
+                 on every dt from 0.001 to 0.004, N = 262144 at rate 5e-2 (2.1) blew up, N = 65536
+                 (1.0) runs.
     """
 
     dt: float = DEFAULT_DT
@@ -302,6 +309,7 @@ class Numerics:
     z_contact: int = field(default=6, metadata=fields.PACKING)
     max_overlap: float = 0.9
     max_speed: float = 20.0
+    max_start_stop: float = field(default=2.0, metadata=fields.ADDITIVE)
 
     def __post_init__(self):
         require(self.dt > 0, "dt", self.dt, "must be > 0", "use the default 0.005")

@@ -20,7 +20,7 @@ from .packing import PREPARATION, Packing, check_placement, neighbor_list, prepa
 from .partition import CROSS, FULL
 from .scene import Protocol, Relax, Scene
 from .space import strain_and_rate, wrapped_offset
-from .stability import check_scene, dt_bound, omega_max
+from .stability import check_scene, check_start, dt_bound, omega_max
 from .status import LIST_FULL, OK, TEXT, Status
 from .threads import using
 from .topology import Topology
@@ -213,6 +213,7 @@ def _check(scene):
     if scene.numerics.dt_fraction:  # the bound is computed again by check_scene: only when needed here
         scene.resolve_dt(dt_bound(scene))
     check_scene(scene)
+    check_start(scene)
     scene.check_steps()
     scene.observables.check(scene.protocol.strain_path, scene.features(), SceneError)
     check_placement(scene)

@@ -45,6 +45,33 @@ def dt_bound(scene):
     return 2.0 / scene.omega_max()
 
 
+def start_stop(scene):
+    """How far a contact needs to stop a disk hit by the sliding plane's images at the start of
+    a run at full rate: (rate * Ly) / omega with omega = sqrt(2 k_g / m), in small-disk radii."""
+    p = scene.protocol
+    omega = math.sqrt(2.0 * scene.contact_stiffness / scene.mass)
+    return p.rate * scene.box_length / omega / min(scene.radii)
+
+
+def check_start(scene):
+    """Refuse a run that starts at full rate so fast that disks would pass through each other
+    (:func:`start_stop` above ``numerics.max_start_stop``), naming the fix: a ramp for a steady
+    run, a lower rate or a smaller box for a cyclic one."""
+    p, limit = scene.protocol, scene.numerics.max_start_stop
+    stop = start_stop(scene)
+    if p.ramp > 0 or stop <= limit:
+        return stop
+    problem = (f"the sliding plane's images would hit the resting packing at rate x Ly = "
+               f"{p.rate * scene.box_length:.3g} length units per time, and a contact needs {stop:.2g} "
+               f"small-disk radii to stop a disk (at most numerics.max_start_stop = {limit:g}): disks would "
+               f"pass through each other at start-up")
+    if p.kind == "steady":
+        raise SceneError("protocol.ramp", p.ramp, problem,
+                         "ramp the rate up from rest, e.g. protocol.ramp = 0.05 (the strain over which it rises)")
+    raise SceneError("protocol.rate", p.rate, problem,
+                     f"use a rate below {p.rate * limit / stop:.3g} or a smaller box (a cyclic run has no ramp)")
+
+
 def check_scene(scene):
     """Refuse a scene whose dt exceeds ``dt_safety`` times the bound (unless overridden)."""
     num = scene.numerics

@@ -24,6 +24,8 @@ def test_round_trip_through_builtins():
     ({"protocol": {"ramp": -0.1}}, "protocol.ramp", ">= 0"),
     ({"protocol": {"kind": "cyclic", "ramp": 0.1}}, "protocol.ramp", "steady run only"),
     ({"protocol": {"strain": 0.5, "ramp": 0.5}}, "protocol.ramp", "before the full rate"),
+    ({"n_particles": 4096, "protocol": {"rate": 0.5}}, "protocol.ramp", "pass through each other"),
+    ({"n_particles": 4096, "protocol": {"kind": "cyclic", "rate": 0.5}}, "protocol.rate", "a cyclic run has no ramp"),
     ({"n_particles": 10.5}, "n_particles", "whole number"),
     ({"numerics": {"dt": 0.1}}, "numerics.dt", "stability"),
     ({"drive": "sideways"}, "drive", "boundary"),
@@ -42,6 +44,19 @@ def test_a_ramp_of_zero_leaves_the_scene_dict_and_so_every_stored_hash_as_before
     assert "ramp" not in Scene().to_dict()["protocol"]
     ramped = Scene(protocol=Protocol(ramp=0.05))
     assert ramped.to_dict()["protocol"]["ramp"] == 0.05 and scene_from_dict(ramped.to_dict()) == ramped
+
+
+def test_a_fast_start_is_refused_only_without_a_ramp_and_below_its_limit():
+    """The start-up check: the boundary's start speed against what a contact can stop."""
+    from chainshear.engine.stability import start_stop
+
+    with pytest.raises(SceneError) as err:
+        Scene(n_particles=4096, protocol=Protocol(rate=0.5))
+    assert err.value.field == "protocol.ramp" and "2.6" in str(err.value)
+    ramped = Scene(n_particles=4096, protocol=Protocol(rate=0.5, ramp=0.05))  # ramped: accepted
+    assert start_stop(ramped) > 2.0 > start_stop(Scene(n_particles=4096))   # the paper's rate starts from rest
+    Scene(n_particles=4096, protocol=Protocol(rate=0.5), numerics=Numerics(max_start_stop=3.0))
+    assert "max_start_stop" not in Scene().to_dict()["numerics"]          # no stored hash changes
 
 
 def test_observable_can_be_switched_off_with_false():

@@ -128,11 +128,13 @@ def test_a_ramped_run_samples_at_its_nominal_strains(small_scene):
 def test_a_ramp_starts_a_fast_boundary_that_from_rest_blows_up():
     """The hard case a ramp is for: a boundary that starts at rate x Ly = 64 length units per
     time (N = 1024 at rate 1) drives the sliding plane's images through the resting packing,
-    and the overlap alarm stops the run; the same scene with its rate ramped up over a strain
-    of 0.2 runs, and its stress is finite throughout."""
+    and the overlap alarm stops the run (such a scene is refused unless
+    ``numerics.max_start_stop`` is raised: tests/engine/test_scene.py); the same scene with its
+    rate ramped up over a strain of 0.2 runs, and its stress is finite throughout."""
     from chainshear.engine import InstabilityError
 
-    scene = Scene(n_particles=1024, protocol=Protocol(rate=1.0, strain=0.6), numerics=Numerics(dt=0.002),
+    scene = Scene(n_particles=1024, protocol=Protocol(rate=1.0, strain=0.6),
+                  numerics=Numerics(dt=0.002, max_start_stop=3.0),  # past the refusal, to show why it is there
                   observables=Observables(sigma_xy=StressSampling(every=0.05)))
     with pytest.raises(InstabilityError):
         run(scene)
