@@ -119,7 +119,9 @@ class Result:
     requested at (the step is the nearest one, within half a step); for the pulled chain these
     two hold the driven bead's displacement.  ``data[var]`` is an array of shape
     (samples, *extra dims) with ``meta[var] = (observable, dims, units, long_name, symbol)``.
-    ``core_time`` is the wall time weighted by the threads each stretch ran on (core-seconds).
+    ``core_time`` is the wall time weighted by the threads each stretch ran on (core-seconds): a
+    stretch is the steps between two events and what is done at its end (the samples, a
+    checkpoint), so a one-thread run's core time is its wall time.
     ``coords[dim] = (values, units, long_name)`` labels extra dimensions that have values (the
     profile's ``y``); ``particle_fields[name] = (values, units, long_name)`` are per-particle
     constants (radius, chain id) for the per-particle file.  Attribute access
@@ -193,7 +195,6 @@ def run(scene, packing=None, checkpoint=None, on_checkpoint=None, checkpoint_eve
         model.threads = check_threads(share())
         t1 = time.perf_counter()
         model.advance(e - model.step)
-        core_time += (time.perf_counter() - t1) * model.threads
         model.ready()
         shared = {}
         for name, steps in sched.items():
@@ -209,6 +210,10 @@ def run(scene, packing=None, checkpoint=None, on_checkpoint=None, checkpoint_eve
                 for var, vals in records[name].items():
                     st[f"rec_{var}"] = np.array(vals)
             on_checkpoint(st)
+        # the whole stretch: its steps, the samples measured and the checkpoint written at its
+        # end (the task holds its threads throughout; measuring alone left out ~10 % of a run
+        # that samples every 0.01 strain, and most of the pulled chain's)
+        core_time += (time.perf_counter() - t1) * model.threads
     samples, data, meta, coords = {}, {}, {}, {}
     for name, (steps, marks) in plan.items():
         obs = catalogue[name]

@@ -241,3 +241,31 @@ def test_prefix_samples_refuses_runs_that_are_not_the_first_part(chain_scene):
     blind = Observables(sigma_xy=None)
     assert prefix_samples(long.replace(observables=blind), short.replace(observables=blind)) is None
     assert prefix_samples(short.replace(observables=blind), long.replace(observables=blind)) is not None
+
+
+def test_core_time_counts_the_time_spent_measuring(small_scene, monkeypatch):
+    """A run's core time is its stretches' wall time x threads, each stretch with the samples
+    measured at its end (the datasets' idle-core share divides by it): here each of the 11
+    samples takes 50 ms more than usual, and all of it is in the core time of a one-thread run."""
+    import dataclasses
+    import time
+
+    from chainshear.engine import kinds
+
+    scene = small_scene.replace(protocol=Protocol(rate=0.05, strain=0.1),
+                                observables=Observables(sigma_xy=StressSampling(every=0.01)))
+    catalogue = kinds.of(scene).catalogue
+    obs = catalogue["sigma_xy"]
+
+    def slow(model, spec, shared):
+        time.sleep(0.05)
+        return obs.measure(model, spec, shared)
+
+    from chainshear.engine import prepare
+
+    packing = prepare(scene)
+    usual = run(scene, packing=packing)
+    monkeypatch.setitem(catalogue.items, "sigma_xy", dataclasses.replace(obs, measure=slow))
+    res = run(scene, packing=packing)
+    assert res.sigma_xy.size == 11 and np.array_equal(res.sigma_xy, usual.sigma_xy)
+    assert res.core_time - usual.core_time >= 0.9 * 11 * 0.05
