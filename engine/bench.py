@@ -30,9 +30,9 @@ import time
 import numpy as np
 
 from . import kinds
+from .errors import SceneError
 from .observe import SHEARED
 from .packing import prepare
-from .stability import start_stop
 from .scene import Chains, Numerics, Observables, Protocol, Scene
 from .sheared import ShearedPacking
 from .simulate import schedule
@@ -259,13 +259,17 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
     for n in sizes:
         step = dt or (0.0025 if n >= 262144 else 0.005)
         protocol = Protocol(rate=rate, strain=strain)
-        probe = Scene(n_particles=n, protocol=Protocol(rate=rate, strain=strain, ramp=min(0.05, strain / 2)))
-        if start_stop(probe) > probe.numerics.max_start_stop:
+        try:
+            base = Scene(n_particles=n, protocol=protocol, observables=Observables(sigma_xy=None),
+                         numerics=Numerics(dt=step))
+        except SceneError as err:
+            if err.field != "protocol.ramp":
+                raise
             # from rest its disks would pass through each other (engine.stability.check_start):
-            # ramped, as studies/ext_size.toml runs it; LAMMPS (no ramp) is then left out
-            protocol = probe.protocol
-        base = Scene(n_particles=n, protocol=protocol, observables=Observables(sigma_xy=None),
-                     numerics=Numerics(dt=step))
+            # ramped up; LAMMPS (no ramp) is then left out
+            protocol = Protocol(rate=rate, strain=strain, ramp=min(0.05, strain / 2))
+            base = Scene(n_particles=n, protocol=protocol, observables=Observables(sigma_xy=None),
+                         numerics=Numerics(dt=step))
         w = int(round(math.sqrt(n)))
         scenes = [(f"N = {n}, no chain" + (" (ramped)" if protocol.ramp else ""), base)]
         if chains:

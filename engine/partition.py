@@ -35,8 +35,8 @@ runs the blocks or sixteen.  The bulk search visits the particles strip by strip
 stably, after each of its rebuilds.
 
 State travels as one named structure, :class:`NListRef` (a numba ``structref``: one pointer to
-the scalars and the named tuples of arrays of :class:`NList`; the arrays are mutated in place).  Every caller keeps the list valid the
-same way: ``try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode)`` (and, from Python,
+the scalars and the named tuples of arrays of :class:`NList`; the arrays are mutated in place).
+Every caller keeps the list valid the same way: ``try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode)`` (and, from Python,
 :meth:`NeighborList.refresh`, which grows the list until it fits).  Lengths are in small-disk
 radii; ``pos`` is (N, 2), ``rad`` (N,).
 """
@@ -90,7 +90,6 @@ Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
 NList = namedtuple("NList", ["skin", "r_max", "reach", "ncx", "ncy", "plane_rows", "fast", "cells", "zone", "pi", "pj", "pc",
                              "counts", "bulk", "cross", "margin", "scratch", "excl_prev", "excl_next", "spare",
                              "blocks"])
-
 
 
 @structref.register
@@ -183,6 +182,32 @@ def _reference(n):
     return Reference(np.zeros((n, 2)), np.zeros(n, dtype=np.int32), np.zeros(1))
 
 
+def _new_parts(n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=None, excl_next=None,
+               fast_deviation=0.0, block_rows=2, reach=0.0):
+    """A new list's :class:`NList` (the arguments as :class:`NeighborList`'s)."""
+    ncx, ncy = grid_shape(Lx, Ly, r_max, skin, reach)
+    if ncx < 3 or ncy < 3:
+        raise ValueError("box too small for the neighbour-list cut-off")
+    cap = capacity or max(64, int(12 * n))
+    if excl_prev is None:
+        # no bonded exclusions: -1 for every particle, never None, so that every scene's list
+        # has one type and its kernels compile once, whatever the scene's force terms (a
+        # chain-free and a chain scene shared none of them: ~13 s of a first run each).  The
+        # two loads per particle this costs are outside the candidate loops; the pairs, and so
+        # every result, are the same bits.
+        excl_prev = np.full(n, -1, dtype=np.int32)
+        excl_next = np.full(n, -1, dtype=np.int32)
+    return NList(
+        skin=float(skin), r_max=float(r_max), reach=float(reach), ncx=ncx, ncy=ncy, plane_rows=int(min(plane_rows, ncy // 3)),
+        fast=float(fast_deviation),
+        cells=_cells(n, ncx * ncy),
+        zone=np.zeros(n, dtype=np.bool_), pi=np.empty(cap, dtype=np.int32), pj=np.empty(cap, dtype=np.int32),
+        pc=np.empty(cap), counts=np.array([-1, 0], dtype=np.int64), bulk=_reference(n), cross=_reference(n),
+        margin=np.full(2, -1.0),
+        scratch=Scratch(np.zeros((ncy, 2)), np.zeros(ncy), np.zeros(ncy), np.zeros((n, 2))),
+        excl_prev=excl_prev, excl_next=excl_next, spare=_pairs(cap), blocks=_blocks(n, ncy, block_rows))
+
+
 class NeighborList:
     """Python owner of a list: creation, growth and checkpoints.  No jitted code inside; the
     kernels take ``self.t`` (an :class:`NListRef`), Python reads ``self.parts`` (the
@@ -191,27 +216,8 @@ class NeighborList:
 
     def __init__(self, n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=None, excl_next=None,
                  fast_deviation=0.0, block_rows=2, reach=0.0):
-        ncx, ncy = grid_shape(Lx, Ly, r_max, skin, reach)
-        if ncx < 3 or ncy < 3:
-            raise ValueError("box too small for the neighbour-list cut-off")
-        cap = capacity or max(64, int(12 * n))
-        if excl_prev is None:
-            # no bonded exclusions: -1 for every particle, never None, so that every scene's list
-            # has one type and its kernels compile once, whatever the scene's force terms (a
-            # chain-free and a chain scene shared none of them: ~13 s of a first run each).  The
-            # two loads per particle this costs are outside the candidate loops; the pairs, and so
-            # every result, are the same bits.
-            excl_prev = np.full(n, -1, dtype=np.int32)
-            excl_next = np.full(n, -1, dtype=np.int32)
-        self._set(NList(
-            skin=float(skin), r_max=float(r_max), reach=float(reach), ncx=ncx, ncy=ncy, plane_rows=int(min(plane_rows, ncy // 3)),
-            fast=float(fast_deviation),
-            cells=_cells(n, ncx * ncy),
-            zone=np.zeros(n, dtype=np.bool_), pi=np.empty(cap, dtype=np.int32), pj=np.empty(cap, dtype=np.int32),
-            pc=np.empty(cap), counts=np.array([-1, 0], dtype=np.int64), bulk=_reference(n), cross=_reference(n),
-            margin=np.full(2, -1.0),
-            scratch=Scratch(np.zeros((ncy, 2)), np.zeros(ncy), np.zeros(ncy), np.zeros((n, 2))),
-            excl_prev=excl_prev, excl_next=excl_next, spare=_pairs(cap), blocks=_blocks(n, ncy, block_rows)))
+        self._set(_new_parts(n, Lx, Ly, r_max, skin, capacity, plane_rows, excl_prev, excl_next, fast_deviation,
+                             block_rows, reach))
 
     def _set(self, parts):
         self.parts = parts
@@ -826,10 +832,12 @@ def ahead():
     import numba
 
     n = 8
-    nl = NeighborList(n, 10.0, 10.0, 1.0, 0.3)
-    t, typeof = nl.parts, numba.typeof
+    t, typeof = _new_parts(n, 10.0, 10.0, 1.0, 0.3), numba.typeof
     pos, rad, x, k = typeof(np.zeros((n, 2))), typeof(np.ones(n)), typeof(0.0), typeof(FROM_START)
-    ref, ref_t, excl, mask = typeof(nl.t), typeof(t.bulk), typeof(t.excl_prev), typeof(t.zone)
+    # the list's type from its fields' (what typeof of an NListRef gives, without building one:
+    # that would compile or load _as_ref in the process that only lists these)
+    ref = NListType([(name, typeof(v)) for name, v in zip(NList._fields, t)])
+    ref_t, excl, mask = typeof(t.bulk), typeof(t.excl_prev), typeof(t.zone)
     flag, seg = typeof(ONLY_ZONE), typeof(t.blocks.cross)
     return [("fill_cells", fill_cells, (ref, pos, rad, x, x)),
             ("set_labels", set_labels, (ref, flag)),

@@ -239,5 +239,5 @@ kinds.register(kinds.SceneKind(
     }, terms.AXES),
     warm_up=_warm_up, prepare=prepare, packing_class=Packing, cost=_cost,
     extent=lambda scene: scene.protocol.strain_path, trajectory=_trajectory, check=_check,
-    clock=lambda scene: scene.protocol.elapsed if scene.protocol.ramp else None,
+    clock=lambda scene: scene.protocol.elapsed,
     features=lambda scene: {t.name for t in terms.declared(scene)}, omega_max=omega_max, preparation=PREPARATION))

@@ -33,21 +33,25 @@ def _identity(v):
     return v
 
 
+def _step(v, per_step, clock):
+    """The step nearest the sample value ``v``."""
+    return int(round((clock or _identity)(v) / per_step))
+
+
 def sample_plan(spec, extent, per_step, clock=None):
     """Steps at which a sampling ``spec`` records, and the nominal values (strain or time) they
     stand for.  Each nominal value is taken at the nearest step (within half a step); the
     nominal values are what datasets are indexed by, so runs at different rates share one grid.
     ``clock``: the kind's map from a sample value to the run's progress in ``per_step`` units
     (:attr:`engine.kinds.SceneKind.clock`; None: the value itself)."""
-    clock = clock or _identity
-    total = int(round(clock(extent) / per_step))
+    total = _step(extent, per_step, clock)
     values = [float(v) for v in spec.at]
     if spec.every > 0:
         k = int(math.floor(extent / spec.every + 1e-9))
         values += [i * spec.every for i in range(k + 1)]
     steps, marks = [], []
     for v in sorted(set(round(v, 12) for v in values if v <= extent + 1e-12)):
-        st = min(int(round(clock(v) / per_step)), total)
+        st = min(_step(v, per_step, clock), total)
         if not steps or st != steps[-1]:
             steps.append(st)
             marks.append(v)
@@ -67,8 +71,8 @@ def _clock(scene):
 
 def _plan(scene, extent, per_step, features):
     clock = _clock(scene)
-    total = int(round((clock or _identity)(extent) / per_step))
     out = {name: sample_plan(spec, extent, per_step, clock) for name, spec in scene.observables.active(features).items()}
+    total = _step(extent, per_step, clock)
     return out, total
 
 
