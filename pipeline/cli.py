@@ -39,7 +39,7 @@ def _load(paths, seed_offset=0, resolve_claims=0):
 
 
 def cmd_run(args):
-    from .runner import Cluster
+    from .runner import Cluster, look_ahead
     from .study import check_cost, describe_cost
 
     studies = _load(args.study, args.seed_offset, args.resolve_claims)  # every study is validated before anything runs
@@ -70,6 +70,9 @@ def cmd_run(args):
     # one computes (the driver would otherwise draw them while the workers wait)
     with Cluster(args.scheduler, args.workers) as cluster, \
             _Figures(args.out, background=len(studies) > 1 and not args.no_plot) as figures:
+        # every study's first runs go to the cluster now, as one queue in study order: no core
+        # waits while a study is assembled and the next one starts (runner.look_ahead)
+        look_ahead(studies, args.out, cluster, retry_failed=args.retry_failed, quiet=args.quiet)
         for st in studies:
             failed += _run_one(st, args, cluster, figures)
             failed += figures.print_finished()

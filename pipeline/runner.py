@@ -20,6 +20,7 @@ import subprocess
 import sys
 import time
 import traceback
+import uuid
 
 import numpy as np
 
@@ -101,6 +102,10 @@ def make_client(scheduler, workers=None):
     return Client(scheduler), False
 
 
+#: the priority distance between two studies of one invocation (:meth:`Cluster.band`): more
+#: than any study's tasks and packings
+PRIORITY_BAND = 10 ** 9
+
 #: dask settings of the cluster a run starts for itself (a cluster given by address keeps its
 #: own).  Without a dashboard nobody reads the workers' stack profiles or the system monitor's
 #: samples, and the event-loop and memory watchdogs need not wake 50 and 10 times a second.
@@ -139,6 +144,56 @@ class Cluster:
         self.scheduler, self.workers = scheduler, workers
         self._client, self._owned = None, False
         self._starting = None  # (thread, [client, owned] or [exception]) while started early
+        self.ahead = {}      # task hash -> its run's future, submitted ahead of its study (look_ahead)
+        self.packings = {}   # packing hash -> the future of its arrays (prepared or scattered)
+        self.saved = set()   # packing hashes whose arrays are in the store
+        self._bands = {}     # study name -> the base of its tasks' priorities
+        self._share = None   # the invocation's pipeline.cores.Share
+        self._live = {}      # run future key -> future, of every run not yet collected
+
+    def band(self, name):
+        """The base of the dask priorities of study ``name``'s tasks: every task of an earlier
+        study of the invocation (in the order they were first seen) runs before any of a later
+        one, whenever it was submitted (an accuracy study's later rounds too)."""
+        return self._bands.setdefault(name, -len(self._bands) * PRIORITY_BAND)
+
+    def share(self, enabled):
+        """The invocation's :class:`~pipeline.cores.Share` of the cores (one for every study: the
+        running tasks of all of them divide the cores); enabled from the first batch with a
+        task that may share on."""
+        from .cores import Share, machine_cores
+
+        if self._share is None or (enabled and self._share.name is None):
+            client = self.client()
+            cores = machine_cores() if self.scheduler in ("local", "threads") else sum(client.nthreads().values())
+            if self._share is not None:
+                self._share.close()
+            self._share = Share(client, cores, enabled=enabled)
+        return self._share
+
+    def watch(self, key, future):
+        """Count ``future`` (a run) among the unfinished runs the share divides the cores by."""
+        self._live[key] = future
+
+    def collected(self, key):
+        self._live.pop(key, None)
+
+    def publish(self):
+        """Tell the running tasks their share, from the runs of every study not yet finished."""
+        if self._share is not None:
+            self._share.publish(sum(1 for f in self._live.values() if not f.done()))
+
+    def take(self, task_hash):
+        """The future of a run submitted ahead (removed from the pool), or None."""
+        return self.ahead.pop(task_hash, None)
+
+    def drop(self, task_hash):
+        """Forget a run submitted ahead that its study does not need after all (cut from a
+        longer run stored since); dask cancels it once no one holds its future."""
+        f = self.ahead.pop(task_hash, None)
+        if f is not None:
+            self.collected(f.key)
+            f.release()
 
     def start_early(self):
         """Start the client in a background thread (while the driver waits on something else:
@@ -180,6 +235,12 @@ class Cluster:
                 pass
         if self._client is None:
             return
+        for f in self.ahead.values():  # runs of a study the invocation did not reach (an error)
+            f.release()
+        self.ahead, self.packings, self._live = {}, {}, {}
+        if self._share is not None:
+            self._share.close()
+            self._share = None
         client, self._client = self._client, None
         if self._owned:
             cluster = client.cluster
@@ -386,7 +447,7 @@ class _Compute:
 
     def __call__(self, todo, desc=None):
         run = self.run
-        todo = [t for t in todo if not _cut_from_longer(run, t)]
+        todo = [t for t in todo if not _cut(run, t)]
         # a task that is the first part of another one in this batch waits for it, then is cut
         # from it (computed after all only if that run failed)
         todo, later = _defer_prefixes(todo)
@@ -407,23 +468,94 @@ class _Compute:
             run.cluster.start_early()  # the cluster comes up while the warm-up's processes compile
         warm_up([t.scene for t in todo], log=None if run.quiet else run.log,
                 threaded=[t.scene for t in todo if t.hash in sharing])
-        # the costliest first (by the cost estimate), so that no long task starts last while the
-        # other workers wait; the order changes no result
-        todo = sorted(todo, key=lambda t: -(t.cost[1] + t.cost[2]))
-        # packings: one per distinct sample, prepared once, reused by every task on it
-        needed = {}
-        for t in todo:
-            if t.packing_hash is not None and t.packing_hash not in needed:
-                needed[t.packing_hash] = t
-        packings = {}
-        for h in needed:
-            arrays = run.store.load_packing(h)
-            if arrays is not None:
-                packings[h] = arrays
+        todo = _costliest_first(todo)
         if run.cluster.scheduler == "sync":
-            _run_sync(run, todo, needed, packings, sharing, desc=desc)
+            _run_sync(run, todo, sharing, desc=desc)
         else:
-            _run_dask(run, todo, needed, packings, sharing, run.cluster.client(), desc=desc)
+            _run_dask(run, todo, sharing, desc=desc)
+
+
+def _costliest_first(todo):
+    """The costliest first (by the cost estimate), so that no long task starts last while the
+    other workers wait; the order changes no result."""
+    return sorted(todo, key=lambda t: -(t.cost[1] + t.cost[2]))
+
+
+def _cut(run, t):
+    """Whether ``t`` was cut from a stored longer run (:func:`_cut_from_longer`); a run of it
+    submitted ahead is then dropped."""
+    if _cut_from_longer(run, t):
+        run.cluster.drop(t.hash)
+        return True
+    return False
+
+
+def look_ahead(studies, store_dir, cluster, retry_failed=False, log=print, quiet=False):
+    """Submit, before the first of several studies runs, the runs every one of them computes
+    first (an accuracy study: its first round), so that no core waits at the end of one study
+    while the driver assembles it and starts the next: the cluster works through the whole
+    invocation as one queue, study by study (:meth:`Cluster.band`), and each study takes its
+    runs' futures from :attr:`Cluster.ahead` instead of submitting them again.  The results are
+    recorded by each study, in order, exactly as without looking ahead (the same store, the
+    same bits: a run is a pure function of its scene and packing).  Left to their studies: a
+    run that may be cut from a longer one (a stored run of its trajectory, or another run of
+    the invocation), a stored or failed one, an accuracy study's later rounds.  Nothing for the
+    sync scheduler or a single study.  Returns how many runs were submitted."""
+    if cluster.scheduler == "sync" or len(studies) < 2:
+        return 0
+    from .cores import may_share
+    from .tasks import compiled_cold, warm_up
+
+    from chainshear.engine import prefix_samples, scene_from_dict
+
+    store = Store(store_dir)
+    batch, seen, earlier = [], set(), {}  # earlier: trajectory key -> scenes of the runs in batch
+    for st in studies:
+        # as the study would: its runs that are the first part of another of its own wait; and
+        # as it would find the store: cut from a stored run or from one of an earlier study
+        todo, _ = _defer_prefixes([t for t in _first_runs(st, store, retry_failed) if t.hash not in seen])
+        for t in todo:
+            key = t.trajectory[0]
+            scene = scene_from_dict(t.scene)
+            if key is not None and any(prefix_samples(scene, other) is not None for other in earlier.get(key, ())):
+                continue
+            if next(_longer_runs(store, t, {}, store.load_task), None) is not None:
+                continue
+            seen.add(t.hash)
+            batch.append((st, t))
+            if key is not None:
+                earlier.setdefault(key, []).append(scene)
+    if not batch:
+        return 0
+    sharing = {t.hash for _, t in batch if may_share(t)} if cluster.scheduler != "threads" else set()
+    if compiled_cold():
+        cluster.start_early()  # the cluster comes up while the warm-up's processes compile
+    warm_up([t.scene for _, t in batch], log=None if quiet else log,
+            threaded=[t.scene for _, t in batch if t.hash in sharing])
+    for st in studies:
+        todo = _costliest_first([t for s, t in batch if s is st])
+        for f, t in _submit(cluster, store, st, todo, sharing):
+            cluster.ahead[t.hash] = f
+    return len(batch)
+
+
+def _first_runs(study, store, retry_failed):
+    """The tasks ``study`` computes first, from what the store holds (read only: nothing moved)."""
+    def stored(h):
+        return os.path.exists(store.task_path(h))
+
+    def failed(h):
+        return not retry_failed and store.failure(h) is not None
+
+    if study.accuracy is None:
+        return [t for t in study.tasks if not stored(t.hash) and not failed(t.hash)]
+    results = {}
+    for t in study.tasks:
+        ds = store.load_task(t.hash) if stored(t.hash) else None
+        if ds is not None:
+            results[t.hash] = ds
+    _, todo = adaptive.replay(study, results, {t.hash for t in study.tasks if failed(t.hash)})
+    return todo
 
 
 def _previous_elapsed(store, study):
@@ -497,34 +629,43 @@ def _cut_from_longer(run, t):
     The shortest such run is used (the least to read).  Cutting is exact -- the variables are
     those computing ``t`` would write, bit for bit -- and takes milliseconds; the dataset says
     where it came from (``cut_from_task``)."""
-    from chainshear.engine import prefix_samples, scene_from_dict
-
     from .convert import cut
 
     t0 = time.perf_counter()
-    key, extent = t.trajectory
-    if key is None:
-        return False
-    scene = None
-    for h, end in sorted(run.store.runs_of(key).items(), key=lambda kv: (kv[1], kv[0])):
-        if h == t.hash or end < extent:
-            continue
-        scene = scene or scene_from_dict(t.scene)
-        src = run.datasets.get(h)
-        if src is None:
-            src = run.store.load_done(h)  # None for a task file deleted since it was indexed
-        try:
-            long = scene_from_dict(json.loads(src.attrs["scene_json"])) if src is not None else None
-        except Exception:  # a scene this version cannot read: not a source
-            continue
-        plan = prefix_samples(scene, long) if long is not None else None
-        ds = cut(src, scene, plan) if plan is not None else None
+    for src, scene, plan in _longer_runs(run.store, t, run.datasets, run.store.load_done):
+        ds = cut(src, scene, plan)
         if ds is None:
             continue
         ds.attrs["wall_time"] = ds.attrs["core_time"] = time.perf_counter() - t0
         _record(run, t, ds, None, how="cut")
         return True
     return False
+
+
+def _longer_runs(store, t, datasets, load):
+    """(dataset, t's scene, plan) of each stored run of ``t``'s trajectory whose first samples
+    are exactly ``t``'s (:func:`engine.prefix_samples`), the shortest first; ``datasets``: those
+    at hand by hash, ``load`` reads the others (None: unusable)."""
+    from chainshear.engine import prefix_samples, scene_from_dict
+
+    key, extent = t.trajectory
+    if key is None:
+        return
+    scene = None
+    for h, end in sorted(store.runs_of(key).items(), key=lambda kv: (kv[1], kv[0])):
+        if h == t.hash or end < extent:
+            continue
+        scene = scene or scene_from_dict(t.scene)
+        src = datasets.get(h)
+        if src is None:
+            src = load(h)  # None for a task file deleted since it was indexed
+        try:
+            long = scene_from_dict(json.loads(src.attrs["scene_json"])) if src is not None else None
+        except Exception:  # a scene this version cannot read: not a source
+            continue
+        plan = prefix_samples(scene, long) if long is not None else None
+        if plan is not None:
+            yield src, scene, plan
 
 
 def _fail(run, t, err):
@@ -534,23 +675,26 @@ def _fail(run, t, err):
     run.failures.append({"hash": t.hash, "coords": t.coords, "error": text})
 
 
-def _run_sync(run, todo, needed, packings, sharing, desc=None):
+def _run_sync(run, todo, sharing, desc=None):
     """One task after another in this process; those in ``sharing`` on every core."""
     from .tasks import prepare_packing, run_task
 
     study, store = run.study, run.store
+    packings = {}  # one per distinct sample, prepared once, reused by every task on it
     prog = _Progress(len(todo), run.quiet, desc or study.name)
     try:
         for t in todo:
             prog.update(running=1)
             try:
                 arrays = None
-                if t.packing_hash is not None:
-                    if t.packing_hash not in packings:
-                        packings[t.packing_hash] = prepare_packing(needed[t.packing_hash].scene,
-                                                                   share="all" if t.hash in sharing else None)
-                        store.save_packing(t.packing_hash, packings[t.packing_hash])
-                    arrays = packings[t.packing_hash]
+                h = t.packing_hash
+                if h is not None:
+                    if h not in packings:
+                        packings[h] = store.load_packing(h)
+                    if packings[h] is None:
+                        packings[h] = prepare_packing(t.scene, share="all" if t.hash in sharing else None)
+                        store.save_packing(h, packings[h])
+                    arrays = packings[h]
                 ds, pds, _ = run_task(t.scene, t.hash, arrays, store.checkpoint_path(t.hash), study.checkpoint_every,
                                       share="all" if t.hash in sharing else None)
                 _record(run, t, ds, pds)
@@ -562,66 +706,81 @@ def _run_sync(run, todo, needed, packings, sharing, desc=None):
         prog.close()
 
 
-def _run_dask(run, todo, needed, packings, sharing, client, desc=None):
-    """The tasks on a dask client; those in ``sharing`` poll their share of the cores."""
-    from dask.distributed import as_completed
-
+def _submit(cluster, store, study, todo, sharing):
+    """The runs of ``todo`` (in its order: dask starts them in it, after any earlier study's)
+    on the cluster, each after its packing (prepared once per distinct sample, or scattered from
+    the store, and kept for every later task on it); [(future, task)].  A run submitted ahead
+    (:func:`look_ahead`) is taken, not submitted again.  ``sharing``: the hashes of the runs that
+    poll their share of the cores."""
     from .tasks import prepare_packing, run_task
 
-    study, store = run.study, run.store
-    prog = _Progress(len(todo), run.quiet, desc or study.name)
-    share = _share(run, client, bool(sharing))
-    try:
-        share.publish(len(todo))
-        pk_futures = {}
-        for h, t in needed.items():
-            if h in packings:
-                # a list of one: scattering a dict would use its keys ("pos", ...) as cluster-wide
-                # names, and every packing would overwrite the others
-                pk_futures[h] = client.scatter([packings[h]], hash=False)[0]
-            else:
-                # ahead of every run (the runs wait for them), in the order of the runs needing them
-                pk_futures[h] = client.submit(prepare_packing, t.scene, share.name if t.hash in sharing else None,
-                                              key=f"prepare-{h}", pure=False,
-                                              priority=len(todo) + len(needed) - len(pk_futures))
-        run_futures = {}
-        for rank, t in enumerate(todo):  # todo comes costliest first; dask runs higher priorities first
-            pk = pk_futures.get(t.packing_hash) if t.packing_hash else None
+    client = cluster.client()
+    share = cluster.share(bool(sharing))
+    base, n = cluster.band(study.name), len(todo)
+    out = []
+    for rank, t in enumerate(todo):
+        f = cluster.take(t.hash)
+        if f is None:
+            name = share.name if t.hash in sharing else None
+            pk = None
+            h = t.packing_hash
+            if h is not None:
+                pk = cluster.packings.get(h)
+                if pk is None or pk.status in ("error", "cancelled"):
+                    arrays = store.load_packing(h)
+                    if arrays is not None:
+                        # a list of one: scattering a dict would use its keys ("pos", ...) as
+                        # cluster-wide names, and every packing would overwrite the others
+                        pk = client.scatter([arrays], hash=False)[0]
+                        cluster.saved.add(h)
+                    else:  # before every run (the runs wait for their packings)
+                        pk = client.submit(prepare_packing, t.scene, name, key=f"prepare-{h}-{uuid.uuid4().hex[:8]}",
+                                           pure=False, priority=base + 2 * n - rank)
+                    cluster.packings[h] = pk
             f = client.submit(run_task, t.scene, t.hash, pk, store.checkpoint_path(t.hash), study.checkpoint_every,
-                              share.name if t.hash in sharing else None, key=f"run-{t.hash}", pure=False,
-                              priority=len(todo) - rank)
-            run_futures[f.key] = (f, t)
-        saved_pk = set(packings)
-        watch = as_completed([f for f, _ in run_futures.values()] +
-                             [f for h, f in pk_futures.items() if h not in saved_pk])
-        remaining = len(run_futures)
+                              name, key=f"run-{t.hash}", pure=False, priority=base + n - rank)
+            cluster.watch(f.key, f)
+        out.append((f, t))
+    return out
+
+
+def _run_dask(run, todo, sharing, desc=None):
+    """The tasks on the run's dask cluster (those submitted ahead are taken from it); those in
+    ``sharing`` poll their share of the cores.  Each packing is saved to the store when ready."""
+    from dask.distributed import as_completed
+
+    cluster, store = run.cluster, run.store
+    prog = _Progress(len(todo), run.quiet, desc or run.study.name)
+    try:
+        runs = {f.key: (f, t) for f, t in _submit(cluster, store, run.study, todo, sharing)}
+        cluster.publish()
+        packings = {}  # future key -> (packing hash, future): those not in the store yet
+        for _, t in runs.values():
+            h = t.packing_hash
+            if h is not None and h not in cluster.saved:
+                pk = cluster.packings[h]
+                packings[pk.key] = (h, pk)
+        watch = as_completed([f for f, _ in runs.values()] + [pk for _, pk in packings.values()])
+        remaining = len(runs)
+        workers = len(cluster.client().nthreads())
         for fut in watch:
-            key = fut.key
-            if isinstance(key, str) and key.startswith("prepare-"):
-                h = key[len("prepare-"):]
-                if fut.status == "finished":
+            if fut.key in packings:
+                h = packings[fut.key][0]
+                if fut.status == "finished" and h not in cluster.saved:
                     store.save_packing(h, fut.result())
+                    cluster.saved.add(h)
                 continue
-            f, t = run_futures[key]
+            f, t = runs[fut.key]
             remaining -= 1
-            share.publish(remaining)
+            cluster.collected(fut.key)
+            cluster.publish()
             try:
                 ds, pds, _ = fut.result()
                 _record(run, t, ds, pds)
-                prog.update(done=1, running=min(remaining, len(client.nthreads())))
+                prog.update(done=1, running=min(remaining, workers))
             except Exception as err:
                 _fail(run, t, err)
-                prog.update(done=1, running=min(remaining, len(client.nthreads())), failed=1)
+                prog.update(done=1, running=min(remaining, workers), failed=1)
             fut.release()
     finally:
-        share.close()
         prog.close()
-
-
-def _share(run, client, enabled):
-    """The run's :class:`~pipeline.cores.Share` of the cores (``enabled``: some task may share):
-    a LocalCluster's are this machine's, a cluster's its workers' threads."""
-    from .cores import Share, machine_cores
-
-    cores = machine_cores() if run.cluster.scheduler in ("local", "threads") else sum(client.nthreads().values())
-    return Share(client, cores, enabled=enabled)

@@ -732,3 +732,83 @@ def test_the_progress_keeps_the_running_count_it_is_given():
     p.update(done=1, running=3)
     p.update(done=1, failed=1)
     assert (p.running, p.failed) == (3, 1)
+
+
+ACC = """
+name = "acc"
+[scene]
+n_particles = 64
+[scene.chains]
+length = 6
+[scene.protocol]
+rate = 0.2
+strain = 0.5
+[scene.observables]
+sigma_xy = { every = 0.05 }
+[sweep]
+chain_stiffness = [5.0, 10.0]
+[accuracy]
+min_seeds = 2
+max_seeds = 4
+[[accuracy.target]]
+quantity = "peak"
+variable = "sigma_xy"
+relative_error = 0.001
+"""
+
+
+def test_several_studies_run_as_one_queue_with_the_bits_of_each_alone(tmp_path):
+    """runner.look_ahead: with several studies, every study's first runs are submitted before
+    the first study is collected (a run two studies share, once), each study then takes its
+    own from the pool, and every dataset has the bits of its study run alone (sync); an
+    accuracy study's later rounds are submitted by its own rounds."""
+    from chainshear.pipeline import runner
+
+    other = SMALL.replace('name = "small"', 'name = "other"').replace("rate = [0.1, 0.2]", "rate = [0.2, 0.3]")
+    studies = [load_study(write_study(tmp_path, text, name))
+               for text, name in ((SMALL, "small"), (ACC, "acc"), (other, "other"))]
+    small, acc, oth = studies
+    shared = {t.hash for t in small.tasks} & {t.hash for t in oth.tasks}
+    assert len(shared) == 2  # rate 0.2 at both chain lengths
+    quiet = {"quiet": True, "plot": False, "log": lambda *a: None}
+    with runner.Cluster("local", workers=2) as cluster:
+        n = runner.look_ahead(studies, str(tmp_path / "q"), cluster, quiet=True)
+        first_round = 2 * 2  # min_seeds at both stiffnesses
+        assert n == len(small.tasks) + first_round + len(oth.tasks) - len(shared) == len(cluster.ahead)
+        assert cluster.band("small") > cluster.band("acc") > cluster.band("other")
+        summaries = [run_study(st, str(tmp_path / "q"), cluster=cluster, **quiet) for st in studies]
+        assert not cluster.ahead  # every run submitted ahead was taken by its study
+    assert [s["computed"] for s in summaries] == [4, len(summaries[1]["accuracy"]) and summaries[1]["computed"], 2]
+    assert summaries[1]["computed"] > first_round  # the target (0.1 %) asked for further rounds
+    for st in studies:
+        run_study(st, str(tmp_path / st.name), scheduler="sync", **quiet)
+        _same(_values(tmp_path / "q" / f"{st.name}.nc"), _values(tmp_path / st.name / f"{st.name}.nc"))
+
+
+def test_looking_ahead_leaves_stored_failed_and_cuttable_runs_to_their_studies(tmp_path):
+    """Nothing stored, nothing that failed before, and no run that its study may cut from a
+    longer one (in the store or in the invocation) is submitted ahead; the sync scheduler and a
+    single study submit nothing ahead."""
+    from chainshear.pipeline import runner
+
+    small = load_study(write_study(tmp_path, SMALL, "small"))
+    strains = load_study(write_study(tmp_path, STRAINS, "strains"))
+    store = Store(str(tmp_path / "q"))
+    run_study(small, store.root, scheduler="sync", quiet=True, plot=False, log=lambda *a: None)
+    os.remove(store.task_path(small.tasks[1].hash))
+    store.record_failure(small.tasks[1].hash, "boom", small.tasks[1].coords)
+    os.remove(store.task_path(small.tasks[2].hash))
+    with runner.Cluster("threads", workers=2) as cluster:
+        runner.look_ahead([small, strains], store.root, cluster, quiet=True)
+        # of the strains study only the longest chain run: the chain-free runs observe sigma_xy
+        # alone (no f_perp without a chain), so they are cut from small's stored runs at rate 0.1,
+        # and its shorter chain runs from its longest; small's missing run is the first part of
+        # that longest run, but small runs first and computes it, as it would alone
+        longest = {t.hash for t in strains.tasks if t.coords["final_strain"] == 0.5 and t.coords["chain_length"]}
+        assert set(cluster.ahead) == {small.tasks[2].hash} | longest
+        got = [run_study(st, store.root, cluster=cluster, quiet=True, plot=False, log=lambda *a: None)
+               for st in (small, strains)]
+        assert not cluster.ahead
+    assert [(s["computed"], s["cut"], len(s["failed"])) for s in got] == [(1, 0, 1), (1, 5, 0)]
+    assert runner.look_ahead([small], store.root, runner.Cluster("threads"), quiet=True) == 0
+    assert runner.look_ahead([small, strains], store.root, runner.Cluster("sync"), quiet=True) == 0
