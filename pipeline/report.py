@@ -195,7 +195,8 @@ def write_report(studies, store, against=None):
         head += f" on {_cell(against)} |"
     lines += [head, "|---" * head.count(" |") + "|"] + table
     lines += ["", "## Cost of each study", "", "| study | tasks | time step dt | core-seconds (sum of task wall "
-              "times x their threads) | wall time of the last run that computed |", "|---|---|---|---|---|"] + cost + sections
+              "times x their threads) | wall time of the last run that computed (from the study's start; with several "
+              "studies in one command its runs may have run before) |", "|---|---|---|---|---|"] + cost + sections
     path = os.path.join(store, "report.md")
     from .store import write_text
 
