@@ -31,7 +31,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
-from .partition import CHECK, FULL, try_refresh
+from .partition import CHECK, FULL, try_refresh, try_refresh_threaded
 from .space import strain_and_rate, wrap_range, wrapped_offset
 from .status import LIST_FULL, NONFINITE, OK, OVERLAP, SPEED
 from .terms import Frame, add_forces, update_topology
@@ -211,7 +211,8 @@ def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
 #: the time loop on one thread
 time_loop = njit(cache=True, nogil=True)(_time_loop)
 #: the same loop, its blocks and chunks shared by numba's threads (``numba.set_num_threads``)
-time_loop_threaded = threaded(_time_loop, "time_loop_threaded", pair_forces=pair_forces_threaded)
+time_loop_threaded = threaded(_time_loop, "time_loop_threaded", pair_forces=pair_forces_threaded,
+                              try_refresh=try_refresh_threaded)
 
 
 def ahead():

@@ -23,7 +23,7 @@ from numba import njit, prange
 
 from .errors import PlacementError, SceneError
 from .scene import composition  # noqa: F401  (the composition is the scene's; kept importable here)
-from .partition import CHECK, FULL, NeighborList, grid_shape, try_refresh
+from .partition import CHECK, FULL, NeighborList, grid_shape, try_refresh, try_refresh_threaded
 from .integrate import CHUNK, chunks, pair_forces, pair_forces_threaded
 from .space import wrap_range
 from .stability import dt_bound, omega_max
@@ -324,7 +324,8 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
 
 #: FIRE on one thread, and on numba's threads (the same bits)
 fire = njit(cache=True, nogil=True)(_fire)
-fire_threaded = threaded(_fire, "fire_threaded", pair_forces=pair_forces_threaded)
+fire_threaded = threaded(_fire, "fire_threaded", pair_forces=pair_forces_threaded,
+                         try_refresh=try_refresh_threaded)
 
 
 def ahead():

@@ -34,6 +34,13 @@ runs the blocks or sixteen.  The bulk search visits the particles strip by strip
 ``nl.spare``, and :func:`arrange` sorts those pairs into ``pi``/``pj``/``pc`` block by block,
 stably, after each of its rebuilds.
 
+Threads.  :func:`try_refresh_threaded` is :func:`try_refresh` calling :func:`build_parallel`'s
+threaded twin (engine.threads): the bulk search with its strips searched at once, each into its
+own share of ``nl.spare``, then copied into ``pi``/``pj``/``pc`` in strip order -- the pairs
+:func:`build` writes, in its order.  The cell sort, the strip grouping, the plane part's search
+and its sort into blocks, the references and the staleness test stay on one thread (threaded
+twins of the per-particle passes were measured slower or no faster: docs/measured/threads.md).
+
 State travels as one named structure, :class:`NListRef` (a numba ``structref``: one pointer to
 the scalars and the named tuples of arrays of :class:`NList`; the arrays are mutated in place).
 Every caller keeps the list valid the same way: ``try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode)`` (and, from Python,
@@ -45,11 +52,12 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 from numba.core import types as nbtypes
 from numba.experimental import structref
 
 from .space import displacement
+from .threads import threaded
 
 #: what :func:`try_refresh` does / did: test only, rebuild the sliding-plane part, rebuild everything.
 #: numpy integers, not Python ints: numba types a Python int constant as a literal and compiles a
@@ -345,102 +353,166 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
     sorted (:func:`fill_cells`) and the particles grouped by strip (:func:`group`).  Returns the
     number of pairs written or, past the arrays' capacity, counted; the blocks' offsets go to
     ``nl.blocks.bulk``.  Bonded partners (``excl_prev``/``excl_next``, the list's exclusions, or
-    None) are left out.
+    None) are left out.  The strips one after the other (:func:`_strip_pairs`); on threads,
+    :func:`build_parallel` gives the same bits."""
+    pi, pj, pc = nl.pi, nl.pj, nl.pc
+    seg = nl.blocks.bulk
+    nstrips = nl.blocks.first.shape[0] - 1
+    last = pi.shape[0] - 1  # past the capacity every write lands here; the count goes on
+    _skip_slots(nl, skip, pos.shape[0])
+    lohi = np.empty(10, dtype=np.int64)
+    count = start
+    for st in range(nstrips):
+        seg[st] = count
+        count = _strip_pairs(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, st, count, last, pi, pj, pc,
+                             lohi)
+    seg[nstrips] = count  # the bulk search leaves no pair to the serial rest
+    seg[nstrips + 1] = count
+    return count - start
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def _skip_slots(nl, skip, n):
+    """``skip`` per cell slot (``nl.cells.skip``), for the search's inner loop."""
+    if skip is not None:
+        sskip, order = nl.cells.skip, nl.cells.order
+        for m in range(n):
+            sskip[m] = skip[order[m]]
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def _strip_pairs(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, st, count, last, pi, pj, pc, lohi):
+    """The bulk search of strip ``st``'s particles (:func:`build`), writing its pairs into
+    ``pi``/``pj``/``pc`` from index ``count``, every write past ``last`` at ``last``; returns the
+    count after them.  ``lohi`` (10,) scratch.
 
     Half stencil: from particle i, the later particles of its own cell, the next cell in its
     row, and the three cells of the row above -- for the top row, the bottom row seen through
     the sliding plane, i.e. the columns around x_i - offset.  Needs ncx, ncy >= 3.  Pairs come
-    by strip of i (so j is in i's strip or the next one: the pair is in i's block), then by i,
-    then by the stencil cell, then by j within the cell."""
+    by i (so j is in i's strip or the next one: the pair is in i's block), then by the stencil
+    cell, then by j within the cell."""
     # the list's arrays as locals: the hot loop then touches no tuple fields
-    ncx, ncy, cells, pi, pj, pc = nl.ncx, nl.ncy, nl.cells, nl.pi, nl.pj, nl.pc
-    members, first, seg = nl.blocks.members, nl.blocks.first, nl.blocks.bulk
-    nstrips = first.shape[0] - 1
+    ncx, ncy, cells = nl.ncx, nl.ncy, nl.cells
+    members, first = nl.blocks.members, nl.blocks.first
     cstart, cell, rank, sskip, order = cells.start, cells.cell, cells.rank, cells.skip, cells.order
     sx, sy, sr = cells.x, cells.y, cells.r
     skin = nl.skin + nl.reach  # the listing distance beyond contact (reach 0: the skin, bit for bit)
-    last = pi.shape[0] - 1  # past the capacity every write lands here; the count goes on
-    n = pos.shape[0]
-    if skip is not None:
-        for m in range(n):
-            sskip[m] = skip[order[m]]
     cw = Lx / ncx
     # with 4+ cells a way, a partner in a neighbouring cell (not across a boundary) is at most
     # two cells, <= half the box, away: the minimum image is the direct vector, bit for bit
     interior = ncx >= 4 and ncy >= 4
-    lo = np.empty(5, dtype=np.int64)  # the stencil's slot ranges, adjacent ones merged
-    hi = np.empty(5, dtype=np.int64)
+    lo = lohi[:5]  # the stencil's slot ranges, adjacent ones merged
+    hi = lohi[5:]
+    for slot in range(first[st], first[st + 1]):
+        i = members[slot]
+        if skip is not None:
+            if skip[i]:
+                continue
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        ri = rad[i]
+        e0, e1 = _exclusions(excl_prev, excl_next, i)
+        ci = cell[i]  # the cell fill_cells put it in
+        cy = ci // ncx
+        cx = ci - cy * ncx
+        nr = 0
+        wraps = not interior  # whether any stencil cell lies across a periodic boundary
+        for k in range(5):
+            if k == 0:
+                m0 = rank[i] + 1
+                m1 = cstart[ci + 1]
+            else:
+                if k == 1:
+                    col = cx + 1
+                    wraps |= col >= ncx
+                    c = cy * ncx + _wrap_col(col, ncx)
+                else:
+                    row = cy + 1
+                    xs = xi
+                    if row >= ncy:
+                        wraps = True
+                        row = 0
+                        xs = xi - offset
+                        if xs < 0.0:
+                            xs += Lx
+                    col = min(int(xs / cw), ncx - 1) + k - 3
+                    wraps |= col < 0 or col >= ncx
+                    c = row * ncx + _wrap_col(col, ncx)
+                m0 = cstart[c]
+                m1 = cstart[c + 1]
+            # cells next to each other in a row are next to each other in the slots: one
+            # range (the same slots in the same order), so the inner loop exits twice, not 5 times
+            if nr > 0 and m0 == hi[nr - 1]:
+                hi[nr - 1] = m1
+            else:
+                lo[nr] = m0
+                hi[nr] = m1
+                nr += 1
+        for q in range(nr):
+            for m in range(lo[q], hi[q]):
+                if skip is not None:
+                    if sskip[m]:
+                        continue
+                if wraps:
+                    dx, dy = displacement(xi, yi, sx[m], sy[m], Lx, Ly, offset)
+                else:  # all partners in neighbouring cells, none across a boundary: the direct vector
+                    dx = xi - sx[m]
+                    dy = yi - sy[m]
+                s = ri + sr[m]
+                rc = s + skin
+                # branch-free: about a quarter of the candidates pass, which no predictor
+                # guesses; every candidate is written at the next free index, and only those
+                # that pass move the index on (the same pairs in the same order as with a branch)
+                j = order[m]
+                w = min(count, last)
+                pi[w] = i
+                pj[w] = j
+                pc[w] = s
+                count += (dx * dx + dy * dy < rc * rc) & (j != e0) & (j != e1)
+    return count
+
+
+def build_parallel(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
+    """:func:`build` with its strips searched at once (the source of :data:`build_threaded`):
+    each strip writes its pairs into its own share of ``nl.spare`` (capacity / strips), then
+    the shares are copied into ``pi``/``pj``/``pc`` one after the other, so the list, its
+    offsets and the count are :func:`build`'s bits.  A strip that outgrows its share (or a list
+    with one strip) falls back to :func:`build` (the same result, on one thread)."""
+    seg = nl.blocks.bulk
+    nstrips = nl.blocks.first.shape[0] - 1
+    spi, spj, spc = nl.spare
+    pi, pj, pc = nl.pi, nl.pj, nl.pc
+    stride = spi.shape[0] // max(nstrips, 1)
+    if nstrips < 2 or stride < 2 or spi.shape[0] != pi.shape[0]:
+        return build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start)
+    n = pos.shape[0]
+    if skip is not None:
+        sskip, order = nl.cells.skip, nl.cells.order
+        for m in prange(n):
+            sskip[m] = skip[order[m]]
+    lens = np.empty(nstrips, dtype=np.int64)
+    lohi = np.empty((nstrips, 10), dtype=np.int64)
+    for st in prange(nstrips):
+        b = st * stride
+        lens[st] = _strip_pairs(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, st, b, b + stride - 1,
+                                spi, spj, spc, lohi[st]) - b
     count = start
     for st in range(nstrips):
+        if lens[st] >= stride:  # its last slot may hold a candidate written over a pair
+            return build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start)
         seg[st] = count
-        for slot in range(first[st], first[st + 1]):
-            i = members[slot]
-            if skip is not None:
-                if skip[i]:
-                    continue
-            xi = pos[i, 0]
-            yi = pos[i, 1]
-            ri = rad[i]
-            e0, e1 = _exclusions(excl_prev, excl_next, i)
-            ci = cell[i]  # the cell fill_cells put it in
-            cy = ci // ncx
-            cx = ci - cy * ncx
-            nr = 0
-            wraps = not interior  # whether any stencil cell lies across a periodic boundary
-            for k in range(5):
-                if k == 0:
-                    m0 = rank[i] + 1
-                    m1 = cstart[ci + 1]
-                else:
-                    if k == 1:
-                        col = cx + 1
-                        wraps |= col >= ncx
-                        c = cy * ncx + _wrap_col(col, ncx)
-                    else:
-                        row = cy + 1
-                        xs = xi
-                        if row >= ncy:
-                            wraps = True
-                            row = 0
-                            xs = xi - offset
-                            if xs < 0.0:
-                                xs += Lx
-                        col = min(int(xs / cw), ncx - 1) + k - 3
-                        wraps |= col < 0 or col >= ncx
-                        c = row * ncx + _wrap_col(col, ncx)
-                    m0 = cstart[c]
-                    m1 = cstart[c + 1]
-                # cells next to each other in a row are next to each other in the slots: one
-                # range (the same slots in the same order), so the inner loop exits twice, not 5 times
-                if nr > 0 and m0 == hi[nr - 1]:
-                    hi[nr - 1] = m1
-                else:
-                    lo[nr] = m0
-                    hi[nr] = m1
-                    nr += 1
-            for q in range(nr):
-                for m in range(lo[q], hi[q]):
-                    if skip is not None:
-                        if sskip[m]:
-                            continue
-                    if wraps:
-                        dx, dy = displacement(xi, yi, sx[m], sy[m], Lx, Ly, offset)
-                    else:  # all partners in neighbouring cells, none across a boundary: the direct vector
-                        dx = xi - sx[m]
-                        dy = yi - sy[m]
-                    s = ri + sr[m]
-                    rc = s + skin
-                    # branch-free: about a quarter of the candidates pass, which no predictor
-                    # guesses; every candidate is written at the next free index, and only those
-                    # that pass move the index on (the same pairs in the same order as with a branch)
-                    j = order[m]
-                    w = min(count, last)
-                    pi[w] = i
-                    pj[w] = j
-                    pc[w] = s
-                    count += (dx * dx + dy * dy < rc * rc) & (j != e0) & (j != e1)
-    seg[nstrips] = count  # the bulk search leaves no pair to the serial rest
+        count += lens[st]
+    if count > pi.shape[0]:
+        return build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start)
+    seg[nstrips] = count
     seg[nstrips + 1] = count
+    for st in prange(nstrips):
+        b = st * stride
+        o = seg[st]
+        for k in range(lens[st]):
+            pi[o + k] = spi[b + k]
+            pj[o + k] = spj[b + k]
+            pc[o + k] = spc[b + k]
     return count - start
 
 
@@ -820,6 +892,13 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
     counts[0] = nb
     counts[1] = nc
     return mode, nb + nc
+
+
+#: the threaded twins (engine.threads): the bulk search strip by strip at once, and
+#: :func:`try_refresh` calling it -- the time loop's and FIRE's threaded twins call that; the
+#: same bits as the one-thread kernels on any number of threads
+build_threaded = threaded(build_parallel, "build_threaded", wrapper=False)
+try_refresh_threaded = threaded(try_refresh.py_func, "try_refresh_threaded", loops=False, build=build_threaded)
 
 
 def ahead():

@@ -6,7 +6,8 @@ compiled twice: as itself on one thread (``prange`` is then ``range``) and, by :
 with numba's ``parallel=True``.  Both run the same units, and every sum over units in unit
 order, so both give the same bits whatever the number of threads.
 
-    threaded(fn, name)     the parallel twin of the kernel source ``fn``
+    threaded(fn, name)     the parallel twin of the kernel source ``fn`` (``wrapper=False``:
+                           callable from kernels only; ``**twins``: the twins it calls)
     check(threads)         refuse a thread count numba cannot give (before a run starts)
     using(threads)         a context manager: numba's thread count for kernels called inside
 
@@ -22,17 +23,20 @@ import numba
 from numba import njit
 
 
-def threaded(fn, name, **twins):
+def threaded(fn, name, *, wrapper=True, loops=True, **twins):
     """``fn`` (a kernel's Python source function) compiled with ``parallel=True`` under its own
     ``name``, so that numba caches it apart from the one-thread kernel of the same source.
     ``twins`` maps global names ``fn`` calls to the threaded twins it should call instead (a
-    helper that has parallel loops of its own)."""
+    helper that has parallel loops of its own).  ``wrapper=False``: no CPython wrapper, for a
+    kernel only other kernels call (as the neighbour list's; engine.partition).
+    ``loops=False``: ``fn`` has no parallel loop of its own, it only calls twins that do
+    (compiled without ``parallel=True``, which would find nothing to do and warn)."""
     glob = dict(fn.__globals__, **twins) if twins else fn.__globals__
     twin = types.FunctionType(fn.__code__, glob, name, fn.__defaults__, fn.__closure__)
     twin.__qualname__ = name
     twin.__module__ = fn.__module__
     twin.__doc__ = fn.__doc__
-    return njit(cache=True, nogil=True, parallel=True)(twin)
+    return njit(cache=True, nogil=True, parallel=loops, no_cpython_wrapper=not wrapper)(twin)
 
 
 def available():

@@ -168,3 +168,90 @@ def test_a_run_restored_while_the_plane_part_holds_zoned_particles_continues_bit
     b.advance(700)
     assert a.pos.tobytes() == b.pos.tobytes() and a.vel.tobytes() == b.vel.tobytes()
     assert (a.n_builds, a.n_cross_builds) == (b.n_builds, b.n_cross_builds)
+
+
+
+def _twin_lists(n, L, banded, seed):
+    """Two equal lists of ``n`` random disks (area fraction ~0.9; ``banded``: half of them
+    crowded into the middle fifth of the box height, so that its strips hold most pairs), with
+    the exclusions of a chain through the first 64; their positions, radii and a generator."""
+    pos, rad = random_config(n, L, seed)
+    rng = np.random.default_rng(seed + 1)
+    if banded:
+        pos[64: n // 2, 1] = L * (0.4 + 0.2 * rng.random(n // 2 - 64))
+    prev = np.full(n, -1, dtype=np.int32)
+    nxt = np.full(n, -1, dtype=np.int32)
+    nxt[:63] = np.arange(1, 64)
+    prev[1:64] = np.arange(0, 63)
+    make = lambda: NeighborList(n, L, L, rad.max(), 1.0, excl_prev=prev.copy(), excl_next=nxt.copy(),  # noqa: E731
+                                fast_deviation=0.25)
+    return make(), make(), pos, rad, rng
+
+
+def _same_bits(a, b):
+    """Every array of two lists that a later step reads, bit for bit."""
+    ta, tb = a.parts, b.parts
+    npairs = a.npairs
+    assert npairs == b.npairs > 0
+    for name in ("counts", "margin", "zone"):
+        assert getattr(ta, name).tobytes() == getattr(tb, name).tobytes(), name
+    for name in ("pi", "pj", "pc"):
+        assert getattr(ta, name)[:npairs].tobytes() == getattr(tb, name)[:npairs].tobytes(), name
+    for part in ("blocks", "bulk", "cross", "scratch"):
+        for name, x in getattr(ta, part)._asdict().items():
+            if (part, name) in (("blocks", "tally"), ("scratch", "disp")):
+                continue  # scratch: written only where a pass does not skip, read only after it
+            assert x.tobytes() == getattr(getattr(tb, part), name).tobytes(), f"{part}.{name}"
+
+
+@pytest.mark.parametrize("banded", [False, True], ids=["even", "banded"])
+def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(banded):
+    """``try_refresh_threaded`` (the bulk search strip by strip at once; engine.partition)
+    keeps the list ``try_refresh`` keeps, bit for bit,
+    through full rebuilds, plane-part rebuilds, particles joining the plane part and staleness
+    tests, on 3 threads: with every strip's pairs in its share of the spare arrays (even), and
+    with a strip too crowded for its share (banded: the search falls back to one thread)."""
+    from chainshear.engine.partition import CHECK, CROSS, FULL, try_refresh, try_refresh_threaded
+    from chainshear.engine.threads import using
+
+    n = 16384
+    L = float(np.sqrt(n * np.pi * 1.2 ** 2 / 0.9))
+    one, three, pos, rad, rng = _twin_lists(n, L, banded, seed=4)
+
+    def refresh(nl, fn, offset, strain, mode):
+        while True:
+            what, need = fn(nl.t, pos, rad, L, L, offset, strain, mode)
+            if need <= nl.pi.shape[0]:
+                return what
+            nl.grow(need)
+            mode = what
+
+    seen, zoned, biggest = set(), 0, 0
+    strips = three.blocks.first.shape[0] - 1
+    strain = 0.0
+    for step in range(40):
+        strain += 0.0005  # the images move 0.14 a step: the plane part goes stale every few steps
+        offset = (strain * L) % L
+        y = pos[:, 1] / L - 0.5
+        pos[:, 0] = (pos[:, 0] + 0.0005 * L * y * (np.abs(y) > 0.4) + rng.normal(0, 0.02, n)) % L
+        pos[:, 1] = (pos[:, 1] + rng.normal(0, 0.02, n)) % L
+        if step in (5, 15, 30):
+            pos[:64, 0] = (pos[:64, 0] + 0.8) % L  # the "chain" runs ahead of its rows: it joins the plane part
+        mode = FULL if step in (0, 25) else CHECK
+        for nl in (one, three):
+            nl.parts.margin[:] = -1.0  # test both parts at every step
+        what = refresh(one, try_refresh, offset, strain, mode)
+        with using(3):
+            assert refresh(three, try_refresh_threaded, offset, strain, mode) == what
+        _same_bits(one, three)
+        seen.add(int(what))
+        zoned = max(zoned, int(three.zone[:64].sum()))
+        if what == FULL:
+            biggest = max(biggest, int(np.diff(three.blocks.bulk[: strips + 1]).max()))
+    assert seen == {int(CHECK), int(CROSS), int(FULL)}, f"not every kind of refresh happened: {seen}"
+    assert zoned > 32, "the chain never joined the plane part"
+    stride = three.spare.pi.shape[0] // strips
+    if banded:
+        assert biggest >= stride, "every strip fitted its share: the fallback was not tested"
+    else:
+        assert biggest < stride, "a strip outgrew its share: the threaded search was not tested"
