@@ -101,8 +101,8 @@ BREAKAGES = [
      "the backward exclusion is stored on the wrong bead"),
     # -- neighbour list
     ("list_no_skin", "neighbour list", "engine/partition.py",
-     "                    rc = s + skin\n                    # branch-free: about a quarter",
-     "                    rc = s\n                    # branch-free: about a quarter", [T_PARTITION],
+     "                rc = s + skin\n                # branch-free: about a quarter",
+     "                rc = s\n                # branch-free: about a quarter", [T_PARTITION],
      "the bulk search drops the skin"),
     ("list_no_reach", "neighbour list", "engine/partition.py",
      "    sx, sy, sr = cells.x, cells.y, cells.r\n    skin = nl.skin + nl.reach",

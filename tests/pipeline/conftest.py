@@ -21,6 +21,33 @@ def cli(*args, timeout=600, **kw):
                           timeout=timeout, env=env, **kw)
 
 
+#: an accuracy study (a peak to ``rel`` in ``lo`` .. ``hi`` seeds) on a tiny chain scene: fill in
+#: strain, lo, hi, rel with ``str.format``
+ACCURACY_STUDY = """
+name = "acc"
+[scene]
+n_particles = 64
+[scene.chains]
+length = 6
+[scene.protocol]
+rate = 0.2
+strain = {strain}
+[scene.observables]
+sigma_xy = {{ every = 0.05 }}
+f_perp = {{ every = 0.05 }}
+velocity_profile = {{ every = 0.25, bins = 4 }}
+[sweep]
+chain_stiffness = [5.0, 10.0]
+[accuracy]
+min_seeds = {lo}
+max_seeds = {hi}
+[[accuracy.target]]
+quantity = "peak"
+variable = "sigma_xy"
+relative_error = {rel}
+"""
+
+
 SMALL = """
 name = "small"
 [scene]

@@ -14,32 +14,9 @@ from chainshear.pipeline import StudyError, load_study, run_study
 from chainshear.pipeline import analysis as an
 from chainshear.pipeline.adaptive import dataset_variables, describe, next_count, partial_dataset, replay
 from chainshear.pipeline.cli import main
+from tests.pipeline.conftest import ACCURACY_STUDY as BASE
 from tests.pipeline.conftest import cli, write_study
 from tests.pipeline.test_runner import _same, _start, _values, _wait_for
-
-BASE = """
-name = "acc"
-[scene]
-n_particles = 64
-[scene.chains]
-length = 6
-[scene.protocol]
-rate = 0.2
-strain = {strain}
-[scene.observables]
-sigma_xy = {{ every = 0.05 }}
-f_perp = {{ every = 0.05 }}
-velocity_profile = {{ every = 0.25, bins = 4 }}
-[sweep]
-chain_stiffness = [5.0, 10.0]
-[accuracy]
-min_seeds = {lo}
-max_seeds = {hi}
-[[accuracy.target]]
-quantity = "peak"
-variable = "sigma_xy"
-relative_error = {rel}
-"""
 
 
 def _study(tmp_path, strain=0.5, lo=3, hi=8, rel=0.05, extra="", name="acc"):

@@ -13,7 +13,7 @@ import xarray as xr
 from chainshear.pipeline import Store, load_study, run_study
 from chainshear.pipeline.convert import assemble
 from tests import references
-from tests.pipeline.conftest import SMALL, cli, write_study
+from tests.pipeline.conftest import ACCURACY_STUDY, SMALL, cli, write_study
 
 
 def _values(path):
@@ -734,27 +734,7 @@ def test_the_progress_keeps_the_running_count_it_is_given():
     assert (p.running, p.failed) == (3, 1)
 
 
-ACC = """
-name = "acc"
-[scene]
-n_particles = 64
-[scene.chains]
-length = 6
-[scene.protocol]
-rate = 0.2
-strain = 0.5
-[scene.observables]
-sigma_xy = { every = 0.05 }
-[sweep]
-chain_stiffness = [5.0, 10.0]
-[accuracy]
-min_seeds = 2
-max_seeds = 4
-[[accuracy.target]]
-quantity = "peak"
-variable = "sigma_xy"
-relative_error = 0.001
-"""
+ACC = ACCURACY_STUDY.format(strain=0.5, lo=2, hi=4, rel=0.001)
 
 
 def test_several_studies_run_as_one_queue_with_the_bits_of_each_alone(tmp_path):
