@@ -44,8 +44,9 @@ SECONDS_FURTHER_SET = {"sheared_packing": 6.0, "pulled_chain": 3.0}
 #: starting a process of the parallel warm-up (Python, numba and the engine imported)
 SECONDS_PROCESS = 1.0
 #: each kernel set's threaded twins (engine.threads; numba parallel=True): ~10.6 s for the first
-#: sheared-packing set on the development machine, 2026-12-18 (the pulled chain has none)
-SECONDS_THREADED_SET = {"sheared_packing": 10.0, "pulled_chain": 0.0}
+#: sheared-packing set on the development machine, 2026-12-18; 11.0 s on 2026-12-19 with the
+#: threaded bulk search among them (6.4 s without it, the same hour; the pulled chain has none)
+SECONDS_THREADED_SET = {"sheared_packing": 11.0, "pulled_chain": 0.0}
 
 
 def _patch_cache_file(method, wrap):
