@@ -483,13 +483,9 @@ def build_parallel(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, sta
     spi, spj, spc = nl.spare
     pi, pj, pc = nl.pi, nl.pj, nl.pc
     stride = spi.shape[0] // max(nstrips, 1)
-    if nstrips < 2 or stride < 2 or spi.shape[0] != pi.shape[0]:
+    if nstrips < 2 or stride < 2 or spi.shape[0] != pi.shape[0]:  # the shares must fit in pi as well
         return build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start)
-    n = pos.shape[0]
-    if skip is not None:
-        sskip, order = nl.cells.skip, nl.cells.order
-        for m in prange(n):
-            sskip[m] = skip[order[m]]
+    _skip_slots(nl, skip, pos.shape[0])
     lens = np.empty(nstrips, dtype=np.int64)
     lohi = np.empty((nstrips, 10), dtype=np.int64)
     for st in prange(nstrips):
@@ -502,9 +498,7 @@ def build_parallel(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, sta
             return build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start)
         seg[st] = count
         count += lens[st]
-    if count > pi.shape[0]:
-        return build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start)
-    seg[nstrips] = count
+    seg[nstrips] = count  # below nstrips x stride <= the capacity: every pair fits
     seg[nstrips + 1] = count
     for st in prange(nstrips):
         b = st * stride

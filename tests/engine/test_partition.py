@@ -170,7 +170,6 @@ def test_a_run_restored_while_the_plane_part_holds_zoned_particles_continues_bit
     assert (a.n_builds, a.n_cross_builds) == (b.n_builds, b.n_cross_builds)
 
 
-
 def _twin_lists(n, L, banded, seed):
     """Two equal lists of ``n`` random disks (area fraction ~0.9; ``banded``: half of them
     crowded into the middle fifth of the box height, so that its strips hold most pairs), with
@@ -183,9 +182,9 @@ def _twin_lists(n, L, banded, seed):
     nxt = np.full(n, -1, dtype=np.int32)
     nxt[:63] = np.arange(1, 64)
     prev[1:64] = np.arange(0, 63)
-    make = lambda: NeighborList(n, L, L, rad.max(), 1.0, excl_prev=prev.copy(), excl_next=nxt.copy(),  # noqa: E731
-                                fast_deviation=0.25)
-    return make(), make(), pos, rad, rng
+    one, three = (NeighborList(n, L, L, rad.max(), 1.0, excl_prev=prev.copy(), excl_next=nxt.copy(),
+                               fast_deviation=0.25) for _ in range(2))
+    return one, three, pos, rad, rng
 
 
 def _same_bits(a, b):
