@@ -34,12 +34,16 @@ runs the blocks or sixteen.  The bulk search visits the particles strip by strip
 ``nl.spare``, and :func:`arrange` sorts those pairs into ``pi``/``pj``/``pc`` block by block,
 stably, after each of its rebuilds.
 
-Threads.  :func:`try_refresh_threaded` is :func:`try_refresh` calling :func:`build_parallel`'s
-threaded twin (engine.threads): the bulk search with its strips searched at once, each into its
-own share of ``nl.spare``, then copied into ``pi``/``pj``/``pc`` in strip order -- the pairs
-:func:`build` writes, in its order.  The cell sort, the strip grouping, the plane part's search
-and its sort into blocks, the references and the staleness test stay on one thread (threaded
-twins of the per-particle passes were measured slower or no faster: docs/measured/threads.md).
+Threads.  :func:`try_refresh_threaded` is :func:`try_refresh` calling the threaded twins
+(engine.threads) of :func:`build_parallel` and :func:`build_cross_parallel`: the bulk search
+with its strips searched at once, each into its own share of ``nl.spare``, then copied into
+``pi``/``pj``/``pc`` in strip order -- the pairs :func:`build` writes, in its order -- and the
+plane part's search by chunks of ``CROSS_CHUNK`` particle indices at once, each into its own
+share of ``pi``/``pj``/``pc`` past the bulk pairs, then copied into ``nl.spare`` in chunk order
+-- the pairs :func:`build_cross` writes, in its order.  The cell sort, the strip grouping, the
+plane part's sort into blocks, the references and the staleness test stay on one thread
+(threaded twins of the per-particle passes were measured slower or no faster:
+docs/measured/threads.md).
 
 State travels as one named structure, :class:`NListRef` (a numba ``structref``: one pointer to
 the scalars and the named tuples of arrays of :class:`NList`; the arrays are mutated in place).
@@ -513,17 +517,28 @@ def build_parallel(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, sta
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
     """Every pair with at least one particle in ``nl.zone`` (full 3 x 3 stencil around each zone
-    particle, the sliding plane included), each pair once, written from ``start`` of ``nl.spare``."""
-    ncx, ncy, cells, zone, (pi, pj, pc) = nl.ncx, nl.ncy, nl.cells, nl.zone, nl.spare
+    particle, the sliding plane included), each pair once, written from ``start`` of ``nl.spare``;
+    returns the number of pairs written or, past the arrays' capacity, counted.  By zone
+    particle in increasing index (:func:`_cross_pairs`); on threads,
+    :func:`build_cross_parallel` gives the same bits."""
+    spi, spj, spc = nl.spare
+    return _cross_pairs(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, 0, pos.shape[0], start,
+                        spi.shape[0] - 1, spi, spj, spc) - start
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def _cross_pairs(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, first, end, count, last, pi, pj, pc):
+    """The plane part's search (:func:`build_cross`) from the zone particles of indices
+    ``first`` .. ``end`` - 1, writing their pairs into ``pi``/``pj``/``pc`` from index ``count``,
+    every write past ``last`` at ``last``; returns the count after them.  Pairs come by i, then
+    by stencil cell, then by j within the cell."""
+    ncx, ncy, cells, zone = nl.ncx, nl.ncy, nl.cells, nl.zone
     cstart, order, sx, sy, sr = cells.start, cells.order, cells.x, cells.y, cells.r
     skin = nl.skin + nl.reach  # the listing distance beyond contact (reach 0: the skin, bit for bit)
-    last = pi.shape[0] - 1
-    n = pos.shape[0]
     cw = Lx / ncx
     ch = Ly / ncy
     interior = ncx >= 4 and ncy >= 4  # as in build
-    count = start
-    for i in range(n):
+    for i in range(first, end):
         if not zone[i]:
             continue
         xi = pos[i, 0]
@@ -573,7 +588,50 @@ def build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
                     # not itself, a zone pair once (from its larger index), no bonded partner
                     keep = (j != i) & ((not zone[j]) | (j > i)) & (j != e0) & (j != e1)
                     count += keep & (dx * dx + dy * dy < rc * rc)
-    return count - start
+    return count
+
+
+#: particles (by index) per unit of the threaded plane-part search (:func:`build_cross_parallel`):
+#: a constant of the engine, never the thread count; 1024 gives 4 units at N = 4096 (two per
+#: thread on two cores) and 64 at N = 65536, each a few tens of microseconds of work
+CROSS_CHUNK = 1024
+
+
+def build_cross_parallel(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start):
+    """:func:`build_cross` with its particles searched in chunks of ``CROSS_CHUNK`` indices at
+    once (the source of :data:`build_cross_threaded`): each chunk writes its pairs into its own
+    share of ``pi``/``pj``/``pc`` past ``start`` (free until :func:`arrange` fills them from
+    ``nl.spare``), then the shares are copied into ``nl.spare`` from ``start`` one after the
+    other, so ``nl.spare`` holds :func:`build_cross`'s pairs in its order.  A chunk that outgrows
+    its share (or a list with one chunk) falls back to :func:`build_cross` (the same result,
+    on one thread)."""
+    spi, spj, spc = nl.spare
+    pi, pj, pc = nl.pi, nl.pj, nl.pc
+    n = pos.shape[0]
+    nch = (n + CROSS_CHUNK - 1) // CROSS_CHUNK
+    stride = (pi.shape[0] - start) // max(nch, 1)
+    if nch < 2 or stride < 2 or spi.shape[0] != pi.shape[0]:  # the shares must fit in spare as well
+        return build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start)
+    lens = np.empty(nch, dtype=np.int64)
+    for q in prange(nch):
+        b = start + q * stride
+        lo = q * CROSS_CHUNK
+        lens[q] = _cross_pairs(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, lo, min(lo + CROSS_CHUNK, n), b,
+                               b + stride - 1, pi, pj, pc) - b
+    at = np.empty(nch + 1, dtype=np.int64)
+    at[0] = start
+    for q in range(nch):
+        if lens[q] >= stride:  # its last slot may hold a candidate written over a pair
+            return build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start)
+        at[q + 1] = at[q] + lens[q]
+    for q in prange(nch):  # below nch x stride <= what is left of the capacity: every pair fits
+        b = start + q * stride
+        o = at[q]
+        for k in range(lens[q]):
+            spi[o + k] = pi[b + k]
+            spj[o + k] = pj[b + k]
+            spc[o + k] = pc[b + k]
+    return at[nch] - start
 
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
@@ -888,11 +946,13 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
     return mode, nb + nc
 
 
-#: the threaded twins (engine.threads): the bulk search strip by strip at once, and
-#: :func:`try_refresh` calling it -- the time loop's and FIRE's threaded twins call that; the
-#: same bits as the one-thread kernels on any number of threads
+#: the threaded twins (engine.threads): the bulk search strip by strip at once, the plane part's
+#: chunk by chunk, and :func:`try_refresh` calling them -- the time loop's and FIRE's threaded
+#: twins call that; the same bits as the one-thread kernels on any number of threads
 build_threaded = threaded(build_parallel, "build_threaded", wrapper=False)
-try_refresh_threaded = threaded(try_refresh.py_func, "try_refresh_threaded", loops=False, build=build_threaded)
+build_cross_threaded = threaded(build_cross_parallel, "build_cross_threaded", wrapper=False)
+try_refresh_threaded = threaded(try_refresh.py_func, "try_refresh_threaded", loops=False, build=build_threaded,
+                                build_cross=build_cross_threaded)
 
 
 def ahead():

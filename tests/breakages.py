@@ -117,6 +117,15 @@ BREAKAGES = [
     ("list_cross_test_skips_zone", "neighbour list", "engine/partition.py", "        if use_skip and skip[i]:\n            continue\n        dx = pos[i, 0] - ref_pos[i, 0]",
      "        if skip[i]:\n            continue\n        dx = pos[i, 0] - ref_pos[i, 0]", [T_PARTITION],
      "the plane part's staleness test ignores the plane particles"),
+    ("list_threaded_plane_chunk_edge", "neighbour list", "engine/partition.py",
+     "lo, min(lo + CROSS_CHUNK, n), b,", "lo, min(lo + CROSS_CHUNK - 1, n), b,", [T_PARTITION],
+     "the threaded plane search skips the last particle of each chunk"),
+    ("list_threaded_plane_no_fallback", "neighbour list", "engine/partition.py",
+     "        if lens[q] >= stride:  # its last slot may hold a candidate written over a pair\n"
+     "            return build_cross(",
+     "        if lens[q] >= 10 * stride:  # its last slot may hold a candidate written over a pair\n"
+     "            return build_cross(", [T_PARTITION],
+     "a chunk of the threaded plane search that outgrows its share overwrites the next one's pairs"),
     # -- observables
     ("stress_sign", "observables", "engine/observe.py", "    sxy = -wxy / area\n", "    sxy = wxy / area\n",
      ["tests/engine/test_physics.py", T_REGRESSION], "sigma_xy with the wrong sign"),

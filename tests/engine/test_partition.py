@@ -170,20 +170,27 @@ def test_a_run_restored_while_the_plane_part_holds_zoned_particles_continues_bit
     assert (a.n_builds, a.n_cross_builds) == (b.n_builds, b.n_cross_builds)
 
 
-def _twin_lists(n, L, banded, seed):
+def _twin_lists(n, L, banded, seed, capacity=None):
     """Two equal lists of ``n`` random disks (area fraction ~0.9; ``banded``: half of them
     crowded into the middle fifth of the box height, so that its strips hold most pairs), with
-    the exclusions of a chain through the first 64; their positions, radii and a generator."""
+    the exclusions of a chain through the first 64; their positions, radii and a generator.
+    The first and last particle of every chunk of the threaded plane search (``CROSS_CHUNK``
+    indices) sit in the rows at the sliding plane, so that a chunk's search must start and end
+    with them."""
+    from chainshear.engine.partition import CROSS_CHUNK
+
     pos, rad = random_config(n, L, seed)
     rng = np.random.default_rng(seed + 1)
     if banded:
         pos[64: n // 2, 1] = L * (0.4 + 0.2 * rng.random(n // 2 - 64))
+    edges = np.r_[np.arange(CROSS_CHUNK, n, CROSS_CHUNK) - 1, np.arange(CROSS_CHUNK, n, CROSS_CHUNK)]
+    pos[edges, 1] = rng.uniform(0.0, 1.0, edges.size) % L  # the bottom cell row (cells are >= 2 r_max + skin high)
     prev = np.full(n, -1, dtype=np.int32)
     nxt = np.full(n, -1, dtype=np.int32)
     nxt[:63] = np.arange(1, 64)
     prev[1:64] = np.arange(0, 63)
-    one, three = (NeighborList(n, L, L, rad.max(), 1.0, excl_prev=prev.copy(), excl_next=nxt.copy(),
-                               fast_deviation=0.25) for _ in range(2))
+    one, three = (NeighborList(n, L, L, rad.max(), 1.0, capacity=capacity, excl_prev=prev.copy(),
+                               excl_next=nxt.copy(), fast_deviation=0.25) for _ in range(2))
     return one, three, pos, rad, rng
 
 
@@ -205,11 +212,12 @@ def _same_bits(a, b):
 
 @pytest.mark.parametrize("banded", [False, True], ids=["even", "banded"])
 def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(banded):
-    """``try_refresh_threaded`` (the bulk search strip by strip at once; engine.partition)
-    keeps the list ``try_refresh`` keeps, bit for bit,
+    """``try_refresh_threaded`` (the bulk search strip by strip, the plane part's chunk by
+    chunk, at once; engine.partition) keeps the list ``try_refresh`` keeps, bit for bit,
     through full rebuilds, plane-part rebuilds, particles joining the plane part and staleness
     tests, on 3 threads: with every strip's pairs in its share of the spare arrays (even), and
-    with a strip too crowded for its share (banded: the search falls back to one thread)."""
+    with a strip too crowded for its share (banded: the bulk search falls back to one thread).
+    The plane part's chunks fit their shares in both (the fallback: the next test)."""
     from chainshear.engine.partition import CHECK, CROSS, FULL, try_refresh, try_refresh_threaded
     from chainshear.engine.threads import using
 
@@ -247,6 +255,8 @@ def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(ban
         zoned = max(zoned, int(three.zone[:64].sum()))
         if what == FULL:
             biggest = max(biggest, int(np.diff(three.blocks.bulk[: strips + 1]).max()))
+        if what != CHECK:
+            assert _crowded_chunk(three) < 0, "a chunk outgrew its share: the threaded plane search was not tested"
     assert seen == {int(CHECK), int(CROSS), int(FULL)}, f"not every kind of refresh happened: {seen}"
     assert zoned > 32, "the chain never joined the plane part"
     stride = three.spare.pi.shape[0] // strips
@@ -254,3 +264,38 @@ def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(ban
         assert biggest >= stride, "every strip fitted its share: the fallback was not tested"
     else:
         assert biggest < stride, "a strip outgrew its share: the threaded search was not tested"
+
+
+def _crowded_chunk(nl):
+    """How many pairs the plane part's most crowded search chunk (``CROSS_CHUNK`` particle
+    indices) has beyond its share of the threaded search (>= 0: it fell back to one thread)."""
+    from chainshear.engine.partition import CROSS_CHUNK
+
+    nb, nc = (int(c) for c in nl.counts)
+    nch = -(-nl.zone.shape[0] // CROSS_CHUNK)
+    per_chunk = np.bincount(nl.pi[nb: nb + nc] // CROSS_CHUNK, minlength=nch)  # pi: the zone particle searched from
+    return int(per_chunk.max()) - (nl.pi.shape[0] - nb) // nch
+
+
+def test_the_threaded_plane_search_falls_back_to_the_one_thread_bits_when_a_chunk_outgrows_its_share():
+    """A list whose capacity leaves the plane part's search little more than its pairs: its
+    chunks' shares are then smaller than the most crowded chunk's pairs, and
+    ``try_refresh_threaded`` falls back to the one-thread search with the same bits."""
+    from chainshear.engine.partition import CROSS, FULL, try_refresh, try_refresh_threaded
+    from chainshear.engine.threads import using
+
+    n = 16384
+    L = float(np.sqrt(n * np.pi * 1.2 ** 2 / 0.9))
+    probe, _, pos, rad, rng = _twin_lists(n, L, False, seed=5)
+    offset, strain = 0.3 * L, 0.3
+    what, need = try_refresh(probe.t, pos, rad, L, L, offset, strain, FULL)
+    assert need <= probe.pi.shape[0]
+    one, three, *_ = _twin_lists(n, L, False, seed=5, capacity=need + 8)
+    for mode in (FULL, CROSS):
+        what, need = try_refresh(one.t, pos, rad, L, L, offset, strain, mode)
+        with using(3):
+            assert tuple(try_refresh_threaded(three.t, pos, rad, L, L, offset, strain, mode)) == (what, need)
+        assert need <= one.pi.shape[0], "the tight list did not fit"
+        _same_bits(one, three)
+        assert _crowded_chunk(three) >= 0, "every chunk fitted its share: the fallback was not tested"
+        pos[:, 1] = (pos[:, 1] + rng.normal(0, 1e-3, n)) % L  # the plane part again, at moved positions
