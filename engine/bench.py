@@ -20,6 +20,7 @@
 Timings are the best of several repeats: this machine's speed varies from run to run.
 """
 
+import contextlib
 import math
 import os
 import subprocess
@@ -211,9 +212,13 @@ print(time.perf_counter() - t)
 """
 
 
-def _side_by_side(scene, packing, n=2):
-    """Wall times of ``n`` one-thread whole runs of ``scene`` started at once in ``n`` processes
-    (what the machine's cores deliver to independent tasks, the ceiling of threads)."""
+@contextlib.contextmanager
+def _processes(scene, packing):
+    """A function ``times(k)``: the wall times of ``k`` one-thread whole runs of ``scene`` (from
+    ``packing``) started at once in ``k`` fresh processes, each after its own warm-up.
+    ``times(1)`` is one such run alone, ``times(2)`` two side by side: their ratio is what the
+    machine's cores deliver to independent tasks (the ceiling of threads), measured like with
+    like, both in fresh processes."""
     import json
 
     with tempfile.TemporaryDirectory(prefix="chainshear-bench-") as tmp:
@@ -221,11 +226,17 @@ def _side_by_side(scene, packing, n=2):
         with open(sp, "w") as fh:
             json.dump(scene.to_dict(), fh)
         np.savez(pp, **packing.to_arrays())
-        marks = [os.path.join(tmp, f"p{k}") for k in range(n)]
         env = dict(os.environ, NUMBA_NUM_THREADS="1")
-        procs = [subprocess.Popen([sys.executable, "-c", _SIDE_BY_SIDE, sp, pp, m, *marks], stdout=subprocess.PIPE,
-                                  text=True, env=env) for m in marks]
-        return [float(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
+        launched = [0]
+
+        def times(k):
+            marks = [os.path.join(tmp, f"p{launched[0] + j}") for j in range(k)]
+            launched[0] += k
+            procs = [subprocess.Popen([sys.executable, "-c", _SIDE_BY_SIDE, sp, pp, m, *marks], stdout=subprocess.PIPE,
+                                      text=True, env=env) for m in marks]
+            return [float(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
+
+        yield times
 
 
 def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_lammps=True, repeat=1, dt=None,
@@ -246,10 +257,11 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
     top = max(threads)
     print(f"Whole runs from rest to strain {strain}, rate {rate:g}, dt = {dt or '0.005 (0.0025 from N = 262144)'}, "
           f"observables off, on {', '.join(map(str, threads))} "
-          f"threads; 'ceiling': {top} one-thread runs side by side in {top} processes (their throughput over one run's); "
-          f"'efficiency': the speed-up on {top} threads over the ceiling"
+          f"threads; 'ceiling': {top} one-thread runs side by side in {top} fresh processes, their throughput over "
+          f"one such run's alone; 'efficiency': the speed-up on {top} threads over the ceiling"
+          + (" (in brackets: its range over the rounds)" if repeat > 1 else "")
           + (f"; LAMMPS {lmp.version()} on 1 and {top} MPI ranks (mpiexec, start-up included), the same packing"
-             if vs_lammps else "") + (f"; medians of {repeat} alternating runs" if repeat > 1 else ""))
+             if vs_lammps else "") + (f"; medians of {repeat} rounds, each of every measurement in turn" if repeat > 1 else ""))
     head = f"  {'scene':22s} {'prep [s]':>8s}" + "".join(f" {f'{k} thr [s]':>10s}" for k in threads)
     head += f" {'speed-up':>8s} {'ceiling':>7s} {'effic.':>6s}"
     if vs_lammps:
@@ -280,31 +292,48 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
             t0 = time.perf_counter()
             pk = prepare(scene, threads=top)
             prep = time.perf_counter() - t0
+            # every round measures each figure once, one after the other, so that the VM's drift
+            # (its cores' speed moves by tens of percent within minutes) falls on all of them alike
+            lammps = vs_lammps and not scene.protocol.ramp
             walls = {k: [] for k in threads}
-            for _ in range(repeat):
-                for k in threads:
-                    t0 = time.perf_counter()
-                    run(scene, packing=pk, threads=k)
-                    walls[k].append(time.perf_counter() - t0)
+            alone, side, lmp_walls, lmp_error = [], [], {1: [], top: []}, None
+            with _processes(scene, pk) as times:
+                for _ in range(repeat):
+                    for k in threads:
+                        t0 = time.perf_counter()
+                        run(scene, packing=pk, threads=k)
+                        walls[k].append(time.perf_counter() - t0)
+                    alone.append(times(1)[0])
+                    side.append(max(times(top)))
+                    if lammps and lmp_error is None:
+                        try:
+                            for r in (1, top):
+                                lmp_walls[r].append(lmp.shear_on_ranks(scene, pk, r))
+                        except RuntimeError as err:  # a LAMMPS failure is LAMMPS' figure missing, not the table's
+                            lmp_error = str(err)
             med = {k: float(np.median(v)) for k, v in walls.items()}
-            pair = _side_by_side(scene, pk, top)
-            ceiling = top * med[1] / max(pair)
+            ceiling = top * float(np.median(alone)) / float(np.median(side))
             speedup = med[1] / med[top]
-            row = {"scene": label, "n": n, "prep": prep, "walls": walls, "side_by_side": pair, "ceiling": ceiling,
-                   "speedup": speedup, "efficiency": speedup / ceiling}
+            per_round = [(a / b) / (top * c / d) for a, b, c, d in zip(walls[1], walls[top], alone, side)]
+            row = {"scene": label, "n": n, "prep": prep, "walls": walls, "alone": alone, "side_by_side": side,
+                   "ceiling": ceiling, "speedup": speedup, "efficiency": speedup / ceiling,
+                   "efficiency_rounds": per_round}
             line = f"  {label:22s} {prep:8.1f}" + "".join(f" {med[k]:10.2f}" for k in threads)
             line += f" {speedup:7.2f}x {ceiling:6.2f}x {100 * speedup / ceiling:5.0f}%"
+            if repeat > 1:
+                line += f" ({100 * min(per_round):.0f}-{100 * max(per_round):.0f} %)"
             if vs_lammps and scene.protocol.ramp:
                 line += "  LAMMPS: not run (fix deform has no ramped start)"
-            elif vs_lammps:
-                try:
-                    l1 = lmp.shear_on_ranks(scene, pk, 1)
-                    lk = lmp.shear_on_ranks(scene, pk, top)
-                    row.update(lammps={1: l1, top: lk}, vs_lammps=lk / med[top])
-                    line += f" {l1:9.2f} {lk:9.2f} {lk / med[top]:8.2f}x"
-                except RuntimeError as err:  # a LAMMPS failure is LAMMPS' figure missing, not the table's
-                    row.update(lammps_error=str(err))
-                    line += f"  LAMMPS: {err}"
+            elif lmp_error is not None:
+                row.update(lammps_error=lmp_error)
+                line += f"  LAMMPS: {lmp_error}"
+            elif lammps:
+                l1, lk = (float(np.median(lmp_walls[r])) for r in (1, top))
+                pair = [b / a for a, b in zip(walls[top], lmp_walls[top])]
+                row.update(lammps={1: l1, top: lk}, lammps_runs=lmp_walls, vs_lammps=lk / med[top], vs_lammps_rounds=pair)
+                line += f" {l1:9.2f} {lk:9.2f} {lk / med[top]:8.2f}x"
+                if repeat > 1:
+                    line += f" ({min(pair):.2f}-{max(pair):.2f}x)"
             print(line, flush=True)
             rows.append(row)
     print()
