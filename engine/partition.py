@@ -68,7 +68,7 @@ from .threads import threaded
 #: separate specialisation of ``try_refresh`` for every literal mode a caller passes (three per kernel
 #: set, ~1.6 s of a first run's compilation each); an ``int64`` constant shares one.
 CHECK, CROSS, FULL = np.int64(0), np.int64(1), np.int64(2)
-# Kernels that only other kernels call (fill_cells, build, build_cross, set_reference, slack,
+# Kernels that only other kernels call (fill_cells, fill_zone_cells, build, build_cross, set_reference, slack,
 # zone_fast) are compiled without numba's CPython wrapper (``no_cpython_wrapper=True``): the
 # wrapper unboxes every array of the ``NList`` argument from Python objects, and for a structure
 # of ~30 arrays that code roughly doubled each kernel's compile time.  Calling one of them from
@@ -322,6 +322,59 @@ def fill_cells(nl, pos, rad, Lx, Ly):
         cursor[c] = start[c]
     for i in range(n):
         c = cell[i]
+        m = cursor[c]
+        cursor[c] = m + 1
+        order[m] = i
+        rank[i] = m
+        sx[m] = pos[i, 0]
+        sy[m] = pos[i, 1]
+        sr[m] = rad[i]
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def fill_zone_cells(nl, pos, rad, Lx, Ly):
+    """:func:`fill_cells` for the plane part's search alone (a ``CROSS`` rebuild): only the cell
+    rows within one row of a zone particle are filled, each of their cells with the particles
+    :func:`fill_cells` puts there, in the same order; the other cells are left empty (their
+    particles' ``cell`` is -1).  What :func:`build_cross` and :func:`set_labels` (``only_zone``)
+    read is therefore what :func:`fill_cells` gives them -- the same pairs in the same order --
+    while the sort moves only the few rows at the sliding plane (and those of particles that
+    joined the plane part) instead of every particle."""
+    ncx, ncy = nl.ncx, nl.ncy
+    start, cursor, cell, order, rank, sx, sy, sr, _ = nl.cells
+    zone = nl.zone
+    cw = Lx / ncx
+    ch = Ly / ncy
+    n = pos.shape[0]
+    near = np.zeros(ncy, dtype=np.bool_)
+    for i in range(n):
+        if zone[i]:
+            cy = min(int(pos[i, 1] / ch), ncy - 1)  # the row build_cross searches around, as it computes it
+            near[cy] = True
+            near[cy - 1 if cy > 0 else ncy - 1] = True
+            near[cy + 1 if cy < ncy - 1 else 0] = True
+    for i in range(n):  # each particle's row first: a loop without branches (vectorised)
+        cell[i] = min(int(pos[i, 1] / ch), ncy - 1)
+    start[:] = 0
+    for i in range(n):
+        cy = cell[i]
+        c = -1
+        if near[cy]:
+            c = cy * ncx + min(int(pos[i, 0] / cw), ncx - 1)
+            start[c + 1] += 1
+        cell[i] = c
+    for r in range(ncy):  # the slots' offsets; a row far from the zone holds none
+        c0 = r * ncx
+        if near[r]:
+            for c in range(c0, c0 + ncx):
+                start[c + 1] += start[c]
+                cursor[c] = start[c]
+        else:
+            start[c0 + 1: c0 + ncx + 1] = start[c0]
+    for i in range(n):
+        c = cell[i]
+        if c < 0:
+            continue
         m = cursor[c]
         cursor[c] = m + 1
         order[m] = i
@@ -918,9 +971,9 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
                 mode = CROSS
         if mode == CHECK:
             return CHECK, counts[0] + counts[1]
-    fill_cells(nl, pos, rad, Lx, Ly)
     ch = Ly / ncy
     if mode == FULL:
+        fill_cells(nl, pos, rad, Lx, Ly)
         for i in range(pos.shape[0]):
             r = min(int(pos[i, 1] / ch), ncy - 1)
             zone[i] = r < nl.plane_rows or r >= ncy - nl.plane_rows
@@ -928,6 +981,7 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
         group(nl)
         nb = build(nl, pos, rad, Lx, Ly, offset, zone, nl.excl_prev, nl.excl_next, FROM_START)
     else:
+        fill_zone_cells(nl, pos, rad, Lx, Ly)
         set_labels(nl, ONLY_ZONE)
         nb = counts[0]
     nc = build_cross(nl, pos, rad, Lx, Ly, offset, nl.excl_prev, nl.excl_next, nb)
@@ -973,6 +1027,7 @@ def ahead():
     ref_t, excl, mask = typeof(t.bulk), typeof(t.excl_prev), typeof(t.zone)
     flag, seg = typeof(ONLY_ZONE), typeof(t.blocks.cross)
     return [("fill_cells", fill_cells, (ref, pos, rad, x, x)),
+            ("fill_zone_cells", fill_zone_cells, (ref, pos, rad, x, x)),
             ("set_labels", set_labels, (ref, flag)),
             ("group", group, (ref,)),
             ("build", build, (ref, pos, rad, x, x, x, mask, excl, excl, k)),

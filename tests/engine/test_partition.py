@@ -224,32 +224,12 @@ def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(ban
     n = 16384
     L = float(np.sqrt(n * np.pi * 1.2 ** 2 / 0.9))
     one, three, pos, rad, rng = _twin_lists(n, L, banded, seed=4)
-
-    def refresh(nl, fn, offset, strain, mode):
-        while True:
-            what, need = fn(nl.t, pos, rad, L, L, offset, strain, mode)
-            if need <= nl.pi.shape[0]:
-                return what
-            nl.grow(need)
-            mode = what
-
     seen, zoned, biggest = set(), 0, 0
     strips = three.blocks.first.shape[0] - 1
-    strain = 0.0
-    for step in range(40):
-        strain += 0.0005  # the images move 0.14 a step: the plane part goes stale every few steps
-        offset = (strain * L) % L
-        y = pos[:, 1] / L - 0.5
-        pos[:, 0] = (pos[:, 0] + 0.0005 * L * y * (np.abs(y) > 0.4) + rng.normal(0, 0.02, n)) % L
-        pos[:, 1] = (pos[:, 1] + rng.normal(0, 0.02, n)) % L
-        if step in (5, 15, 30):
-            pos[:64, 0] = (pos[:64, 0] + 0.8) % L  # the "chain" runs ahead of its rows: it joins the plane part
-        mode = FULL if step in (0, 25) else CHECK
-        for nl in (one, three):
-            nl.parts.margin[:] = -1.0  # test both parts at every step
-        what = refresh(one, try_refresh, offset, strain, mode)
+    for offset, strain, mode in _sheared_walk(pos, rng, L, (one, three)):
+        what = _refresh(one, try_refresh, pos, rad, L, offset, strain, mode)
         with using(3):
-            assert refresh(three, try_refresh_threaded, offset, strain, mode) == what
+            assert _refresh(three, try_refresh_threaded, pos, rad, L, offset, strain, mode) == what
         _same_bits(one, three)
         seen.add(int(what))
         zoned = max(zoned, int(three.zone[:64].sum()))
@@ -264,6 +244,71 @@ def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(ban
         assert biggest >= stride, "every strip fitted its share: the fallback was not tested"
     else:
         assert biggest < stride, "a strip outgrew its share: the threaded search was not tested"
+
+
+def _refresh(nl, fn, pos, rad, L, offset, strain, mode):
+    """``fn`` (a ``try_refresh`` kernel) on list ``nl``, growing it until the list fits, as
+    :meth:`NeighborList.refresh` does; returns what was rebuilt."""
+    while True:
+        what, need = fn(nl.t, pos, rad, L, L, offset, strain, mode)
+        if need <= nl.pi.shape[0]:
+            return what
+        nl.grow(need)
+        mode = what
+
+
+def _sheared_walk(pos, rng, L, lists, steps=40):
+    """Forty steps of a sheared random walk of ``pos`` (in place): the rows near the sliding
+    plane sheared, every disk jittered, the first 64 (a "chain") jumping ahead of their rows
+    three times so that they join the plane part, a full rebuild at steps 0 and 25.  Yields
+    (offset, strain, mode) at each step, with both parts of every list in ``lists`` due for
+    their staleness test."""
+    from chainshear.engine.partition import CHECK, FULL
+
+    n = pos.shape[0]
+    strain = 0.0
+    for step in range(steps):
+        strain += 0.0005  # the images move 0.14 a step: the plane part goes stale every few steps
+        y = pos[:, 1] / L - 0.5
+        pos[:, 0] = (pos[:, 0] + 0.0005 * L * y * (np.abs(y) > 0.4) + rng.normal(0, 0.02, n)) % L
+        pos[:, 1] = (pos[:, 1] + rng.normal(0, 0.02, n)) % L
+        if step in (5, 15, 30):
+            pos[:64, 0] = (pos[:64, 0] + 0.8) % L  # the "chain" runs ahead of its rows: it joins the plane part
+        for nl in lists:
+            nl.parts.margin[:] = -1.0  # test both parts at every step
+        yield (strain * L) % L, strain, FULL if step in (0, 25) else CHECK
+
+
+def test_the_plane_part_rebuild_sorts_only_the_rows_it_searches_and_gets_the_full_sorts_list():
+    """A plane-part rebuild sorts into cells only the rows within one row of a zone particle
+    (``fill_zone_cells``): through full and plane-part rebuilds, particles joining the plane
+    part and staleness tests, the list is bit for bit the one a rebuild sorting every particle
+    (``fill_cells``) keeps."""
+    from chainshear.engine import partition as P
+    from chainshear.engine.threads import threaded
+
+    whole_sort = threaded(P.try_refresh.py_func, "try_refresh_whole_sort", loops=False, fill_zone_cells=P.fill_cells)
+    n = 16384
+    L = float(np.sqrt(n * np.pi * 1.2 ** 2 / 0.9))
+    rows, whole, pos, rad, rng = _twin_lists(n, L, False, seed=6)
+    ncx, ncy = rows.ncx, rows.ncy
+    fewest, zoned = ncy, 0
+    for offset, strain, mode in _sheared_walk(pos, rng, L, (rows, whole)):
+        what = _refresh(rows, P.try_refresh, pos, rad, L, offset, strain, mode)
+        assert _refresh(whole, whole_sort, pos, rad, L, offset, strain, mode) == what
+        _same_bits(rows, whole)
+        if what == P.CROSS:
+            row = np.minimum((pos[:, 1] / (L / ncy)).astype(int), ncy - 1)
+            near = np.zeros(ncy, dtype=bool)
+            for d in (-1, 0, 1):
+                near[(row[rows.zone] + d) % ncy] = True
+            per_cell = np.diff(rows.cells.start).reshape(ncy, ncx)
+            assert (per_cell[~near] == 0).all(), "a row far from every zone particle was sorted"
+            assert per_cell[near].sum() == near[row].sum(), "a particle of a row near the zone is missing"
+            fewest = min(fewest, int(near.sum()))
+            zoned = max(zoned, int(rows.zone[:64].sum()))
+    assert zoned > 32, "the chain never joined the plane part"
+    assert fewest < ncy / 4, f"every plane-part rebuild sorted {fewest} of {ncy} rows or more"
 
 
 def _crowded_chunk(nl):
