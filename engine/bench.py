@@ -293,21 +293,26 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
             pk = prepare(scene, threads=top)
             prep = time.perf_counter() - t0
             # every round measures each figure once, one after the other, so that the VM's drift
-            # (its cores' speed moves by tens of percent within minutes) falls on all of them alike
+            # (its cores' speed moves by tens of percent within minutes) falls on all of them
+            # alike; the runs on several threads right after the side-by-side ones, most threads
+            # first, so that each figure on several cores starts with those cores busy, as the
+            # side-by-side runs do after their processes' start-up (on the 2-core VM of
+            # docs/measured/threads.md a 2-thread run right after a 1-thread one took 0.96-1.57 s,
+            # right after another 2-thread run 0.96-1.00 s: a core that idled runs slower at first)
             lammps = vs_lammps and not scene.protocol.ramp
             walls = {k: [] for k in threads}
             alone, side, lmp_walls, lmp_error = [], [], {1: [], top: []}, None
             with _processes(scene, pk) as times:
                 for _ in range(repeat):
-                    for k in threads:
+                    side.append(max(times(top)))
+                    for k in sorted(threads, reverse=True):
                         t0 = time.perf_counter()
                         run(scene, packing=pk, threads=k)
                         walls[k].append(time.perf_counter() - t0)
                     alone.append(times(1)[0])
-                    side.append(max(times(top)))
                     if lammps and lmp_error is None:
                         try:
-                            for r in (1, top):
+                            for r in (top, 1):
                                 lmp_walls[r].append(lmp.shear_on_ranks(scene, pk, r))
                         except RuntimeError as err:  # a LAMMPS failure is LAMMPS' figure missing, not the table's
                             lmp_error = str(err)
