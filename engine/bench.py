@@ -259,7 +259,8 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
           f"observables off, on {', '.join(map(str, threads))} "
           f"threads; 'ceiling': {top} one-thread runs side by side in {top} fresh processes, their throughput over "
           f"one such run's alone; 'efficiency': the speed-up on {top} threads over the ceiling"
-          + (" (in brackets: its range over the rounds)" if repeat > 1 else "")
+          + (" (each round's from its own figures; their medians, and in brackets the efficiency's range)"
+             if repeat > 1 else "")
           + (f"; LAMMPS {lmp.version()} on 1 and {top} MPI ranks (mpiexec, start-up included), the same packing"
              if vs_lammps else "") + (f"; medians of {repeat} rounds, each of every measurement in turn" if repeat > 1 else ""))
     head = f"  {'scene':22s} {'prep [s]':>8s}" + "".join(f" {f'{k} thr [s]':>10s}" for k in threads)
@@ -316,15 +317,17 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
                                 lmp_walls[r].append(lmp.shear_on_ranks(scene, pk, r))
                         except RuntimeError as err:  # a LAMMPS failure is LAMMPS' figure missing, not the table's
                             lmp_error = str(err)
+            # each round's speed-up, ceiling and efficiency from its own figures, then their
+            # medians: a figure never divides one round's time by another round's
             med = {k: float(np.median(v)) for k, v in walls.items()}
-            ceiling = top * float(np.median(alone)) / float(np.median(side))
-            speedup = med[1] / med[top]
-            per_round = [(a / b) / (top * c / d) for a, b, c, d in zip(walls[1], walls[top], alone, side)]
+            speedups = [a / b for a, b in zip(walls[1], walls[top])]
+            ceilings = [top * c / d for c, d in zip(alone, side)]
+            per_round = [a / b for a, b in zip(speedups, ceilings)]
+            speedup, ceiling, efficiency = (float(np.median(v)) for v in (speedups, ceilings, per_round))
             row = {"scene": label, "n": n, "prep": prep, "walls": walls, "alone": alone, "side_by_side": side,
-                   "ceiling": ceiling, "speedup": speedup, "efficiency": speedup / ceiling,
-                   "efficiency_rounds": per_round}
+                   "ceiling": ceiling, "speedup": speedup, "efficiency": efficiency, "efficiency_rounds": per_round}
             line = f"  {label:22s} {prep:8.1f}" + "".join(f" {med[k]:10.2f}" for k in threads)
-            line += f" {speedup:7.2f}x {ceiling:6.2f}x {100 * speedup / ceiling:5.0f}%"
+            line += f" {speedup:7.2f}x {ceiling:6.2f}x {100 * efficiency:5.0f}%"
             if repeat > 1:
                 line += f" ({100 * min(per_round):.0f}-{100 * max(per_round):.0f} %)"
             if vs_lammps and scene.protocol.ramp:
@@ -335,8 +338,9 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
             elif lammps:
                 l1, lk = (float(np.median(lmp_walls[r])) for r in (1, top))
                 pair = [b / a for a, b in zip(walls[top], lmp_walls[top])]
-                row.update(lammps={1: l1, top: lk}, lammps_runs=lmp_walls, vs_lammps=lk / med[top], vs_lammps_rounds=pair)
-                line += f" {l1:9.2f} {lk:9.2f} {lk / med[top]:8.2f}x"
+                ratio = float(np.median(pair))
+                row.update(lammps={1: l1, top: lk}, lammps_runs=lmp_walls, vs_lammps=ratio, vs_lammps_rounds=pair)
+                line += f" {l1:9.2f} {lk:9.2f} {ratio:8.2f}x"
                 if repeat > 1:
                     line += f" ({min(pair):.2f}-{max(pair):.2f}x)"
             print(line, flush=True)

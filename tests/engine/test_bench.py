@@ -24,10 +24,11 @@ def test_thread_scaling_measures_every_figure_in_every_round(capsys):
     (row,) = rows
     assert [len(row["walls"][k]) for k in (1, 2)] == [2, 2] and len(row["alone"]) == len(row["side_by_side"]) == 2
     assert all(t > 0 for t in row["alone"] + row["side_by_side"])
-    assert row["ceiling"] == pytest.approx(2 * np.median(row["alone"]) / np.median(row["side_by_side"]))
-    speedup = np.median(row["walls"][1]) / np.median(row["walls"][2])
-    assert row["efficiency"] == pytest.approx(speedup / row["ceiling"])
-    assert len(row["efficiency_rounds"]) == 2
+    ceilings = [2 * a / s for a, s in zip(row["alone"], row["side_by_side"])]
+    speedups = [a / b for a, b in zip(row["walls"][1], row["walls"][2])]
+    assert row["ceiling"] == pytest.approx(np.median(ceilings)) and row["speedup"] == pytest.approx(np.median(speedups))
+    assert row["efficiency_rounds"] == pytest.approx([s / c for s, c in zip(speedups, ceilings)])
+    assert row["efficiency"] == pytest.approx(np.median(row["efficiency_rounds"]))
     out = capsys.readouterr().out
     lo, hi = (round(100 * f) for f in sorted(row["efficiency_rounds"]))
     assert f"({lo}-{hi} %)" in out and "N = 1024, no chain" in out
