@@ -950,7 +950,8 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
     quickly; it is small and rebuilt alone, while the bulk part is rebuilt only when the
     bulk's own motion needs it (its staleness test ignores the zone particles).  When the bulk
     goes stale because a few particles run ahead of their rows (a chain dragging disks), those
-    join the zone instead (:func:`zone_fast`) and only the cross part is rebuilt.
+    join the zone instead (:func:`zone_fast`) and only the cross part is rebuilt.  A cross
+    rebuild sorts into cells only the rows its search reads (:func:`fill_zone_cells`).
 
     ``margin`` holds each part's remaining slack (length): the caller lowers it every step by
     the most any pair can have moved (from the largest speeds and the offset change), and
