@@ -300,12 +300,30 @@ class NeighborList:
         self.parts.pc[:n] = st["nl_pc"]
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _place(cells, pos, rad):
+    """The counting sort's last pass: each particle with a cell (``cell`` >= 0) into the next
+    free slot of its cell (from ``cursor``), in increasing index, with its position and radius."""
+    _, cursor, cell, order, rank, sx, sy, sr, _ = cells
+    for i in range(pos.shape[0]):
+        c = cell[i]
+        if c < 0:
+            continue
+        m = cursor[c]
+        cursor[c] = m + 1
+        order[m] = i
+        rank[i] = m
+        sx[m] = pos[i, 0]
+        sy[m] = pos[i, 1]
+        sr[m] = rad[i]
+
+
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def fill_cells(nl, pos, rad, Lx, Ly):
     """Sort the particles by cell (:class:`Cells`): stable, so each cell lists its particles in
     increasing index order -- the order the pair search, and so the pair list, depends on."""
     ncx, ncy = nl.ncx, nl.ncy
-    start, cursor, cell, order, rank, sx, sy, sr, _ = nl.cells
+    start, cursor, cell = nl.cells.start, nl.cells.cursor, nl.cells.cell
     cw = Lx / ncx
     ch = Ly / ncy
     ncells = ncx * ncy
@@ -320,15 +338,7 @@ def fill_cells(nl, pos, rad, Lx, Ly):
     for c in range(ncells):
         start[c + 1] += start[c]
         cursor[c] = start[c]
-    for i in range(n):
-        c = cell[i]
-        m = cursor[c]
-        cursor[c] = m + 1
-        order[m] = i
-        rank[i] = m
-        sx[m] = pos[i, 0]
-        sy[m] = pos[i, 1]
-        sr[m] = rad[i]
+    _place(nl.cells, pos, rad)
 
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
@@ -341,7 +351,7 @@ def fill_zone_cells(nl, pos, rad, Lx, Ly):
     while the sort moves only the few rows at the sliding plane (and those of particles that
     joined the plane part) instead of every particle."""
     ncx, ncy = nl.ncx, nl.ncy
-    start, cursor, cell, order, rank, sx, sy, sr, _ = nl.cells
+    start, cursor, cell = nl.cells.start, nl.cells.cursor, nl.cells.cell
     zone = nl.zone
     cw = Lx / ncx
     ch = Ly / ncy
@@ -371,17 +381,7 @@ def fill_zone_cells(nl, pos, rad, Lx, Ly):
                 cursor[c] = start[c]
         else:
             start[c0 + 1: c0 + ncx + 1] = start[c0]
-    for i in range(n):
-        c = cell[i]
-        if c < 0:
-            continue
-        m = cursor[c]
-        cursor[c] = m + 1
-        order[m] = i
-        rank[i] = m
-        sx[m] = pos[i, 0]
-        sy[m] = pos[i, 1]
-        sr[m] = rad[i]
+    _place(nl.cells, pos, rad)
 
 
 @njit(cache=True, nogil=True, inline="always")
