@@ -21,6 +21,7 @@ Timings are the best of several repeats: this machine's speed varies from run to
 """
 
 import contextlib
+import itertools
 import math
 import os
 import subprocess
@@ -227,11 +228,10 @@ def _processes(scene, packing):
             json.dump(scene.to_dict(), fh)
         np.savez(pp, **packing.to_arrays())
         env = dict(os.environ, NUMBA_NUM_THREADS="1")
-        launched = [0]
+        serial = itertools.count()  # each process its own ready mark
 
         def times(k):
-            marks = [os.path.join(tmp, f"p{launched[0] + j}") for j in range(k)]
-            launched[0] += k
+            marks = [os.path.join(tmp, f"p{next(serial)}") for _ in range(k)]
             procs = [subprocess.Popen([sys.executable, "-c", _SIDE_BY_SIDE, sp, pp, m, *marks], stdout=subprocess.PIPE,
                                       text=True, env=env) for m in marks]
             return [float(p.communicate()[0].strip().splitlines()[-1]) for p in procs]

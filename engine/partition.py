@@ -356,15 +356,15 @@ def fill_zone_cells(nl, pos, rad, Lx, Ly):
     cw = Lx / ncx
     ch = Ly / ncy
     n = pos.shape[0]
+    for i in range(n):  # each particle's row first (as build_cross computes it): a loop without branches
+        cell[i] = min(int(pos[i, 1] / ch), ncy - 1)
     near = np.zeros(ncy, dtype=np.bool_)
     for i in range(n):
         if zone[i]:
-            cy = min(int(pos[i, 1] / ch), ncy - 1)  # the row build_cross searches around, as it computes it
+            cy = cell[i]
             near[cy] = True
             near[cy - 1 if cy > 0 else ncy - 1] = True
             near[cy + 1 if cy < ncy - 1 else 0] = True
-    for i in range(n):  # each particle's row first: a loop without branches (vectorised)
-        cell[i] = min(int(pos[i, 1] / ch), ncy - 1)
     start[:] = 0
     for i in range(n):
         cy = cell[i]
@@ -529,6 +529,36 @@ def _strip_pairs(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, st, c
     return count
 
 
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def _share_offsets(lens, stride, start, at):
+    """Where each unit's pairs go when the threaded searches' shares (``lens`` pairs in shares
+    of ``stride`` slots) are copied one after the other from ``start``: ``at[u]`` for unit u,
+    ``at[units]`` the end.  False when a unit filled its share (its last slot may hold a
+    candidate written over a pair): the caller then searches on one thread."""
+    at[0] = start
+    for u in range(lens.shape[0]):
+        if lens[u] >= stride:
+            return False
+        at[u + 1] = at[u] + lens[u]
+    return True
+
+
+def _copy_shares_source(lens, base, stride, at, spi, spj, spc, pi, pj, pc):
+    """Copy unit u's ``lens[u]`` pairs from slot ``base + u * stride`` of ``spi``/``spj``/``spc``
+    to slot ``at[u]`` of ``pi``/``pj``/``pc`` (other arrays), the units at once."""
+    for u in prange(lens.shape[0]):
+        b = base + u * stride
+        o = at[u]
+        for k in range(lens[u]):
+            pi[o + k] = spi[b + k]
+            pj[o + k] = spj[b + k]
+            pc[o + k] = spc[b + k]
+
+
+#: the copy on numba's threads; only the threaded searches call it
+_copy_shares = threaded(_copy_shares_source, "copy_shares", wrapper=False)
+
+
 def build_parallel(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
     """:func:`build` with its strips searched at once (the source of :data:`build_threaded`):
     each strip writes its pairs into its own share of ``nl.spare`` (capacity / strips), then
@@ -549,22 +579,11 @@ def build_parallel(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, sta
         b = st * stride
         lens[st] = _strip_pairs(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, st, b, b + stride - 1,
                                 spi, spj, spc, lohi[st]) - b
-    count = start
-    for st in range(nstrips):
-        if lens[st] >= stride:  # its last slot may hold a candidate written over a pair
-            return build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start)
-        seg[st] = count
-        count += lens[st]
-    seg[nstrips] = count  # below nstrips x stride <= the capacity: every pair fits
-    seg[nstrips + 1] = count
-    for st in prange(nstrips):
-        b = st * stride
-        o = seg[st]
-        for k in range(lens[st]):
-            pi[o + k] = spi[b + k]
-            pj[o + k] = spj[b + k]
-            pc[o + k] = spc[b + k]
-    return count - start
+    if not _share_offsets(lens, stride, start, seg):
+        return build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start)
+    seg[nstrips + 1] = seg[nstrips]  # the bulk search leaves no pair to the serial rest
+    _copy_shares(lens, 0, stride, seg, spi, spj, spc, pi, pj, pc)
+    return seg[nstrips] - start
 
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
@@ -672,18 +691,9 @@ def build_cross_parallel(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, sta
         lens[q] = _cross_pairs(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, lo, min(lo + CROSS_CHUNK, n), b,
                                b + stride - 1, pi, pj, pc) - b
     at = np.empty(nch + 1, dtype=np.int64)
-    at[0] = start
-    for q in range(nch):
-        if lens[q] >= stride:  # its last slot may hold a candidate written over a pair
-            return build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start)
-        at[q + 1] = at[q] + lens[q]
-    for q in prange(nch):  # below nch x stride <= what is left of the capacity: every pair fits
-        b = start + q * stride
-        o = at[q]
-        for k in range(lens[q]):
-            spi[o + k] = pi[b + k]
-            spj[o + k] = pj[b + k]
-            spc[o + k] = pc[b + k]
+    if not _share_offsets(lens, stride, start, at):
+        return build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start)
+    _copy_shares(lens, start, stride, at, pi, pj, pc, spi, spj, spc)
     return at[nch] - start
 
 

@@ -124,11 +124,10 @@ BREAKAGES = [
      "lo, min(lo + CROSS_CHUNK, n), b,", "lo, min(lo + CROSS_CHUNK - 1, n), b,", [T_PARTITION],
      "the threaded plane search skips the last particle of each chunk"),
     ("list_threaded_plane_no_fallback", "neighbour list", "engine/partition.py",
-     "        if lens[q] >= stride:  # its last slot may hold a candidate written over a pair\n"
-     "            return build_cross(",
-     "        if lens[q] >= 10 * stride:  # its last slot may hold a candidate written over a pair\n"
-     "            return build_cross(", [T_PARTITION],
-     "a chunk of the threaded plane search that outgrows its share overwrites the next one's pairs"),
+     "        if lens[u] >= stride:\n            return False\n",
+     "        if lens[u] >= 10 * stride:\n            return False\n", [T_PARTITION],
+     "a unit of the threaded searches (a chunk of the plane search) that outgrows its share overwrites the next "
+     "one's pairs"),
     # -- observables
     ("stress_sign", "observables", "engine/observe.py", "    sxy = -wxy / area\n", "    sxy = wxy / area\n",
      ["tests/engine/test_physics.py", T_REGRESSION], "sigma_xy with the wrong sign"),
