@@ -330,13 +330,14 @@ fire_threaded = threaded(_fire, "fire_threaded", pair_forces=pair_forces_threade
 
 def ahead():
     """FIRE's helpers every kernel set calls, with the argument types FIRE passes (as
-    :func:`engine.partition.ahead`)."""
+    :func:`engine.partition.ahead`): its sums, its move and the move's wrap."""
     import numba
 
     a2, a1, mask, x, k = (numba.typeof(v) for v in (np.zeros((1, 2)), np.zeros(1), np.zeros(1, dtype=np.bool_), 0.0,
                                                     np.int64(0)))
     return [("fire_sums", _fire_sums, (a2, a2, mask, k, k)),
-            ("fire_move", _fire_move, (a2, a2, a2, a1, k, k, x, x, x, x, x, x))]
+            ("fire_move", _fire_move, (a2, a2, a2, a1, k, k, x, x, x, x, x, x)),
+            ("wrap_range", wrap_range, (a2, a2, k, k, x, x, x, x))]
 
 
 def neighbor_list(scene, rad, Lx, Ly, topology, relax=False):

@@ -39,31 +39,40 @@ def displacement(xi, yi, xj, yj, Lx, Ly, offset):
     return dx, dy
 
 
+@njit(cache=True, nogil=True, inline="always")
+def wrap_one(x, y, vx, Lx, Ly, offset, image_velocity):
+    """One particle's position (x, y) and velocity v_x folded back into the box; returns the new
+    (x, y, v_x).  A particle leaving through the top re-enters at the bottom shifted by -offset
+    in x and -image_velocity in v_x (and the reverse at the bottom); ``image_velocity`` is
+    rate * Ly, the velocity of the images above relative to the box.  Inlined into the loops
+    that call it (the leap-frog step folds it into its own loop)."""
+    if y >= Ly:
+        y = y - Ly
+        x -= offset
+        vx -= image_velocity
+    elif y < 0.0:
+        y = y + Ly
+        x += offset
+        vx += image_velocity
+    if not (0.0 <= x < Lx):  # most particles stay in the box: no division for them
+        x -= Lx * math.floor(x / Lx)
+        if x >= Lx:  # round-off of a tiny negative x
+            x -= Lx
+    if y >= Ly:
+        y -= Ly
+    return x, y, vx
+
+
 @njit(cache=True, nogil=True)
 def wrap_range(pos, vel, lo, hi, Lx, Ly, offset, image_velocity):
-    """Fold particles lo .. hi - 1 back into the box.  A particle leaving through the top
-    re-enters at the bottom shifted by -offset in x and -image_velocity in v_x (and the reverse
-    at the bottom); ``image_velocity`` is rate * Ly, the velocity of the images above relative
-    to the box.  (One call per range, not per particle: a call passing arrays costs numba
-    reference counting, ~6x this loop's time per particle.)"""
+    """Fold particles lo .. hi - 1 back into the box (:func:`wrap_one`).  (One call per range,
+    not per particle: a call passing arrays costs numba reference counting, ~6x this loop's
+    time per particle.)"""
     for i in range(lo, hi):
-        y = pos[i, 1]
-        if y >= Ly:
-            pos[i, 1] = y - Ly
-            pos[i, 0] -= offset
-            vel[i, 0] -= image_velocity
-        elif y < 0.0:
-            pos[i, 1] = y + Ly
-            pos[i, 0] += offset
-            vel[i, 0] += image_velocity
-        x = pos[i, 0]
-        if not (0.0 <= x < Lx):  # most particles stay in the box: no division for them
-            x -= Lx * math.floor(x / Lx)
-            if x >= Lx:  # round-off of a tiny negative x
-                x -= Lx
-            pos[i, 0] = x
-        if pos[i, 1] >= Ly:
-            pos[i, 1] -= Ly
+        x, y, vx = wrap_one(pos[i, 0], pos[i, 1], vel[i, 0], Lx, Ly, offset, image_velocity)
+        pos[i, 0] = x
+        pos[i, 1] = y
+        vel[i, 0] = vx
 
 
 @njit(cache=True, nogil=True)
