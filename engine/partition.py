@@ -17,7 +17,11 @@ of particle i since the build, a_r the mean displacement of row r and D_r the la
 max(skin, g*h - 2 r_max - reach) to come into range, where g is the number of whole rows between the
 two particles' rows and h the row height; the change is at most D_a + D_b + |a_a - a_b| (plus
 the offset change for pairs across the sliding plane).  The list is rebuilt when any row pair
-violates that -- a rigorous test that lets band particles travel far between rebuilds.
+violates that -- a rigorous test that lets band particles travel far between rebuilds.  What
+makes the sliding-plane part stale is mostly the slip across the plane itself, so its test first
+looks at the four rows at the plane alone (:func:`plane_stale`: the same terms, the same bits,
+from ~2 % of the particles at N = 65536) and runs over every particle only when those rows
+cannot tell.
 
 Blocks: sums that threads may share, with the same bits on any number of threads.  The cell
 rows are grouped into strips of ``block_rows`` rows, an even number of strips (or one), fixed by
@@ -41,7 +45,7 @@ with its strips searched at once, each into its own share of ``nl.spare``, then 
 plane part's search by chunks of ``CROSS_CHUNK`` particle indices at once, each into its own
 share of ``pi``/``pj``/``pc`` past the bulk pairs, then copied into ``nl.spare`` in chunk order
 -- the pairs :func:`build_cross` writes, in its order.  The cell sort, the strip grouping, the
-plane part's sort into blocks, the references and the staleness test stay on one thread
+plane part's sort into blocks, the references and the staleness tests stay on one thread
 (threaded twins of the per-particle passes were measured slower or no faster:
 docs/measured/threads.md).
 
@@ -81,8 +85,10 @@ SKIP_MARKED, SKIP_NONE = np.bool_(True), np.bool_(False)
 ONLY_ZONE, EVERY_PARTICLE = np.bool_(True), np.bool_(False)
 FROM_START = np.int64(0)
 
-#: positions, cell rows and strain at a build: the origin of the skin check
-Reference = namedtuple("Reference", ["pos", "row", "strain"])
+#: positions, cell rows and strain at a build: the origin of the skin check; edge (N,) the
+#: particles (increasing index) whose row is one of the four at the sliding plane (rows 0, 1,
+#: ncy - 2, ncy - 1), nedge (1,) how many: what :func:`plane_stale` reads instead of every particle
+Reference = namedtuple("Reference", ["pos", "row", "strain", "edge", "nedge"])
 #: scratch arrays of the skin check: per-row mean displacement (rows, 2), count (rows,),
 #: largest deviation (rows,), and each particle's displacement (N, 2)
 Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
@@ -191,7 +197,17 @@ def _pairs(cap):
 
 
 def _reference(n):
-    return Reference(np.zeros((n, 2)), np.zeros(n, dtype=np.int32), np.zeros(1))
+    return Reference(np.zeros((n, 2)), np.zeros(n, dtype=np.int32), np.zeros(1), np.zeros(n, dtype=np.int32),
+                     np.zeros(1, dtype=np.int64))
+
+
+def set_edges(ref, ncy):
+    """``ref.edge``/``ref.nedge`` from ``ref.row``, as :func:`set_reference` writes them (for a
+    reference restored from a checkpoint, which holds the rows only)."""
+    row = ref.row
+    idx = np.flatnonzero((row < EDGE_ROWS) | (row >= ncy - EDGE_ROWS))
+    ref.edge[: idx.size] = idx
+    ref.nedge[0] = idx.size
 
 
 def _new_parts(n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=None, excl_next=None,
@@ -294,6 +310,8 @@ class NeighborList:
                                           pc=np.empty(cap), spare=_pairs(cap)))
         for key, arr in self._state_arrays().items():
             arr[...] = st[f"nl_{key}"]
+        for ref in (self.parts.bulk, self.parts.cross):  # the rows at the plane's particles, from the rows
+            set_edges(ref, self.parts.ncy)
         n = max(self.npairs, 0)
         self.parts.pi[:n] = st["nl_pi"]
         self.parts.pj[:n] = st["nl_pj"]
@@ -697,10 +715,19 @@ def build_cross_parallel(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, sta
     return at[nch] - start
 
 
+#: the rows on each side of the sliding plane whose particles a reference lists (``edge``) for
+#: :func:`plane_stale`: the two of each side, enough for the row pairs across the plane up to one
+#: whole row apart
+EDGE_ROWS = 2
+
+
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def set_reference(ref, pos, Ly, ncy, strain):
-    """Record positions, rows and strain at a build (the origin of the skin check)."""
+    """Record positions, rows and strain at a build (the origin of the skin check), and the
+    particles of the rows at the sliding plane (``edge``, in increasing index)."""
     ch = Ly / ncy
+    edge = ref.edge
+    ne = 0
     for i in range(pos.shape[0]):
         ref.pos[i, 0] = pos[i, 0]
         ref.pos[i, 1] = pos[i, 1]
@@ -708,7 +735,32 @@ def set_reference(ref, pos, Ly, ncy, strain):
         if r >= ncy:
             r = ncy - 1
         ref.row[i] = r
+        if r < EDGE_ROWS or r >= ncy - EDGE_ROWS:  # a branch rarely taken (~4 rows of ncy)
+            edge[ne] = i
+            ne += 1
+    ref.nedge[0] = ne
     ref.strain[0] = strain
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _since(px, py, rx, ry, Lx, Ly, offset):
+    """A particle's displacement [length] from its reference position (rx, ry) to (px, py), both
+    wrapped into the box: across the top or bottom since the build, its image continues the old
+    frame; then the nearest x image.  Scalars in and out (no array argument to count)."""
+    dx = px - rx
+    dy = py - ry
+    if dy < -0.5 * Ly:  # crossed the top since the build: its image above continues the old frame
+        dy += Ly
+        dx += offset
+    elif dy > 0.5 * Ly:
+        dy -= Ly
+        dx -= offset
+    hx = 0.5 * Lx
+    while dx > hx:
+        dx -= Lx
+    while dx < -hx:
+        dx += Lx
+    return dx, dy
 
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
@@ -727,23 +779,10 @@ def slack(nl, ref, pos, Lx, Ly, offset, strain, skip, use_skip):
     row_cnt[:] = 0.0
     row_dev[:] = 0.0
     n = pos.shape[0]
-    hy = 0.5 * Ly
-    hx = 0.5 * Lx
     for i in range(n):
         if use_skip and skip[i]:
             continue
-        dx = pos[i, 0] - ref_pos[i, 0]
-        dy = pos[i, 1] - ref_pos[i, 1]
-        if dy < -hy:  # crossed the top since the build: its image above continues the old frame
-            dy += Ly
-            dx += offset
-        elif dy > hy:
-            dy -= Ly
-            dx -= offset
-        while dx > hx:
-            dx -= Lx
-        while dx < -hx:
-            dx += Lx
+        dx, dy = _since(pos[i, 0], pos[i, 1], ref_pos[i, 0], ref_pos[i, 1], Lx, Ly, offset)
         disp[i, 0] = dx
         disp[i, 1] = dy
         r = ref_row[i]
@@ -766,8 +805,9 @@ def slack(nl, ref, pos, Lx, Ly, offset, strain, skip, use_skip):
     dmax = 0.0
     amax = 0.0
     least = skin
-    for r in range(nrows):
+    for r in range(nrows):  # every row's, before any early return: the scratch then holds them all
         row_dev[r] = math.sqrt(row_dev[r])
+    for r in range(nrows):
         if row_cnt[r] > 0:
             least = min(least, skin - 2.0 * row_dev[r])
             if least < 0.0:
@@ -801,6 +841,83 @@ def slack(nl, ref, pos, Lx, Ly, offset, strain, skip, use_skip):
                 return least
             g += 1
     return least
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def edge_stats(ref, pos, Lx, Ly, offset, ncy, mean, count, dev):
+    """What :func:`slack` (every particle, none skipped) computes for the four rows at the sliding
+    plane, from those rows' particles alone (``ref.edge``): per row (0, 1, ncy - 2, ncy - 1 as
+    0 .. 3) the mean displacement ``mean`` (4, 2), the particles ``count`` (4,) and the largest
+    deviation from the mean ``dev`` (4,) [length], the same bits (each row's sums in increasing
+    index, as there)."""
+    edge, ne = ref.edge, ref.nedge[0]
+    ref_pos, ref_row = ref.pos, ref.row
+    low = ncy - 2 * EDGE_ROWS  # rows ncy - 2, ncy - 1 -> slots 2, 3
+    mean[:, :] = 0.0
+    count[:] = 0.0
+    dev[:] = 0.0
+    for k in range(ne):
+        i = edge[k]
+        r = ref_row[i]
+        q = r if r < EDGE_ROWS else r - low
+        dx, dy = _since(pos[i, 0], pos[i, 1], ref_pos[i, 0], ref_pos[i, 1], Lx, Ly, offset)
+        mean[q, 0] += dx
+        mean[q, 1] += dy
+        count[q] += 1.0
+    for q in range(2 * EDGE_ROWS):
+        if count[q] > 0:
+            mean[q, 0] /= count[q]
+            mean[q, 1] /= count[q]
+    for k in range(ne):
+        i = edge[k]
+        r = ref_row[i]
+        q = r if r < EDGE_ROWS else r - low
+        dx, dy = _since(pos[i, 0], pos[i, 1], ref_pos[i, 0], ref_pos[i, 1], Lx, Ly, offset)
+        ex = dx - mean[q, 0]
+        ey = dy - mean[q, 1]
+        e2 = ex * ex + ey * ey
+        if e2 > dev[q]:
+            dev[q] = e2
+    for q in range(2 * EDGE_ROWS):
+        dev[q] = math.sqrt(dev[q])
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def plane_stale(nl, ref, pos, Lx, Ly, offset, strain):
+    """True only if :func:`slack` of the plane part (``ref``, no particle skipped) is negative,
+    found from the four rows at the sliding plane alone (:func:`edge_stats`, ~2 % of the
+    particles at N = 65536): the row pairs across the plane at most one whole row apart, each
+    with the offset's change since the build, are terms of :func:`slack`'s minimum with the same
+    bits, and a negative one is reached there (its bound exceeds ``skin``, so :func:`slack`'s
+    search does not stop before it).  False says nothing: run :func:`slack`.  The sliding plane's
+    slip is what makes the plane part stale (at N = 65536 every such test of the runs of
+    docs/measured/threads.md failed there), so the O(N) test runs only when this cannot tell."""
+    ncy = nl.ncy
+    if ncy < 2 * EDGE_ROWS:  # the four rows are not distinct
+        return False
+    mean = np.empty((2 * EDGE_ROWS, 2))
+    count = np.empty(2 * EDGE_ROWS)
+    dev = np.empty(2 * EDGE_ROWS)
+    edge_stats(ref, pos, Lx, Ly, offset, ncy, mean, count, dev)
+    shift = (strain - ref.strain[0]) * Ly  # as in slack
+    h = Ly / ncy
+    top = 2 * EDGE_ROWS - 1  # the slot of row ncy - 1 (EDGE_ROWS = 2: slots 0, 1 rows 0, 1; 2, 3 rows ncy - 2, ncy - 1)
+    for t in range(3):  # (row ncy - 1, row 0), (ncy - 2, 0), (ncy - 1, 1): slots (a, b), g whole rows between
+        a = top if t != 1 else top - 1
+        b = 1 if t == 2 else 0
+        g = 0 if t == 0 else 1
+        if count[a] == 0 or count[b] == 0:
+            continue
+        thresh = max(nl.skin, g * h - 2.0 * nl.r_max - nl.reach)
+        ux = mean[b, 0] + shift - mean[a, 0]
+        ux -= Lx * math.floor(ux / Lx + 0.5)
+        uy = mean[b, 1] - mean[a, 1]
+        need = dev[a] + dev[b] + math.sqrt(ux * ux + uy * uy)
+        # slack's term thresh - need, the same bits; a relative 1e-9 below zero keeps it clear of the
+        # rounding of slack's own stopping bound (which is at least need, computed otherwise)
+        if thresh < need * (1.0 - 1e-9):
+            return True
+    return False
 
 
 #: the often-rebuilt part may take in (:func:`zone_fast`) up to this fraction of all particles
@@ -965,8 +1082,10 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
 
     ``margin`` holds each part's remaining slack (length): the caller lowers it every step by
     the most any pair can have moved (from the largest speeds and the offset change), and
-    the O(N) test (:func:`slack`) runs only when a margin is used up.  ``mode``: CHECK tests
-    the parts whose margin is negative, CROSS or FULL rebuilds without testing."""
+    the O(N) test (:func:`slack`) runs only when a margin is used up -- for the plane part, only
+    when its four rows at the plane do not already show it stale (:func:`plane_stale`).
+    ``mode``: CHECK tests the parts whose margin is negative, CROSS or FULL rebuilds without
+    testing."""
     counts, margin, zone = nl.counts, nl.margin, nl.zone
     ncy = nl.ncy
     if counts[0] < 0:
@@ -977,9 +1096,12 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
             if margin[0] < 0.0:
                 mode = CROSS if zone_fast(nl, pos, Lx, Ly, offset, strain) else FULL
         if mode == CHECK and margin[1] < 0.0:
-            margin[1] = slack(nl, nl.cross, pos, Lx, Ly, offset, strain, zone, SKIP_NONE)
-            if margin[1] < 0.0:
-                mode = CROSS
+            if plane_stale(nl, nl.cross, pos, Lx, Ly, offset, strain):
+                mode = CROSS  # what slack would say, from the rows at the plane
+            else:
+                margin[1] = slack(nl, nl.cross, pos, Lx, Ly, offset, strain, zone, SKIP_NONE)
+                if margin[1] < 0.0:
+                    mode = CROSS
         if mode == CHECK:
             return CHECK, counts[0] + counts[1]
     ch = Ly / ncy
@@ -1046,5 +1168,6 @@ def ahead():
             ("arrange", arrange, (ref, k, k, seg)),
             ("set_reference", set_reference, (ref_t, pos, x, k, x)),
             ("slack", slack, (ref, ref_t, pos, x, x, x, x, mask, flag)),
+            ("plane_stale", plane_stale, (ref, ref_t, pos, x, x, x, x)),
             ("zone_fast", zone_fast, (ref, pos, x, x, x, x)),
             ("as_ref", _as_ref, tuple(typeof(v) for v in t))]

@@ -3,7 +3,7 @@ module): every pair in one part, and an O(N^2) search with the list's own criter
 
 from numba import njit
 
-from chainshear.engine.partition import build, fill_cells
+from chainshear.engine.partition import SKIP_NONE, build, edge_stats, fill_cells, plane_stale, slack
 from chainshear.engine.space import displacement
 
 
@@ -55,3 +55,13 @@ def check_blocks(nl):
     sizes = np.diff(blk.bulk)[:nb] + np.diff(blk.cross)[:nb]
     assert sizes.max() <= 2 * sizes.mean(), f"unbalanced blocks: {sizes.tolist()}"
     return int(blk.bulk[nb + 1] - blk.bulk[nb] + blk.cross[nb + 1] - blk.cross[nb])
+
+
+@njit(cache=True, nogil=True)
+def plane_and_full_tests(nl, ref, pos, Lx, Ly, offset, strain, mean, count, dev):
+    """The plane part's two staleness tests against reference ``ref``: (``plane_stale``, the
+    slack ``slack`` finds with no particle skipped); ``mean``, ``count``, ``dev`` get
+    ``edge_stats``' rows and ``nl.scratch`` slack's (for tests)."""
+    stale = plane_stale(nl, ref, pos, Lx, Ly, offset, strain)
+    edge_stats(ref, pos, Lx, Ly, offset, nl.ncy, mean, count, dev)
+    return stale, slack(nl, ref, pos, Lx, Ly, offset, strain, nl.zone, SKIP_NONE)

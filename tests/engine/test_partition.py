@@ -164,6 +164,9 @@ def test_a_run_restored_while_the_plane_part_holds_zoned_particles_continues_bit
     st = {k: np.array(v, copy=True) for k, v in a.state().items()}
     b = ShearedPacking(scene, pk)
     b.restore(st)
+    for ra, rb in ((a.nl.bulk, b.nl.bulk), (a.nl.cross, b.nl.cross)):  # not in the state: found from the rows
+        k = int(ra.nedge[0])
+        assert int(rb.nedge[0]) == k and ra.edge[:k].tobytes() == rb.edge[:k].tobytes()
     a.advance(700)
     b.advance(700)
     assert a.pos.tobytes() == b.pos.tobytes() and a.vel.tobytes() == b.vel.tobytes()
@@ -194,8 +197,9 @@ def _twin_lists(n, L, banded, seed, capacity=None):
     return one, three, pos, rad, rng
 
 
-def _same_bits(a, b):
-    """Every array of two lists that a later step reads, bit for bit."""
+def _same_bits(a, b, scratch=True):
+    """Every array of two lists that a later step reads, bit for bit (``scratch``: and the
+    staleness test's scratch, which is read only right after the test that wrote it)."""
     ta, tb = a.parts, b.parts
     npairs = a.npairs
     assert npairs == b.npairs > 0
@@ -203,7 +207,7 @@ def _same_bits(a, b):
         assert getattr(ta, name).tobytes() == getattr(tb, name).tobytes(), name
     for name in ("pi", "pj", "pc"):
         assert getattr(ta, name)[:npairs].tobytes() == getattr(tb, name)[:npairs].tobytes(), name
-    for part in ("blocks", "bulk", "cross", "scratch"):
+    for part in ("blocks", "bulk", "cross") + (("scratch",) if scratch else ()):
         for name, x in getattr(ta, part)._asdict().items():
             if (part, name) in (("blocks", "tally"), ("scratch", "disp")):
                 continue  # scratch: written only where a pass does not skip, read only after it
@@ -344,3 +348,78 @@ def test_the_threaded_plane_search_falls_back_to_the_one_thread_bits_when_a_chun
         _same_bits(one, three)
         assert _crowded_chunk(three) >= 0, "every chunk fitted its share: the fallback was not tested"
         pos[:, 1] = (pos[:, 1] + rng.normal(0, 1e-3, n)) % L  # the plane part again, at moved positions
+
+
+def _reference_copy(ref):
+    """A frozen copy of a list's :class:`Reference` (the list goes on renewing its own)."""
+    return type(ref)(*(np.array(x, copy=True) for x in ref))
+
+
+@pytest.mark.parametrize("chain", [False, True], ids=["no chain", "chain"])
+def test_the_plane_rows_test_says_stale_only_where_the_full_test_does_with_its_bits(chain):
+    """``plane_stale`` (the plane part's staleness from the four rows at the sliding plane alone)
+    is True only where ``slack`` over every particle is negative, and the rows' means, counts and
+    deviations it uses are ``slack``'s, bit for bit; tested on references aged 0-40 steps of
+    a sheared run (the list renews its own before they go stale), where the full test both
+    passes and fails, and the rows' test finds most of the failures."""
+    from chainshear.engine.partition import EDGE_ROWS
+    from tests.engine.lists import plane_and_full_tests
+
+    scene = Scene(n_particles=4096, protocol=Protocol(rate=0.05, strain=3.0))
+    if chain:
+        scene = scene.replace(chains=Chains(count=1, length=64))
+    sim = ShearedPacking(scene, prepare(scene))
+    sim.ready()
+    sim.advance(400)
+    nl = sim.nl
+    ncy = nl.ncy
+    rows = np.r_[np.arange(EDGE_ROWS), np.arange(ncy - EDGE_ROWS, ncy)]
+    mean, count, dev = np.empty((2 * EDGE_ROWS, 2)), np.empty(2 * EDGE_ROWS), np.empty(2 * EDGE_ROWS)
+    fired = failed = passed = 0
+    for step in range(400):
+        if step % 40 == 0:
+            ref = _reference_copy(nl.cross)
+        sim.advance(1)
+        stale, least = plane_and_full_tests(nl.t, ref, sim.pos, sim.Lx, sim.Ly, sim.offset(),
+                                            sim.strain_at(sim.step), mean, count, dev)
+        sc = nl.scratch
+        assert count.tobytes() == sc.row_cnt[rows].tobytes()
+        assert mean.tobytes() == sc.row_sum[rows].tobytes() and dev.tobytes() == sc.row_dev[rows].tobytes()
+        if stale:
+            assert least < 0.0, f"step {step}: the rows' test said stale, the full test {least}"
+        fired += stale
+        failed += least < 0.0
+        passed += least >= 0.0
+    assert passed >= 40 and failed >= 40, (passed, failed)
+    assert fired >= 0.9 * failed, f"the rows' test found {fired} of {failed} failures"
+
+
+def test_the_plane_rows_test_keeps_the_bits_of_the_full_test_alone():
+    """A list whose plane part is always tested over every particle (``plane_stale`` replaced by
+    a test that never tells) keeps, bit for bit, the list ``try_refresh`` keeps, through full
+    and plane-part rebuilds, particles joining the plane part and staleness tests; and the
+    rows' test decided some of those rebuilds."""
+    from numba import njit
+
+    from chainshear.engine import partition as P
+    from chainshear.engine.threads import threaded
+
+    @njit(nogil=True)
+    def never(nl, ref, pos, Lx, Ly, offset, strain):
+        return False
+
+    full_test = threaded(P.try_refresh.py_func, "try_refresh_full_test", loops=False, plane_stale=never)
+    stale_now = njit(lambda nl, pos, Lx, Ly, offset, strain: P.plane_stale(nl, nl.cross, pos, Lx, Ly, offset, strain))
+    n = 16384
+    L = float(np.sqrt(n * np.pi * 1.2 ** 2 / 0.9))
+    rows, whole, pos, rad, rng = _twin_lists(n, L, False, seed=8)
+    decided = 0
+    for offset, strain, mode in _sheared_walk(pos, rng, L, (rows, whole)):
+        early = mode == P.CHECK and rows.npairs > 0 and stale_now(rows.t, pos, L, L, offset, strain)
+        what = _refresh(rows, P.try_refresh, pos, rad, L, offset, strain, mode)
+        assert _refresh(whole, full_test, pos, rad, L, offset, strain, mode) == what
+        _same_bits(rows, whole, scratch=False)  # slack's scratch: unwritten where the rows' test decided
+        if early:
+            assert what != P.CHECK
+            decided += what == P.CROSS
+    assert decided >= 5, f"the rows' test decided {decided} plane-part rebuilds"
