@@ -44,10 +44,11 @@ with its strips searched at once, each into its own share of ``nl.spare``, then 
 ``pi``/``pj``/``pc`` in strip order -- the pairs :func:`build` writes, in its order -- and the
 plane part's search by chunks of ``CROSS_CHUNK`` particle indices at once, each into its own
 share of ``pi``/``pj``/``pc`` past the bulk pairs, then copied into ``nl.spare`` in chunk order
--- the pairs :func:`build_cross` writes, in its order.  The cell sort, the strip grouping, the
-plane part's sort into blocks, the references and the staleness tests stay on one thread
-(threaded twins of the per-particle passes were measured slower or no faster:
-docs/measured/threads.md).
+-- the pairs :func:`build_cross` writes, in its order.  Before the searches, the cell sort (with
+the strip labels), the references and the bulk part's compaction write disjoint arrays and run
+at once, as sections (:func:`before_search_parallel`).  Each of these passes, the plane part's
+sort into blocks and the staleness tests stay on one thread (threaded twins of the
+per-particle passes were measured slower or no faster: docs/measured/threads.md).
 
 State travels as one named structure, :class:`NListRef` (a numba ``structref``: one pointer to
 the scalars and the named tuples of arrays of :class:`NList`; the arrays are mutated in place).
@@ -931,14 +932,15 @@ def zone_fast(nl, pos, Lx, Ly, offset, strain):
     row means): instead of rebuilding everything, move the bulk particles that deviate from
     their row's mean displacement by more than ``nl.fast`` x skin -- in a chain scene, the
     beads and the disks they drag -- into the often-rebuilt part.  Their pairs leave the bulk
-    part (a stable compaction: the others keep their order) and the caller rebuilds the cross
-    part, which holds every pair of a zone particle, so each pair is listed once.  Returns
-    False with nothing changed (the caller then rebuilds all) when ``nl.fast`` is 0, no
-    particle qualifies, the part would take in more than ``ZONE_EXTRA`` of all particles, or
-    the bulk would keep less than ``nl.fast`` x skin of slack without them."""
+    part (:func:`compact_bulk`, which the caller runs: a stable compaction, the others keep their
+    order) and the caller rebuilds the cross part, which holds every pair of a zone particle, so
+    each pair is listed once.  Returns False with nothing changed (the caller then rebuilds all)
+    when ``nl.fast`` is 0, no particle qualifies, the part would take in more than
+    ``ZONE_EXTRA`` of all particles, or the bulk would keep less than ``nl.fast`` x skin of
+    slack without them."""
     if nl.fast <= 0.0:
         return False
-    counts, zone, pi, pj, pc = nl.counts, nl.zone, nl.pi, nl.pj, nl.pc
+    zone = nl.zone
     row_sum, disp = nl.scratch.row_sum, nl.scratch.disp
     ref_row = nl.bulk.row
     n = pos.shape[0]
@@ -968,22 +970,82 @@ def zone_fast(nl, pos, Lx, Ly, offset, strain):
         for k in range(nm):
             zone[moved[k]] = False
         return False
-    seg = nl.blocks.bulk
-    out = 0
-    for b in range(seg.shape[0] - 1):  # a stable compaction, block by block
-        lo, hi = seg[b], seg[b + 1]
-        seg[b] = out
-        for p in range(lo, hi):
-            if zone[pi[p]] or zone[pj[p]]:
-                continue
-            pi[out] = pi[p]
-            pj[out] = pj[p]
-            pc[out] = pc[p]
-            out += 1
-    seg[seg.shape[0] - 1] = out
-    counts[0] = out
     nl.margin[0] = left
     return True
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def compact_bulk(nl):
+    """Drop from the bulk part every pair with a zone particle (after :func:`zone_fast`): a
+    stable compaction, block by block, the blocks' offsets and the bulk count following; the
+    pairs before the first dropped one stay where they are, unwritten."""
+    zone, pi, pj, pc = nl.zone, nl.pi, nl.pj, nl.pc
+    seg = nl.blocks.bulk
+    nseg = seg.shape[0] - 1
+    out = 0
+    for b in range(nseg):
+        lo, hi = seg[b], seg[b + 1]
+        seg[b] = out
+        p = lo
+        if out == lo:  # nothing dropped yet: pass over the kept pairs in place
+            while p < hi and not (zone[pi[p]] or zone[pj[p]]):
+                p += 1
+            out = p
+        for q in range(p, hi):
+            i = pi[q]
+            j = pj[q]
+            if zone[i] or zone[j]:
+                continue
+            pi[out] = i
+            pj[out] = j
+            pc[out] = pc[q]
+            out += 1
+    seg[nseg] = out
+    nl.counts[0] = out
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def set_zone(nl, pos, Ly):
+    """The plane part at a full build: the particles of the ``plane_rows`` cell rows on each side
+    of the sliding plane."""
+    zone, ncy = nl.zone, nl.ncy
+    ch = Ly / ncy
+    for i in range(pos.shape[0]):
+        r = min(int(pos[i, 1] / ch), ncy - 1)
+        zone[i] = r < nl.plane_rows or r >= ncy - nl.plane_rows
+
+
+def before_search_parallel(nl, pos, rad, Lx, Ly, strain, full, compact):
+    """What a rebuild does before its searches, in sections that write disjoint arrays (the
+    source of :func:`before_search` and its threaded twin, which runs them at once): the cell
+    sort and strip labels (``full``: of every particle, the zone set from the rows and the
+    strips grouped; else of the plane part's rows, :func:`fill_zone_cells`); the references
+    (``full``: both parts', else the plane part's); with ``compact``, :func:`compact_bulk`.
+    The references are written before the searches know whether the list fits: a list that
+    does not is rebuilt at once, at the same state, after growing (:meth:`NeighborList.refresh`,
+    the time loop's callers), which writes them again with the same bits."""
+    ncy = nl.ncy
+    nsec = 3 if compact else 2  # (a loop inside a section, or this inside prange(), keeps numba from threading it)
+    for sec in prange(nsec):
+        if sec == 0:
+            if full:
+                fill_cells(nl, pos, rad, Lx, Ly)
+                set_zone(nl, pos, Ly)
+                set_labels(nl, EVERY_PARTICLE)
+                group(nl)
+            else:
+                fill_zone_cells(nl, pos, rad, Lx, Ly)
+                set_labels(nl, ONLY_ZONE)
+        elif sec == 1:
+            if full:
+                set_reference(nl.bulk, pos, Ly, ncy, strain)
+            set_reference(nl.cross, pos, Ly, ncy, strain)
+        else:
+            compact_bulk(nl)
+
+
+#: the sections one after the other, on one thread
+before_search = njit(cache=True, nogil=True, no_cpython_wrapper=True)(before_search_parallel)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -1087,14 +1149,15 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
     ``mode``: CHECK tests the parts whose margin is negative, CROSS or FULL rebuilds without
     testing."""
     counts, margin, zone = nl.counts, nl.margin, nl.zone
-    ncy = nl.ncy
+    compact = False  # the bulk part must drop the pairs of particles zone_fast moved
     if counts[0] < 0:
         mode = FULL
     if mode == CHECK:
         if margin[0] < 0.0:
             margin[0] = slack(nl, nl.bulk, pos, Lx, Ly, offset, strain, zone, SKIP_MARKED)
             if margin[0] < 0.0:
-                mode = CROSS if zone_fast(nl, pos, Lx, Ly, offset, strain) else FULL
+                compact = zone_fast(nl, pos, Lx, Ly, offset, strain)
+                mode = CROSS if compact else FULL
         if mode == CHECK and margin[1] < 0.0:
             if plane_stale(nl, nl.cross, pos, Lx, Ly, offset, strain):
                 mode = CROSS  # what slack would say, from the rows at the plane
@@ -1104,29 +1167,20 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
                     mode = CROSS
         if mode == CHECK:
             return CHECK, counts[0] + counts[1]
-    ch = Ly / ncy
-    if mode == FULL:
-        fill_cells(nl, pos, rad, Lx, Ly)
-        for i in range(pos.shape[0]):
-            r = min(int(pos[i, 1] / ch), ncy - 1)
-            zone[i] = r < nl.plane_rows or r >= ncy - nl.plane_rows
-        set_labels(nl, EVERY_PARTICLE)
-        group(nl)
+    full = mode == FULL
+    before_search(nl, pos, rad, Lx, Ly, strain, full, compact)
+    if full:
         nb = build(nl, pos, rad, Lx, Ly, offset, zone, nl.excl_prev, nl.excl_next, FROM_START)
     else:
-        fill_zone_cells(nl, pos, rad, Lx, Ly)
-        set_labels(nl, ONLY_ZONE)
         nb = counts[0]
     nc = build_cross(nl, pos, rad, Lx, Ly, offset, nl.excl_prev, nl.excl_next, nb)
     if nb + nc > nl.pi.shape[0]:
-        if mode == FULL:
+        if full:
             counts[0] = -1
         return mode, nb + nc
     arrange(nl, nb, nc, nl.blocks.cross)
-    if mode == FULL:
-        set_reference(nl.bulk, pos, Ly, ncy, strain)
+    if full:
         margin[0] = nl.skin
-    set_reference(nl.cross, pos, Ly, ncy, strain)
     margin[1] = nl.skin
     counts[0] = nb
     counts[1] = nc
@@ -1138,8 +1192,9 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
 #: twins call that; the same bits as the one-thread kernels on any number of threads
 build_threaded = threaded(build_parallel, "build_threaded", wrapper=False)
 build_cross_threaded = threaded(build_cross_parallel, "build_cross_threaded", wrapper=False)
+before_search_threaded = threaded(before_search_parallel, "before_search_threaded", wrapper=False)
 try_refresh_threaded = threaded(try_refresh.py_func, "try_refresh_threaded", loops=False, build=build_threaded,
-                                build_cross=build_cross_threaded)
+                                build_cross=build_cross_threaded, before_search=before_search_threaded)
 
 
 def ahead():
@@ -1170,4 +1225,7 @@ def ahead():
             ("slack", slack, (ref, ref_t, pos, x, x, x, x, mask, flag)),
             ("plane_stale", plane_stale, (ref, ref_t, pos, x, x, x, x)),
             ("zone_fast", zone_fast, (ref, pos, x, x, x, x)),
+            ("compact_bulk", compact_bulk, (ref,)),
+            ("set_zone", set_zone, (ref, pos, x)),
+            ("before_search", before_search, (ref, pos, rad, x, x, x, flag, flag)),
             ("as_ref", _as_ref, tuple(typeof(v) for v in t))]

@@ -125,6 +125,12 @@ BREAKAGES = [
      "        ux = mean[b, 0] + shift - mean[a, 0]\n", "        ux = mean[b, 0] - mean[a, 0]\n", [T_PARTITION],
      "the plane part's quick staleness test forgets the offset's change (it then finds few stale lists: "
      "the same results, slower)"),
+    ("list_compact_prefix", "neighbour list", "engine/partition.py", "            out = p\n", "            out = lo\n",
+     [T_PARTITION], "the bulk part's compaction (particles joining the plane part) writes over the pairs it kept in "
+     "place"),
+    ("list_full_bulk_reference", "neighbour list", "engine/partition.py",
+     "            if full:\n                set_reference(nl.bulk, pos, Ly, ncy, strain)\n", "", [T_PARTITION],
+     "a full rebuild leaves the bulk part's reference (the origin of its staleness test) at the previous build"),
     ("list_zone_cells_row_above", "neighbour list", "engine/partition.py",
      "            near[cy + 1 if cy < ncy - 1 else 0] = True\n", "", [T_PARTITION],
      "a plane-part rebuild leaves out the cell row above each zone particle's"),
