@@ -1102,27 +1102,81 @@ def arrange(nl, start, n, seg):
     """Move the ``n`` pairs the search wrote from ``start`` of ``nl.spare`` to the same slots of
     ``pi``/``pj``/``pc``, grouped by block (:func:`_block_of`) and in search order within each
     block (a stable counting sort), and write the blocks' offsets into ``seg``: the plane part's
-    pairs (the bulk search writes its pairs block by block itself)."""
+    pairs (the bulk search writes its pairs block by block itself).  Each pair's block is found
+    once and kept for the second pass (half the time: the label look-ups are random reads)."""
     spi, spj, spc = nl.spare
     pi, pj, pc = nl.pi, nl.pj, nl.pc
     label, tally = nl.blocks.label, nl.blocks.tally
     nb = seg.shape[0] - 2
+    blk = np.empty(n, dtype=np.int32)  # each pair's block, found once
     tally[:] = 0
     for p in range(start, start + n):
-        tally[_block_of(label, nb, spi[p], spj[p])] += 1
+        b = _block_of(label, nb, spi[p], spj[p])
+        blk[p - start] = b
+        tally[b] += 1
     seg[0] = start
     for b in range(nb + 1):
         seg[b + 1] = seg[b] + tally[b]
         tally[b] = seg[b]
     for p in range(start, start + n):
-        i = spi[p]
-        j = spj[p]
-        b = _block_of(label, nb, i, j)
+        b = blk[p - start]
         w = tally[b]
         tally[b] = w + 1
-        pi[w] = i
-        pj[w] = j
+        pi[w] = spi[p]
+        pj[w] = spj[p]
         pc[w] = spc[p]
+
+
+#: pairs per unit of the threaded sort into blocks (:func:`arrange_parallel`), and the fewest units
+#: worth threads: constants of the engine, never the thread count (the units only split integer
+#: counts, so any units give the same list).  The plane part holds ~2300 pairs at N = 4096 (three
+#: units: one thread, as threads there took 18 against 14 us) and ~7500 at 65536 (eight: 34-42
+#: against 48 us on two threads; docs/measured/threads.md)
+ARRANGE_CHUNK = 1024
+ARRANGE_UNITS = 4
+
+
+def arrange_parallel(nl, start, n, seg):
+    """:func:`arrange` with its pairs taken in units of ``ARRANGE_CHUNK`` at once (the source of
+    :data:`arrange_threaded`): each unit counts its pairs per block, the offsets follow block by
+    block and, within a block, unit by unit -- the slots :func:`arrange`'s stable sort gives
+    them -- and each unit then moves its pairs there.  The same list and offsets, bit for bit."""
+    spi, spj, spc = nl.spare
+    pi, pj, pc = nl.pi, nl.pj, nl.pc
+    label = nl.blocks.label
+    nb = seg.shape[0] - 2
+    nch = (n + ARRANGE_CHUNK - 1) // ARRANGE_CHUNK
+    if nch < ARRANGE_UNITS:
+        arrange(nl, start, n, seg)
+        return
+    end = start + n
+    at = np.empty((nch, nb + 1), dtype=np.int64)  # (np.zeros would be a parallel loop of its own)
+    blk = np.empty(n, dtype=np.int32)  # each pair's block, found once
+    for q in prange(nch):
+        for b in range(nb + 1):
+            at[q, b] = 0
+        lo = start + q * ARRANGE_CHUNK
+        for p in range(lo, min(lo + ARRANGE_CHUNK, end)):
+            b = _block_of(label, nb, spi[p], spj[p])
+            blk[p - start] = b
+            at[q, b] += 1
+    slot = start  # (a name apart from the units' loops': numba takes a name used after a parallel loop for one it reduces)
+    seg[0] = start
+    for k in range(nb + 1):
+        for u in range(nch):
+            c = at[u, k]
+            at[u, k] = slot
+            slot += c
+        seg[k + 1] = slot
+    for q in prange(nch):
+        lo = start + q * ARRANGE_CHUNK
+        for p in range(lo, min(lo + ARRANGE_CHUNK, end)):
+            b = blk[p - start]
+            w = at[q, b]
+            at[q, b] = w + 1
+            pi[w] = spi[p]
+            pj[w] = spj[p]
+            pc[w] = spc[p]
 
 
 @njit(cache=True, nogil=True)
@@ -1192,9 +1246,11 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
 #: twins call that; the same bits as the one-thread kernels on any number of threads
 build_threaded = threaded(build_parallel, "build_threaded", wrapper=False)
 build_cross_threaded = threaded(build_cross_parallel, "build_cross_threaded", wrapper=False)
+arrange_threaded = threaded(arrange_parallel, "arrange_threaded", wrapper=False)
 before_search_threaded = threaded(before_search_parallel, "before_search_threaded", wrapper=False)
 try_refresh_threaded = threaded(try_refresh.py_func, "try_refresh_threaded", loops=False, build=build_threaded,
-                                build_cross=build_cross_threaded, before_search=before_search_threaded)
+                                build_cross=build_cross_threaded, before_search=before_search_threaded,
+                                arrange=arrange_threaded)
 
 
 def ahead():

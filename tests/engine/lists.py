@@ -3,7 +3,8 @@ module): every pair in one part, and an O(N^2) search with the list's own criter
 
 from numba import njit
 
-from chainshear.engine.partition import SKIP_NONE, build, edge_stats, fill_cells, plane_stale, slack
+from chainshear.engine.partition import (SKIP_NONE, arrange, arrange_threaded, build, edge_stats, fill_cells,
+                                         plane_stale, slack)
 from chainshear.engine.space import displacement
 
 
@@ -65,3 +66,13 @@ def plane_and_full_tests(nl, ref, pos, Lx, Ly, offset, strain, mean, count, dev)
     stale = plane_stale(nl, ref, pos, Lx, Ly, offset, strain)
     edge_stats(ref, pos, Lx, Ly, offset, nl.ncy, mean, count, dev)
     return stale, slack(nl, ref, pos, Lx, Ly, offset, strain, nl.zone, SKIP_NONE)
+
+
+@njit(cache=True, nogil=True)
+def sort_into_blocks(nl, start, n, threads):
+    """The plane part's sort into blocks (``arrange``, or with ``threads`` its threaded twin) of
+    the ``n`` pairs from ``start`` of ``nl.spare``, offsets into ``nl.blocks.cross`` (for tests)."""
+    if threads:
+        arrange_threaded(nl, start, n, nl.blocks.cross)
+    else:
+        arrange(nl, start, n, nl.blocks.cross)

@@ -217,18 +217,20 @@ def _same_bits(a, b, scratch=True):
 @pytest.mark.parametrize("banded", [False, True], ids=["even", "banded"])
 def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(banded):
     """``try_refresh_threaded`` (the bulk search strip by strip, the plane part's chunk by
-    chunk, at once; engine.partition) keeps the list ``try_refresh`` keeps, bit for bit,
+    chunk and its sort into blocks unit by unit, at once; engine.partition) keeps the list
+    ``try_refresh`` keeps, bit for bit,
     through full rebuilds, plane-part rebuilds, particles joining the plane part and staleness
     tests, on 3 threads: with every strip's pairs in its share of the spare arrays (even), and
     with a strip too crowded for its share (banded: the bulk search falls back to one thread).
     The plane part's chunks fit their shares in both (the fallback: the next test)."""
-    from chainshear.engine.partition import CHECK, CROSS, FULL, try_refresh, try_refresh_threaded
+    from chainshear.engine.partition import (ARRANGE_CHUNK, ARRANGE_UNITS, CHECK, CROSS, FULL, try_refresh,
+                                             try_refresh_threaded)
     from chainshear.engine.threads import using
 
     n = 16384
     L = float(np.sqrt(n * np.pi * 1.2 ** 2 / 0.9))
     one, three, pos, rad, rng = _twin_lists(n, L, banded, seed=4)
-    seen, zoned, biggest = set(), 0, 0
+    seen, zoned, biggest, units = set(), 0, 0, 0
     strips = three.blocks.first.shape[0] - 1
     for offset, strain, mode in _sheared_walk(pos, rng, L, (one, three)):
         what = _refresh(one, try_refresh, pos, rad, L, offset, strain, mode)
@@ -241,7 +243,10 @@ def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(ban
             biggest = max(biggest, int(np.diff(three.blocks.bulk[: strips + 1]).max()))
         if what != CHECK:
             assert _crowded_chunk(three) < 0, "a chunk outgrew its share: the threaded plane search was not tested"
+            units = max(units, -(-int(three.counts[1]) // ARRANGE_CHUNK))
     assert seen == {int(CHECK), int(CROSS), int(FULL)}, f"not every kind of refresh happened: {seen}"
+    if not banded:  # (the banded box's plane part is too small for units)
+        assert units >= ARRANGE_UNITS, "the plane part's sort into blocks never ran on threads"
     assert zoned > 32, "the chain never joined the plane part"
     stride = three.spare.pi.shape[0] // strips
     if banded:
@@ -291,7 +296,10 @@ def test_the_plane_part_rebuild_sorts_only_the_rows_it_searches_and_gets_the_ful
     from chainshear.engine import partition as P
     from chainshear.engine.threads import threaded
 
-    whole_sort = threaded(P.try_refresh.py_func, "try_refresh_whole_sort", loops=False, fill_zone_cells=P.fill_cells)
+    # the twin must replace the sort where it is called: in the rebuild's sections, not in try_refresh
+    before_whole = threaded(P.before_search_parallel, "before_search_whole_sort", wrapper=False,
+                            fill_zone_cells=P.fill_cells)
+    whole_sort = threaded(P.try_refresh.py_func, "try_refresh_whole_sort", loops=False, before_search=before_whole)
     n = 16384
     L = float(np.sqrt(n * np.pi * 1.2 ** 2 / 0.9))
     rows, whole, pos, rad, rng = _twin_lists(n, L, False, seed=6)
@@ -423,3 +431,46 @@ def test_the_plane_rows_test_keeps_the_bits_of_the_full_test_alone():
             assert what != P.CHECK
             decided += what == P.CROSS
     assert decided >= 5, f"the rows' test decided {decided} plane-part rebuilds"
+
+
+def test_the_sort_into_blocks_is_a_stable_sort_by_block_on_any_number_of_threads():
+    """``arrange`` and its threaded twin (the pairs in units of ``ARRANGE_CHUNK`` at once) move
+    pairs into their blocks in their given order within each block -- numpy's stable sort by
+    the block of ``_block_of``'s rule -- with the blocks' offsets, bit for bit on 1 and 3
+    threads, for every pair of a list shuffled (~60 units, each pair in a unit that starts
+    and ends off a block boundary), a twentieth of the particles' strips moved at random so
+    that many pairs fit no block."""
+    from chainshear.engine.partition import ARRANGE_CHUNK, ARRANGE_UNITS, FULL, try_refresh
+    from chainshear.engine.threads import using
+    from tests.engine.lists import sort_into_blocks
+
+    n = 16384
+    L = float(np.sqrt(n * np.pi * 1.2 ** 2 / 0.9))
+    nl, _, pos, rad, rng = _twin_lists(n, L, False, seed=10)
+    assert _refresh(nl, try_refresh, pos, rad, L, 0.3 * L, 0.3, FULL) == FULL
+    total = nl.npairs
+    assert -(-total // ARRANGE_CHUNK) >= 4 * ARRANGE_UNITS
+    perm = rng.permutation(total)
+    given = [x[:total][perm].copy() for x in (nl.pi, nl.pj, nl.pc)]
+    label, seg = nl.blocks.label, nl.blocks.cross
+    nb = seg.shape[0] - 2
+    moved = rng.choice(n, n // 20, replace=False)  # strips moved far: their pairs fit no block (the rest)
+    label[moved] = rng.integers(0, nb, moved.size)
+    a, b = label[given[0]].astype(np.int64), label[given[1]].astype(np.int64)
+    d = (b - a) % nb
+    block = np.where(d <= 1, a, np.where(d == nb - 1, b, nb))
+    order = np.argsort(block, kind="stable")
+    offsets = np.r_[0, np.cumsum(np.bincount(block, minlength=nb + 1))]
+    assert (np.diff(offsets) > 0).sum() > nb // 2, "too few blocks hold pairs to test the sort"
+    assert offsets[-1] - offsets[-2] > 100, "too few pairs fit no block"
+    for threaded, threads in ((False, 1), (True, 1), (True, 3)):
+        for src, x in zip(nl.spare, given):
+            src[:total] = x
+        for x in (nl.pi, nl.pj, nl.pc):
+            x[:total] = -1
+        seg[:] = -1
+        with using(threads):
+            sort_into_blocks(nl.t, 0, total, threaded)
+        for name, x, y in zip(("pi", "pj", "pc"), (nl.pi, nl.pj, nl.pc), given):
+            assert x[:total].tobytes() == y[order].tobytes(), (name, threaded, threads)
+        assert seg.tolist() == offsets.tolist(), (threaded, threads)
