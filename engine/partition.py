@@ -46,8 +46,9 @@ plane part's search by chunks of ``CROSS_CHUNK`` particle indices at once, each 
 share of ``pi``/``pj``/``pc`` past the bulk pairs, then copied into ``nl.spare`` in chunk order
 -- the pairs :func:`build_cross` writes, in its order.  Before the searches, the cell sort (with
 the strip labels), the references and the bulk part's compaction write disjoint arrays and run
-at once, as sections (:func:`before_search_parallel`).  Each of these passes, the plane part's
-sort into blocks and the staleness tests stay on one thread (threaded twins of the
+at once, as sections (:func:`before_search_parallel`), and the plane part's sort into blocks
+runs by units of pairs at once (:func:`arrange_parallel`; integer counts, the same list).  The
+sections' passes and the staleness tests stay on one thread (threaded twins of the
 per-particle passes were measured slower or no faster: docs/measured/threads.md).
 
 State travels as one named structure, :class:`NListRef` (a numba ``structref``: one pointer to
