@@ -626,7 +626,7 @@ def _cross_pairs(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, first, end,
     by stencil cell, then by j within the cell.  A zone partner of smaller index is passed over
     before its distance is computed (the pair is listed from that partner): most of the
     candidates of the rows at the plane are zone particles, and skipping them made the search
-    10-23 % faster, with the same pairs in the same order."""
+    4-23 % faster on one thread, with the same pairs in the same order."""
     ncx, ncy, cells, zone = nl.ncx, nl.ncy, nl.cells, nl.zone
     cstart, order, sx, sy, sr = cells.start, cells.order, cells.x, cells.y, cells.r
     skin = nl.skin + nl.reach  # the listing distance beyond contact (reach 0: the skin, bit for bit)
