@@ -149,7 +149,7 @@ Pairs = namedtuple("Pairs", ["pi", "pj", "pc"])
 #: strip, set when its pairs were searched; bulk, cross (blocks + 2,) offsets into ``pi``: block
 #: b's pairs of the bulk part are pi[bulk[b]:bulk[b + 1]] (of the plane part the same with
 #: ``cross``), and slot ``blocks`` holds the pairs that fit no block, summed last, alone;
-#: tally (blocks + 1,) scratch of :func:`arrange` and :func:`group`; members (N,) the particles
+#: tally (blocks + 1,) scratch of :func:`group`; members (N,) the particles
 #: grouped by strip (increasing index within each), strip s holding members[first[s]:first[s + 1]]:
 #: the order of the bulk search (:func:`group`; a new list has every particle in strip 0).
 Blocks = namedtuple("Blocks", ["strip", "label", "bulk", "cross", "tally", "members", "first"])
@@ -1103,66 +1103,36 @@ def group(nl):
         tally[st] += 1
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
-def arrange(nl, start, n, seg):
-    """Move the ``n`` pairs the search wrote from ``start`` of ``nl.spare`` to the same slots of
-    ``pi``/``pj``/``pc``, grouped by block (:func:`_block_of`) and in search order within each
-    block (a stable counting sort), and write the blocks' offsets into ``seg``: the plane part's
-    pairs (the bulk search writes its pairs block by block itself).  Each pair's block is found
-    once and kept for the second pass (half the time: the label look-ups are random reads)."""
-    spi, spj, spc = nl.spare
-    pi, pj, pc = nl.pi, nl.pj, nl.pc
-    label, tally = nl.blocks.label, nl.blocks.tally
-    nb = seg.shape[0] - 2
-    blk = np.empty(n, dtype=np.int32)  # each pair's block, found once
-    tally[:] = 0
-    for p in range(start, start + n):
-        b = _block_of(label, nb, spi[p], spj[p])
-        blk[p - start] = b
-        tally[b] += 1
-    seg[0] = start
-    for b in range(nb + 1):
-        seg[b + 1] = seg[b] + tally[b]
-        tally[b] = seg[b]
-    for p in range(start, start + n):
-        b = blk[p - start]
-        w = tally[b]
-        tally[b] = w + 1
-        pi[w] = spi[p]
-        pj[w] = spj[p]
-        pc[w] = spc[p]
-
-
-#: pairs per unit of the threaded sort into blocks (:func:`arrange_parallel`), and the fewest units
-#: worth threads: constants of the engine, never the thread count (the units only split integer
-#: counts, so any units give the same list).  The plane part holds ~2300 pairs at N = 4096 (three
-#: units: one thread, as threads there took 18 against 14 us) and ~7500 at 65536 (eight: 34-42
-#: against 48 us on two threads; docs/measured/threads.md)
+#: pairs per unit of the sort into blocks (:func:`arrange_parallel`), and the fewest units worth
+#: threads (fewer: the pairs are one unit, on the calling thread): constants of the engine, never
+#: the thread count (the units only split integer counts, so any units give the same list).  The
+#: plane part holds ~2300 pairs at N = 4096 (one unit: threads there took 18-24 against 14-16 us)
+#: and ~7500 at 65536 (eight: 34-42 against 48-52 us on two threads; docs/measured/threads.md)
 ARRANGE_CHUNK = 1024
 ARRANGE_UNITS = 4
 
 
-def arrange_parallel(nl, start, n, seg):
-    """:func:`arrange` with its pairs taken in units of ``ARRANGE_CHUNK`` at once (the source of
-    :data:`arrange_threaded`): each unit counts its pairs per block, the offsets follow block by
-    block and, within a block, unit by unit -- the slots :func:`arrange`'s stable sort gives
-    them -- and each unit then moves its pairs there.  The same list and offsets, bit for bit."""
+def _sort_units(nl, start, n, seg, nch, size):
+    """Move the ``n`` pairs the search wrote from ``start`` of ``nl.spare`` to the same slots of
+    ``pi``/``pj``/``pc``, grouped by block (:func:`_block_of`) and in search order within each
+    block (a stable counting sort), and write the blocks' offsets into ``seg``, taking the pairs
+    in ``nch`` units of ``size`` (the source of the one-thread and the threaded kernel): each
+    unit counts its pairs per block, the offsets follow block by block and, within a block, unit
+    by unit -- the slots of one stable sort -- and each unit then moves its pairs there.  The
+    same list and offsets for any units, on any number of threads.  Each pair's block is found
+    once and kept for the second pass (half the time: the label look-ups are random reads)."""
     spi, spj, spc = nl.spare
     pi, pj, pc = nl.pi, nl.pj, nl.pc
     label = nl.blocks.label
     nb = seg.shape[0] - 2
-    nch = (n + ARRANGE_CHUNK - 1) // ARRANGE_CHUNK
-    if nch < ARRANGE_UNITS:
-        arrange(nl, start, n, seg)
-        return
     end = start + n
     at = np.empty((nch, nb + 1), dtype=np.int64)  # (np.zeros would be a parallel loop of its own)
     blk = np.empty(n, dtype=np.int32)  # each pair's block, found once
     for q in prange(nch):
         for b in range(nb + 1):
             at[q, b] = 0
-        lo = start + q * ARRANGE_CHUNK
-        for p in range(lo, min(lo + ARRANGE_CHUNK, end)):
+        lo = start + q * size
+        for p in range(lo, min(lo + size, end)):
             b = _block_of(label, nb, spi[p], spj[p])
             blk[p - start] = b
             at[q, b] += 1
@@ -1176,14 +1146,36 @@ def arrange_parallel(nl, start, n, seg):
             slot += c
         seg[k + 1] = slot
     for q in prange(nch):
-        lo = start + q * ARRANGE_CHUNK
-        for p in range(lo, min(lo + ARRANGE_CHUNK, end)):
+        lo = start + q * size
+        for p in range(lo, min(lo + size, end)):
             b = blk[p - start]
             w = at[q, b]
             at[q, b] = w + 1
             pi[w] = spi[p]
             pj[w] = spj[p]
             pc[w] = spc[p]
+
+
+_sort_units_here = njit(cache=True, nogil=True, no_cpython_wrapper=True)(_sort_units)
+#: what :func:`arrange_parallel` calls for several units: the one-thread kernel, and in the
+#: threaded twin the threaded one
+_sort_units_apart = _sort_units_here
+
+
+def arrange_parallel(nl, start, n, seg):
+    """The plane part's sort of its pairs into blocks (:func:`_sort_units`; the source of
+    :func:`arrange` and its threaded twin): in units of ``ARRANGE_CHUNK`` pairs, at once in the
+    threaded twin, or as one unit on the calling thread below ``ARRANGE_UNITS`` units (where
+    waking threads costs more than they save)."""
+    nch = (n + ARRANGE_CHUNK - 1) // ARRANGE_CHUNK
+    if nch < ARRANGE_UNITS:
+        _sort_units_here(nl, start, n, seg, 1, max(n, 1))
+    else:
+        _sort_units_apart(nl, start, n, seg, nch, ARRANGE_CHUNK)
+
+
+#: the sort into blocks on one thread (its threaded twin: :data:`arrange_threaded`)
+arrange = njit(cache=True, nogil=True, no_cpython_wrapper=True)(arrange_parallel)
 
 
 @njit(cache=True, nogil=True)
@@ -1253,7 +1245,9 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
 #: twins call that; the same bits as the one-thread kernels on any number of threads
 build_threaded = threaded(build_parallel, "build_threaded", wrapper=False)
 build_cross_threaded = threaded(build_cross_parallel, "build_cross_threaded", wrapper=False)
-arrange_threaded = threaded(arrange_parallel, "arrange_threaded", wrapper=False)
+_sort_units_threaded = threaded(_sort_units, "sort_units_threaded", wrapper=False)
+arrange_threaded = threaded(arrange_parallel, "arrange_threaded", wrapper=False, loops=False,
+                            _sort_units_apart=_sort_units_threaded)
 before_search_threaded = threaded(before_search_parallel, "before_search_threaded", wrapper=False)
 try_refresh_threaded = threaded(try_refresh.py_func, "try_refresh_threaded", loops=False, build=build_threaded,
                                 build_cross=build_cross_threaded, before_search=before_search_threaded,
