@@ -213,6 +213,22 @@ print(time.perf_counter() - t)
 """
 
 
+#: how far apart (relative) the side-by-side runs of a round may be for its ceiling to count as
+#: measured on cores that ran alike (:func:`cores_alike`)
+ALIKE = 0.05
+
+
+def cores_alike(alone, side, tol=ALIKE):
+    """Whether a round's ceiling was measured on cores that ran alike: its side-by-side one-thread
+    runs ``side`` [s] within ``tol`` of each other, and its lone run ``alone`` [s] no slower than
+    the slowest of them (within ``tol``).  On a dedicated host every round is; on a shared VM a
+    core slowed for part of a round makes the pair disagree, or the lone run slower than two runs
+    sharing the machine (a ceiling above the core count), and such a round's ceiling is not what
+    the cores give a threaded run, whose every barrier waits for the slower core
+    (docs/measured/threads.md)."""
+    return max(side) <= (1.0 + tol) * min(side) and alone <= (1.0 + tol) * max(side)
+
+
 @contextlib.contextmanager
 def _processes(scene, packing):
     """A function ``times(k)``: the wall times of ``k`` one-thread whole runs of ``scene`` (from
@@ -262,7 +278,10 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
           + (" (each round's from its own figures; their medians, and in brackets the efficiency's range)"
              if repeat > 1 else "")
           + (f"; LAMMPS {lmp.version()} on 1 and {top} MPI ranks (mpiexec, start-up included), the same packing"
-             if vs_lammps else "") + (f"; medians of {repeat} rounds, each of every measurement in turn" if repeat > 1 else ""))
+             if vs_lammps else "") + (f"; medians of {repeat} rounds, each of every measurement in turn" if repeat > 1 else "")
+          + (f"; 'alike': the rounds whose ceiling was measured on cores that ran alike (the {top} side-by-side runs "
+             f"within {100 * ALIKE:.0f} % of each other, and the lone run no slower than the slowest of them), and the "
+             f"efficiency's median over those" if repeat > 1 else ""))
     head = f"  {'scene':22s} {'prep [s]':>8s}" + "".join(f" {f'{k} thr [s]':>10s}" for k in threads)
     head += f" {'speed-up':>8s} {'ceiling':>7s} {'effic.':>6s}"
     if vs_lammps:
@@ -305,7 +324,7 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
             alone, side, lmp_walls, lmp_error = [], [], {1: [], top: []}, None
             with _processes(scene, pk) as times:
                 for _ in range(repeat):
-                    side.append(max(times(top)))
+                    side.append(times(top))
                     for k in sorted(threads, reverse=True):
                         t0 = time.perf_counter()
                         run(scene, packing=pk, threads=k)
@@ -321,11 +340,15 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
             # medians: a figure never divides one round's time by another round's
             med = {k: float(np.median(v)) for k, v in walls.items()}
             speedups = [a / b for a, b in zip(walls[1], walls[top])]
-            ceilings = [top * c / d for c, d in zip(alone, side)]
+            ceilings = [top * c / max(d) for c, d in zip(alone, side)]
             per_round = [a / b for a, b in zip(speedups, ceilings)]
+            alike = [cores_alike(c, d) for c, d in zip(alone, side)]
             speedup, ceiling, efficiency = (float(np.median(v)) for v in (speedups, ceilings, per_round))
-            row = {"scene": label, "n": n, "prep": prep, "walls": walls, "alone": alone, "side_by_side": side,
-                   "ceiling": ceiling, "speedup": speedup, "efficiency": efficiency, "efficiency_rounds": per_round}
+            on_alike = [e for e, ok in zip(per_round, alike) if ok]
+            row = {"scene": label, "n": n, "prep": prep, "walls": walls, "alone": alone,
+                   "side_by_side": [max(d) for d in side], "side_by_side_each": side, "ceiling": ceiling,
+                   "speedup": speedup, "efficiency": efficiency, "efficiency_rounds": per_round, "alike_rounds": alike,
+                   "efficiency_alike": float(np.median(on_alike)) if on_alike else None}
             line = f"  {label:22s} {prep:8.1f}" + "".join(f" {med[k]:10.2f}" for k in threads)
             line += f" {speedup:7.2f}x {ceiling:6.2f}x {100 * efficiency:5.0f}%"
             if repeat > 1:
@@ -343,6 +366,9 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
                 line += f" {l1:9.2f} {lk:9.2f} {ratio:8.2f}x"
                 if repeat > 1:
                     line += f" ({min(pair):.2f}-{max(pair):.2f}x)"
+            if repeat > 1:  # last, so that the LAMMPS columns stay aligned with the header
+                line += (f"  alike {len(on_alike)}/{repeat}: {100 * row['efficiency_alike']:.0f}%" if on_alike
+                         else f"  alike 0/{repeat}")
             print(line, flush=True)
             rows.append(row)
     print()

@@ -18,7 +18,7 @@ def test_thread_scaling_measures_every_figure_in_every_round(capsys):
     """``chainshear bench --threads 1,2``: each round times one and two threads in this process
     and, in fresh processes, one run alone and two side by side (the ceiling, like with like);
     the row has every round's figures and prints the efficiency's range over the rounds."""
-    from chainshear.engine.bench import thread_scaling
+    from chainshear.engine.bench import cores_alike, thread_scaling
 
     rows = thread_scaling(sizes=(1024,), strain=0.02, threads=(1, 2), vs_lammps=False, repeat=2, chains=False)
     (row,) = rows
@@ -29,6 +29,24 @@ def test_thread_scaling_measures_every_figure_in_every_round(capsys):
     assert row["ceiling"] == pytest.approx(np.median(ceilings)) and row["speedup"] == pytest.approx(np.median(speedups))
     assert row["efficiency_rounds"] == pytest.approx([s / c for s, c in zip(speedups, ceilings)])
     assert row["efficiency"] == pytest.approx(np.median(row["efficiency_rounds"]))
+    # both side-by-side runs of every round are kept, and the rounds on alike cores are marked by them
+    assert [len(d) for d in row["side_by_side_each"]] == [2, 2]
+    assert row["side_by_side"] == [max(d) for d in row["side_by_side_each"]]
+    assert row["alike_rounds"] == [cores_alike(a, d) for a, d in zip(row["alone"], row["side_by_side_each"])]
+    alike = [e for e, ok in zip(row["efficiency_rounds"], row["alike_rounds"]) if ok]
+    assert row["efficiency_alike"] == (pytest.approx(np.median(alike)) if alike else None)
     out = capsys.readouterr().out
     lo, hi = (round(100 * f) for f in sorted(row["efficiency_rounds"]))
-    assert f"({lo}-{hi} %)" in out and "N = 1024, no chain" in out
+    assert f"({lo}-{hi} %)" in out and "N = 1024, no chain" in out and f"alike {len(alike)}/2" in out
+
+
+def test_a_round_counts_as_on_alike_cores_only_if_its_side_by_side_runs_agree_and_the_lone_one_is_not_slower():
+    """The bench's filter for rounds whose ceiling a shared VM did not distort (engine.bench.cores_alike)."""
+    from chainshear.engine.bench import ALIKE, cores_alike
+
+    assert cores_alike(1.0, [1.1, 1.12])  # two processes sharing the machine, each a little slower
+    assert cores_alike(1.0, [1.0, 1.0 + 0.99 * ALIKE])
+    assert not cores_alike(1.0, [1.0, 1.0 + 1.01 * ALIKE])  # one core slowed while the pair ran
+    assert not cores_alike(1.3, [1.1, 1.12])  # the lone run slower than both: a ceiling above 2
+    assert cores_alike(1.12 * (1.0 + 0.99 * ALIKE), [1.1, 1.12])
+    assert not cores_alike(1.0, [1.0, 1.2], tol=0.1) and cores_alike(1.0, [1.0, 1.2], tol=0.25)
