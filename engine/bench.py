@@ -340,13 +340,14 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
             # medians: a figure never divides one round's time by another round's
             med = {k: float(np.median(v)) for k, v in walls.items()}
             speedups = [a / b for a, b in zip(walls[1], walls[top])]
-            ceilings = [top * c / max(d) for c, d in zip(alone, side)]
+            slowest = [max(d) for d in side]  # a round's side-by-side throughput is its slower run's
+            ceilings = [top * c / d for c, d in zip(alone, slowest)]
             per_round = [a / b for a, b in zip(speedups, ceilings)]
             alike = [cores_alike(c, d) for c, d in zip(alone, side)]
             speedup, ceiling, efficiency = (float(np.median(v)) for v in (speedups, ceilings, per_round))
             on_alike = [e for e, ok in zip(per_round, alike) if ok]
             row = {"scene": label, "n": n, "prep": prep, "walls": walls, "alone": alone,
-                   "side_by_side": [max(d) for d in side], "side_by_side_each": side, "ceiling": ceiling,
+                   "side_by_side": slowest, "side_by_side_each": side, "ceiling": ceiling,
                    "speedup": speedup, "efficiency": efficiency, "efficiency_rounds": per_round, "alike_rounds": alike,
                    "efficiency_alike": float(np.median(on_alike)) if on_alike else None}
             line = f"  {label:22s} {prep:8.1f}" + "".join(f" {med[k]:10.2f}" for k in threads)
