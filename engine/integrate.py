@@ -22,7 +22,10 @@ caller).  Both run the same work in the same units, fixed by the scene and never
 count: the pair term block by block (two colours of blocks, each colour's blocks at once; see
 "Blocks" in :mod:`engine.partition`), the other terms whole, and the leap-frog step in chunks of
 ``CHUNK`` particles whose partial results (the largest speeds, the sum of squared speeds) are
-combined in chunk order.  So both give the same bits, on any number of threads.
+combined in chunk order.  So both give the same bits, on any number of threads.  On threads
+the blocks of a colour and the chunks are handed out as they are claimed (:mod:`engine.threads`):
+a thread that is through its own share takes what the others have not reached, so a core
+that runs slower for a while does not hold the other idle at the loop's end.
 """
 
 import math
@@ -36,7 +39,7 @@ from .space import strain_and_rate, wrap_one, wrapped_offset
 from .status import LIST_FULL, NONFINITE, OK, OVERLAP, SPEED
 from .terms import Frame, add_forces, update_topology
 from .terms.base import term_forces
-from .threads import threaded
+from .threads import TWINS, claim, members, threaded
 
 #: pos, vel, force (N, 2) [length, length / time, force]; rad (N,) [length]
 Particles = namedtuple("Particles", ["pos", "vel", "force", "rad"])
@@ -77,10 +80,17 @@ def _pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms):
     pi, pj, pc = nl.pi, nl.pj, nl.pc
     seg_b, seg_c = nl.blocks.bulk, nl.blocks.cross
     nb = seg_b.shape[0] - 2
+    flags = np.empty((nb + 1) // 2, dtype=np.int64)
     for colour in range(2):
-        for q in prange((nb - colour + 1) // 2):
-            b = 2 * q + colour
-            alarms[b] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, b, force)
+        nq = (nb - colour + 1) // 2
+        for u in range(nq):
+            flags[u] = 0
+        for who in prange(members(nq)):  # the colour's blocks, each done by the member that claims it (engine.threads)
+            for s in range(nq):
+                q = who + s if who + s < nq else who + s - nq
+                if claim(flags, q):
+                    b = 2 * q + colour
+                    alarms[b] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, b, force)
     alarms[nb] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, nb, force)
     worst = add_forces(others, Frame(pos, rad, Lx, Ly, offset, pi, pj, pc, nl.counts[0] + nl.counts[1]), force)
     for b in range(nb + 1):
@@ -90,7 +100,7 @@ def _pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms):
 
 #: the force sum on one thread, and on numba's threads
 pair_forces = njit(cache=True, nogil=True)(_pair_forces)
-pair_forces_threaded = threaded(_pair_forces, "pair_forces_threaded")
+pair_forces_threaded = threaded(_pair_forces, "pair_forces_threaded", **TWINS)
 
 
 @njit(cache=True, nogil=True)
@@ -145,6 +155,7 @@ def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
     nchunks = chunks(n)
     alarms = np.zeros(nl.blocks.bulk.shape[0] - 1, dtype=np.int64)
     parts = np.zeros((nchunks, 3))
+    flags = np.empty(nchunks, dtype=np.int64)
     c = eta * dt / (2.0 * mass)
     a = 1.0 - c
     inv = 1.0 / (1.0 + c)
@@ -176,14 +187,19 @@ def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
         strain2, rate2 = strain_and_rate(t2, drive.protocol, drive.rate, drive.amplitude, drive.ramp)
         offset2 = wrapped_offset(strain2, Lx, Ly)
         image_v = rate2 * Ly
-        for q in prange(nchunks):
-            lo = q * CHUNK
-            hi = min(lo + CHUNK, n)
-            vz2, vb2, tot = _leapfrog(pos, vel, force, zone, lo, hi, a, inv, dtm, dt, c2, affine, rnow, Ly, Lx,
-                                      offset2, image_v)
-            parts[q, 0] = vz2
-            parts[q, 1] = vb2
-            parts[q, 2] = tot
+        for u in range(nchunks):
+            flags[u] = 0
+        for who in prange(members(nchunks)):  # the chunks, each done by the member that claims it (engine.threads)
+            for s in range(nchunks):
+                q = who + s if who + s < nchunks else who + s - nchunks
+                if claim(flags, q):
+                    lo = q * CHUNK
+                    hi = min(lo + CHUNK, n)
+                    vz2, vb2, tot = _leapfrog(pos, vel, force, zone, lo, hi, a, inv, dtm, dt, c2, affine, rnow, Ly,
+                                              Lx, offset2, image_v)
+                    parts[q, 0] = vz2
+                    parts[q, 1] = vb2
+                    parts[q, 2] = tot
         vz2 = 0.0  # largest squared speed of sliding-plane (zone) particles, and of the others
         vb2 = 0.0
         tot = 0.0  # sum of the squared speeds, in chunk order: not finite if any is not
@@ -214,7 +230,7 @@ def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
 time_loop = njit(cache=True, nogil=True)(_time_loop)
 #: the same loop, its blocks and chunks shared by numba's threads (``numba.set_num_threads``)
 time_loop_threaded = threaded(_time_loop, "time_loop_threaded", pair_forces=pair_forces_threaded,
-                              try_refresh=try_refresh_threaded)
+                              try_refresh=try_refresh_threaded, **TWINS)
 
 
 def ahead():

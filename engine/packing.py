@@ -30,7 +30,7 @@ from .stability import dt_bound, omega_max
 from .status import LIST_FULL, NOT_CONVERGED, OK
 from .terms import assemble, split
 from .terms import reach as term_reach
-from .threads import threaded, using
+from .threads import TWINS, claim, members, threaded, using
 from .terms.base import MONOMER
 from .topology import Topology
 
@@ -268,6 +268,7 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
     force = np.zeros_like(pos)
     nchunks = chunks(n)
     parts = np.zeros((nchunks, 4))
+    flags = np.empty(nchunks, dtype=np.int64)
     alarms = np.zeros(nl.blocks.bulk.shape[0] - 1, dtype=np.int64)
     dt = 0.1 * dt_max
     alpha = 0.1
@@ -278,13 +279,18 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
     fmax = np.inf
     for step in range(settings.max_steps):
         pair_forces(pair, others, pos, rad, Lx, Ly, 0.0, nl, force, alarms)
-        for q in prange(nchunks):
-            lo = q * CHUNK
-            fmax2, p, vn, fn = _fire_sums(force, vel, mobile, lo, min(lo + CHUNK, n))
-            parts[q, 0] = fmax2
-            parts[q, 1] = p
-            parts[q, 2] = vn
-            parts[q, 3] = fn
+        for v in range(nchunks):
+            flags[v] = 0
+        for who in prange(members(nchunks)):  # each chunk done by the member that claims it (engine.threads)
+            for s in range(nchunks):
+                q = who + s if who + s < nchunks else who + s - nchunks
+                if claim(flags, q):
+                    lo = q * CHUNK
+                    fmax2, p, vn, fn = _fire_sums(force, vel, mobile, lo, min(lo + CHUNK, n))
+                    parts[q, 0] = fmax2
+                    parts[q, 1] = p
+                    parts[q, 2] = vn
+                    parts[q, 3] = fn
         fmax2 = 0.0
         p = 0.0
         vn = 0.0
@@ -311,9 +317,14 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
             alpha = 0.1
             npos = 0
             keep = 0.0  # from rest
-        for q in prange(nchunks):
-            lo = q * CHUNK
-            _fire_move(pos, vel, force, inv_mass, lo, min(lo + CHUNK, n), keep, mix, dt, max_move, Lx, Ly)
+        for v in range(nchunks):
+            flags[v] = 0
+        for who in prange(members(nchunks)):
+            for s in range(nchunks):
+                q = who + s if who + s < nchunks else who + s - nchunks
+                if claim(flags, q):
+                    lo = q * CHUNK
+                    _fire_move(pos, vel, force, inv_mass, lo, min(lo + CHUNK, n), keep, mix, dt, max_move, Lx, Ly)
         nl.margin[0] = -1.0  # FIRE's steps are irregular: test every iteration
         nl.margin[1] = -1.0
         what, need = try_refresh(nl, pos, rad, Lx, Ly, 0.0, 0.0, CHECK)
@@ -325,7 +336,7 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
 #: FIRE on one thread, and on numba's threads (the same bits)
 fire = njit(cache=True, nogil=True)(_fire)
 fire_threaded = threaded(_fire, "fire_threaded", pair_forces=pair_forces_threaded,
-                         try_refresh=try_refresh_threaded)
+                         try_refresh=try_refresh_threaded, **TWINS)
 
 
 def ahead():

@@ -48,8 +48,10 @@ share of ``pi``/``pj``/``pc`` past the bulk pairs, then copied into ``nl.spare``
 the strip labels), the references and the bulk part's compaction write disjoint arrays and run
 at once, as sections (:func:`before_search_parallel`), and the plane part's sort into blocks
 runs by units of pairs at once (:func:`arrange_parallel`; integer counts, the same list).  The
-sections' passes and the staleness tests stay on one thread (threaded twins of the
-per-particle passes were measured slower or no faster: docs/measured/threads.md).
+strips, the chunks, the shares' copies and the sections are handed out as they are claimed
+(:mod:`engine.threads`): each is done once, by whichever thread takes it.  The sections'
+passes and the staleness tests stay on one thread (threaded twins of the per-particle passes
+were measured slower or no faster: docs/measured/threads.md).
 
 State travels as one named structure, :class:`NListRef` (a numba ``structref``: one pointer to
 the scalars and the named tuples of arrays of :class:`NList`; the arrays are mutated in place).
@@ -67,7 +69,7 @@ from numba.core import types as nbtypes
 from numba.experimental import structref
 
 from .space import displacement
-from .threads import threaded
+from .threads import TWINS, claim, members, threaded
 
 #: what :func:`try_refresh` does / did: test only, rebuild the sliding-plane part, rebuild everything.
 #: numpy integers, not Python ints: numba types a Python int constant as a literal and compiles a
@@ -566,17 +568,24 @@ def _share_offsets(lens, stride, start, at):
 def _copy_shares_source(lens, base, stride, at, spi, spj, spc, pi, pj, pc):
     """Copy unit u's ``lens[u]`` pairs from slot ``base + u * stride`` of ``spi``/``spj``/``spc``
     to slot ``at[u]`` of ``pi``/``pj``/``pc`` (other arrays), the units at once."""
-    for u in prange(lens.shape[0]):
-        b = base + u * stride
-        o = at[u]
-        for k in range(lens[u]):
-            pi[o + k] = spi[b + k]
-            pj[o + k] = spj[b + k]
-            pc[o + k] = spc[b + k]
+    nu = lens.shape[0]
+    flags = np.empty(nu, dtype=np.int64)
+    for v in range(nu):
+        flags[v] = 0
+    for who in prange(members(nu)):  # each unit done by the member that claims it (engine.threads)
+        for s in range(nu):
+            u = who + s if who + s < nu else who + s - nu
+            if claim(flags, u):
+                b = base + u * stride
+                o = at[u]
+                for k in range(lens[u]):
+                    pi[o + k] = spi[b + k]
+                    pj[o + k] = spj[b + k]
+                    pc[o + k] = spc[b + k]
 
 
 #: the copy on numba's threads; only the threaded searches call it
-_copy_shares = threaded(_copy_shares_source, "copy_shares", wrapper=False)
+_copy_shares = threaded(_copy_shares_source, "copy_shares", wrapper=False, **TWINS)
 
 
 def build_parallel(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
@@ -595,10 +604,16 @@ def build_parallel(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, sta
     _skip_slots(nl, skip, pos.shape[0])
     lens = np.empty(nstrips, dtype=np.int64)
     lohi = np.empty((nstrips, 10), dtype=np.int64)
-    for st in prange(nstrips):
-        b = st * stride
-        lens[st] = _strip_pairs(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, st, b, b + stride - 1,
-                                spi, spj, spc, lohi[st]) - b
+    flags = np.empty(nstrips, dtype=np.int64)
+    for v in range(nstrips):
+        flags[v] = 0
+    for who in prange(members(nstrips)):  # each strip searched by the member that claims it (engine.threads)
+        for s in range(nstrips):
+            st = who + s if who + s < nstrips else who + s - nstrips
+            if claim(flags, st):
+                b = st * stride
+                lens[st] = _strip_pairs(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, st, b,
+                                        b + stride - 1, spi, spj, spc, lohi[st]) - b
     if not _share_offsets(lens, stride, start, seg):
         return build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start)
     seg[nstrips + 1] = seg[nstrips]  # the bulk search leaves no pair to the serial rest
@@ -710,11 +725,17 @@ def build_cross_parallel(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, sta
     if nch < 2 or stride < 2 or spi.shape[0] != pi.shape[0]:  # the shares must fit in spare as well
         return build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start)
     lens = np.empty(nch, dtype=np.int64)
-    for q in prange(nch):
-        b = start + q * stride
-        lo = q * CROSS_CHUNK
-        lens[q] = _cross_pairs(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, lo, min(lo + CROSS_CHUNK, n), b,
-                               b + stride - 1, pi, pj, pc) - b
+    flags = np.empty(nch, dtype=np.int64)
+    for v in range(nch):
+        flags[v] = 0
+    for who in prange(members(nch)):  # each chunk searched by the member that claims it (engine.threads)
+        for s in range(nch):
+            q = who + s if who + s < nch else who + s - nch
+            if claim(flags, q):
+                b = start + q * stride
+                lo = q * CROSS_CHUNK
+                lens[q] = _cross_pairs(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, lo,
+                                       min(lo + CROSS_CHUNK, n), b, b + stride - 1, pi, pj, pc) - b
     at = np.empty(nch + 1, dtype=np.int64)
     if not _share_offsets(lens, stride, start, at):
         return build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start)
@@ -1032,22 +1053,29 @@ def before_search_parallel(nl, pos, rad, Lx, Ly, strain, full, compact):
     the time loop's callers), which writes them again with the same bits."""
     ncy = nl.ncy
     nsec = 3 if compact else 2  # (a loop inside a section, or this inside prange(), keeps numba from threading it)
-    for sec in prange(nsec):
-        if sec == 0:
-            if full:
-                fill_cells(nl, pos, rad, Lx, Ly)
-                set_zone(nl, pos, Ly)
-                set_labels(nl, EVERY_PARTICLE)
-                group(nl)
+    flags = np.empty(3, dtype=np.int64)
+    for v in range(3):
+        flags[v] = 0
+    for who in prange(members(nsec)):  # each section done by the member that claims it (engine.threads)
+        for s in range(nsec):
+            sec = who + s if who + s < nsec else who + s - nsec
+            if not claim(flags, sec):
+                continue
+            if sec == 0:
+                if full:
+                    fill_cells(nl, pos, rad, Lx, Ly)
+                    set_zone(nl, pos, Ly)
+                    set_labels(nl, EVERY_PARTICLE)
+                    group(nl)
+                else:
+                    fill_zone_cells(nl, pos, rad, Lx, Ly)
+                    set_labels(nl, ONLY_ZONE)
+            elif sec == 1:
+                if full:
+                    set_reference(nl.bulk, pos, Ly, ncy, strain)
+                set_reference(nl.cross, pos, Ly, ncy, strain)
             else:
-                fill_zone_cells(nl, pos, rad, Lx, Ly)
-                set_labels(nl, ONLY_ZONE)
-        elif sec == 1:
-            if full:
-                set_reference(nl.bulk, pos, Ly, ncy, strain)
-            set_reference(nl.cross, pos, Ly, ncy, strain)
-        else:
-            compact_bulk(nl)
+                compact_bulk(nl)
 
 
 #: the sections one after the other, on one thread
@@ -1243,12 +1271,12 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
 #: the threaded twins (engine.threads): the bulk search strip by strip at once, the plane part's
 #: chunk by chunk, and :func:`try_refresh` calling them -- the time loop's and FIRE's threaded
 #: twins call that; the same bits as the one-thread kernels on any number of threads
-build_threaded = threaded(build_parallel, "build_threaded", wrapper=False)
-build_cross_threaded = threaded(build_cross_parallel, "build_cross_threaded", wrapper=False)
+build_threaded = threaded(build_parallel, "build_threaded", wrapper=False, **TWINS)
+build_cross_threaded = threaded(build_cross_parallel, "build_cross_threaded", wrapper=False, **TWINS)
 _sort_units_threaded = threaded(_sort_units, "sort_units_threaded", wrapper=False)
 arrange_threaded = threaded(arrange_parallel, "arrange_threaded", wrapper=False, loops=False,
                             _sort_units_apart=_sort_units_threaded)
-before_search_threaded = threaded(before_search_parallel, "before_search_threaded", wrapper=False)
+before_search_threaded = threaded(before_search_parallel, "before_search_threaded", wrapper=False, **TWINS)
 try_refresh_threaded = threaded(try_refresh.py_func, "try_refresh_threaded", loops=False, build=build_threaded,
                                 build_cross=build_cross_threaded, before_search=before_search_threaded,
                                 arrange=arrange_threaded)

@@ -8,8 +8,31 @@ order, so both give the same bits whatever the number of threads.
 
     threaded(fn, name)     the parallel twin of the kernel source ``fn`` (``wrapper=False``:
                            callable from kernels only; ``**twins``: the twins it calls)
+    members(), claim(flags, u)
+                           in a kernel source: how many threads share a loop of units, and
+                           whether this one takes unit u (``TWINS``: their threaded forms)
     check(threads)         refuse a thread count numba cannot give (before a run starts)
     using(threads)         a context manager: numba's thread count for kernels called inside
+
+Units are handed out as they are claimed, not split once.  numba's ``prange`` gives each thread
+a fixed share of a loop's units, and a barrier ends the loop, so a thread whose core runs slower
+for a moment (on a shared VM, or beside another process) holds the others idle: sampled on the
+development VM, the threads of a two-thread run stood idle 13-25 % of the time while the other
+summed its share of the force blocks (docs/measured/threads.md, "2026-12-22").  A loop written as
+
+    for t in prange(members(n)):        # n members on threads, one on one thread
+        for s in range(n):
+            u = (t + s) % n                 # from its own unit on, then the others'
+            if claim(flags, u):             # no other member has taken unit u
+                work(u)
+
+does each unit once, by whichever member claims it first (an atomic exchange).  ``prange``
+gives each thread a contiguous run of members, so a thread starts on the units of its own share
+(the ones a plain ``prange`` over the units would give it) and, once through them, takes what
+the others have not reached.  Each unit's work is the same whoever does it, so the bits are
+the same as in unit order, on any number of threads.  On one thread ``members(n)`` is 1 and
+``claim`` is True without a memory access: the loop is the plain loop over the units.  (No
+thread count is read inside a kernel: numba's ``get_num_threads`` there keeps it from caching.)
 
 numba sizes its thread pool once per process, from ``NUMBA_NUM_THREADS`` (default: the
 machine's cores); a run may use up to that many.  The threading layer is numba's choice (OpenMP
@@ -21,6 +44,9 @@ import types
 
 import numba
 from numba import njit
+from numba.core import cgutils
+from numba.core import types as nbtypes
+from numba.extending import intrinsic
 
 
 def threaded(fn, name, *, wrapper=True, loops=True, **twins):
@@ -37,6 +63,72 @@ def threaded(fn, name, *, wrapper=True, loops=True, **twins):
     twin.__module__ = fn.__module__
     twin.__doc__ = fn.__doc__
     return njit(cache=True, nogil=True, parallel=loops, no_cpython_wrapper=not wrapper)(twin)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def members(n):
+    """The members sharing a loop of ``n`` units: one, in a one-thread kernel."""
+    return 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def claim(flags, u):
+    """Whether this member does unit ``u``: always, in a one-thread kernel (``flags`` unread)."""
+    return True
+
+
+@intrinsic
+def _swap(typingctx, flags, u, value):
+    """``flags[u] = value`` as one atomic exchange; returns the value it replaced.  ``flags`` a
+    1-d int64 array, ``u`` an index inside it (unchecked)."""
+    if not (isinstance(flags, nbtypes.Array) and flags.ndim == 1 and flags.dtype == nbtypes.int64):
+        return None
+    sig = nbtypes.int64(flags, u, value)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        idx = context.cast(builder, args[1], signature.args[1], nbtypes.intp)
+        val = context.cast(builder, args[2], signature.args[2], nbtypes.int64)
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx])
+        return builder.atomic_rmw("xchg", ptr, val, "monotonic")
+
+    return sig, codegen
+
+
+@intrinsic
+def _peek(typingctx, flags, u):
+    """``flags[u]``, read as one atomic load (another thread may be writing it)."""
+    if not (isinstance(flags, nbtypes.Array) and flags.ndim == 1 and flags.dtype == nbtypes.int64):
+        return None
+    sig = nbtypes.int64(flags, u)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        idx = context.cast(builder, args[1], signature.args[1], nbtypes.intp)
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx])
+        return builder.load_atomic(ptr, "monotonic", 8)
+
+    return sig, codegen
+
+
+@njit(cache=True, nogil=True, inline="always")
+def members_threaded(n):
+    """The members sharing a loop of ``n`` units on threads: one per unit."""
+    return n
+
+
+@njit(cache=True, nogil=True, inline="always")
+def claim_threaded(flags, u):
+    """Whether this member takes unit ``u``: True for the one member whose exchange finds
+    ``flags[u]`` still 0 (set every flag to 0 before the loop, outside ``prange``); a flag
+    already set is only read."""
+    return _peek(flags, u) == 0 and _swap(flags, u, 1) == 0
+
+
+#: the threaded forms of :func:`members` and :func:`claim`, for :func:`threaded`'s ``twins``
+TWINS = {"members": members_threaded, "claim": claim_threaded}
 
 
 def available():

@@ -129,7 +129,7 @@ BREAKAGES = [
      [T_PARTITION], "the bulk part's compaction (particles joining the plane part) writes over the pairs it kept in "
      "place"),
     ("list_full_bulk_reference", "neighbour list", "engine/partition.py",
-     "            if full:\n                set_reference(nl.bulk, pos, Ly, ncy, strain)\n", "", [T_PARTITION],
+     "                if full:\n                    set_reference(nl.bulk, pos, Ly, ncy, strain)\n", "", [T_PARTITION],
      "a full rebuild leaves the bulk part's reference (the origin of its staleness test) at the previous build"),
     ("list_zone_cells_row_above", "neighbour list", "engine/partition.py",
      "            near[cy + 1 if cy < ncy - 1 else 0] = True\n", "", [T_PARTITION],
@@ -145,13 +145,25 @@ BREAKAGES = [
      "                    if zone[j] and j < i:  # a zone pair", "                    if j < i:  # a zone pair",
      [T_PARTITION], "the plane part's search passes over every partner of smaller index, not only the zone ones"),
     ("list_threaded_plane_chunk_edge", "neighbour list", "engine/partition.py",
-     "lo, min(lo + CROSS_CHUNK, n), b,", "lo, min(lo + CROSS_CHUNK - 1, n), b,", [T_PARTITION],
+     "min(lo + CROSS_CHUNK, n), b, b + stride - 1,", "min(lo + CROSS_CHUNK - 1, n), b, b + stride - 1,",
+     [T_PARTITION],
      "the threaded plane search skips the last particle of each chunk"),
     ("list_threaded_plane_no_fallback", "neighbour list", "engine/partition.py",
      "        if lens[u] >= stride:\n            return False\n",
      "        if lens[u] >= 10 * stride:\n            return False\n", [T_PARTITION],
      "a unit of the threaded searches (a chunk of the plane search) that outgrows its share overwrites the next "
      "one's pairs"),
+    # -- threads: the units handed out as claimed (engine.threads)
+    ("threads_blocks_claims_kept", "threads", "engine/integrate.py",
+     "        for u in range(nq):\n            flags[u] = 0\n", "",
+     ["tests/engine/test_threads.py"],
+     "the force blocks' claims are not cleared before each colour: on threads the odd colour's blocks, claimed "
+     "in the even one, are never summed"),
+    ("threads_chunks_claims_kept", "threads", "engine/integrate.py",
+     "        for u in range(nchunks):\n            flags[u] = 0\n", "",
+     ["tests/engine/test_threads.py"],
+     "the leap-frog chunks' claims are not cleared before each step: on threads only the first step moves "
+     "the particles"),
     # -- observables
     ("stress_sign", "observables", "engine/observe.py", "    sxy = -wxy / area\n", "    sxy = wxy / area\n",
      ["tests/engine/test_physics.py", T_REGRESSION], "sigma_xy with the wrong sign"),
