@@ -21,8 +21,8 @@ Threads.  The kernel is compiled twice from one source: :func:`time_loop` on one
 caller).  Both run the same work in the same units, fixed by the scene and never by the thread
 count: the pair term block by block (two colours of blocks, each colour's blocks at once; see
 "Blocks" in :mod:`engine.partition`), the other terms whole, and the leap-frog step in chunks of
-``CHUNK`` particles whose partial results (the largest speeds, the sum of squared speeds) are
-combined in chunk order.  So both give the same bits, on any number of threads.  On threads
+``STEP_CHUNK`` particles whose partial results (the largest speeds, the sum of squared speeds)
+are combined in chunk order.  So both give the same bits, on any number of threads.  On threads
 the blocks of a colour and the chunks are handed out as they are claimed (:mod:`engine.threads`):
 a thread that is through its own share takes what the others have not reached, so a core
 that runs slower for a while does not hold the other idle at the loop's end.
@@ -53,6 +53,12 @@ Drive = namedtuple("Drive", ["dt", "mass", "eta", "Lx", "Ly", "protocol", "rate"
 #: engine (never the thread count), so the combined partial results are the same bits on any
 #: number of threads; 2048 particles keep a chunk's arrays (~80 kB) within a core's L2 cache.
 CHUNK = 2048
+#: particles per chunk of the time loop's leap-frog step.  Over its chunks the loop combines only
+#: maxima (the largest speeds: exact in any order) and a sum of squared speeds that it only tests
+#: for being finite, so this size changes no result bit (unlike FIRE's sums, which keep
+#: ``CHUNK``); 512 gives 8 chunks at N = 4096, enough for two threads to even out a core that
+#: runs slower (engine.threads: 0.95-0.96x the two-thread step there against 2048)
+STEP_CHUNK = 512
 
 
 @njit(cache=True, nogil=True)
@@ -85,9 +91,11 @@ def _pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms):
         nq = (nb - colour + 1) // 2
         for u in range(nq):
             flags[u] = 0
-        for who in prange(members(nq)):  # the colour's blocks, each done by the member that claims it (engine.threads)
+        team = members(nq)
+        for who in prange(team):  # the colour's blocks, each done by the member that claims it (engine.threads)
             for s in range(nq):
-                q = who + s if who + s < nq else who + s - nq
+                nxt = who * nq // team + s  # its own share first, then the others'
+                q = nxt if nxt < nq else nxt - nq
                 if claim(flags, q):
                     b = 2 * q + colour
                     alarms[b] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, b, force)
@@ -152,7 +160,7 @@ def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
     margin = nl.margin
     zone = nl.zone
     n = pos.shape[0]
-    nchunks = chunks(n)
+    nchunks = (n + STEP_CHUNK - 1) // STEP_CHUNK
     alarms = np.zeros(nl.blocks.bulk.shape[0] - 1, dtype=np.int64)
     parts = np.zeros((nchunks, 3))
     flags = np.empty(nchunks, dtype=np.int64)
@@ -189,12 +197,14 @@ def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
         image_v = rate2 * Ly
         for u in range(nchunks):
             flags[u] = 0
-        for who in prange(members(nchunks)):  # the chunks, each done by the member that claims it (engine.threads)
+        team = members(nchunks)
+        for who in prange(team):  # the chunks, each done by the member that claims it (engine.threads)
             for s in range(nchunks):
-                q = who + s if who + s < nchunks else who + s - nchunks
+                nxt = who * nchunks // team + s  # its own share first, then the others'
+                q = nxt if nxt < nchunks else nxt - nchunks
                 if claim(flags, q):
-                    lo = q * CHUNK
-                    hi = min(lo + CHUNK, n)
+                    lo = q * STEP_CHUNK
+                    hi = min(lo + STEP_CHUNK, n)
                     vz2, vb2, tot = _leapfrog(pos, vel, force, zone, lo, hi, a, inv, dtm, dt, c2, affine, rnow, Ly,
                                               Lx, offset2, image_v)
                     parts[q, 0] = vz2

@@ -281,9 +281,11 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
         pair_forces(pair, others, pos, rad, Lx, Ly, 0.0, nl, force, alarms)
         for v in range(nchunks):
             flags[v] = 0
-        for who in prange(members(nchunks)):  # each chunk done by the member that claims it (engine.threads)
+        team = members(nchunks)
+        for who in prange(team):  # each chunk done by the member that claims it (engine.threads)
             for s in range(nchunks):
-                q = who + s if who + s < nchunks else who + s - nchunks
+                nxt = who * nchunks // team + s  # its own share first, then the others'
+                q = nxt if nxt < nchunks else nxt - nchunks
                 if claim(flags, q):
                     lo = q * CHUNK
                     fmax2, p, vn, fn = _fire_sums(force, vel, mobile, lo, min(lo + CHUNK, n))
@@ -319,9 +321,11 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
             keep = 0.0  # from rest
         for v in range(nchunks):
             flags[v] = 0
-        for who in prange(members(nchunks)):
+        team = members(nchunks)
+        for who in prange(team):
             for s in range(nchunks):
-                q = who + s if who + s < nchunks else who + s - nchunks
+                nxt = who * nchunks // team + s  # its own share first, then the others'
+                q = nxt if nxt < nchunks else nxt - nchunks
                 if claim(flags, q):
                     lo = q * CHUNK
                     _fire_move(pos, vel, force, inv_mass, lo, min(lo + CHUNK, n), keep, mix, dt, max_move, Lx, Ly)

@@ -572,9 +572,11 @@ def _copy_shares_source(lens, base, stride, at, spi, spj, spc, pi, pj, pc):
     flags = np.empty(nu, dtype=np.int64)
     for v in range(nu):
         flags[v] = 0
-    for who in prange(members(nu)):  # each unit done by the member that claims it (engine.threads)
+    team = members(nu)
+    for who in prange(team):  # each unit done by the member that claims it (engine.threads)
         for s in range(nu):
-            u = who + s if who + s < nu else who + s - nu
+            nxt = who * nu // team + s  # its own share first, then the others'
+            u = nxt if nxt < nu else nxt - nu
             if claim(flags, u):
                 b = base + u * stride
                 o = at[u]
@@ -607,9 +609,11 @@ def build_parallel(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, sta
     flags = np.empty(nstrips, dtype=np.int64)
     for v in range(nstrips):
         flags[v] = 0
-    for who in prange(members(nstrips)):  # each strip searched by the member that claims it (engine.threads)
+    team = members(nstrips)
+    for who in prange(team):  # each strip searched by the member that claims it (engine.threads)
         for s in range(nstrips):
-            st = who + s if who + s < nstrips else who + s - nstrips
+            nxt = who * nstrips // team + s  # its own share first, then the others'
+            st = nxt if nxt < nstrips else nxt - nstrips
             if claim(flags, st):
                 b = st * stride
                 lens[st] = _strip_pairs(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, st, b,
@@ -728,9 +732,11 @@ def build_cross_parallel(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, sta
     flags = np.empty(nch, dtype=np.int64)
     for v in range(nch):
         flags[v] = 0
-    for who in prange(members(nch)):  # each chunk searched by the member that claims it (engine.threads)
+    team = members(nch)
+    for who in prange(team):  # each chunk searched by the member that claims it (engine.threads)
         for s in range(nch):
-            q = who + s if who + s < nch else who + s - nch
+            nxt = who * nch // team + s  # its own share first, then the others'
+            q = nxt if nxt < nch else nxt - nch
             if claim(flags, q):
                 b = start + q * stride
                 lo = q * CROSS_CHUNK
@@ -1056,9 +1062,11 @@ def before_search_parallel(nl, pos, rad, Lx, Ly, strain, full, compact):
     flags = np.empty(3, dtype=np.int64)
     for v in range(3):
         flags[v] = 0
-    for who in prange(members(nsec)):  # each section done by the member that claims it (engine.threads)
+    team = members(nsec)
+    for who in prange(team):  # each section done by the member that claims it (engine.threads)
         for s in range(nsec):
-            sec = who + s if who + s < nsec else who + s - nsec
+            nxt = who * nsec // team + s  # its own share first, then the others'
+            sec = nxt if nxt < nsec else nxt - nsec
             if not claim(flags, sec):
                 continue
             if sec == 0:

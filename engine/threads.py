@@ -20,9 +20,10 @@ for a moment (on a shared VM, or beside another process) holds the others idle: 
 development VM, the threads of a two-thread run stood idle 13-25 % of the time while the other
 summed its share of the force blocks (docs/measured/threads.md, "2026-12-22").  A loop written as
 
-    for t in prange(members(n)):        # n members on threads, one on one thread
+    team = members(n)                 # up to n members on threads, one on one thread
+    for who in prange(team):
         for s in range(n):
-            u = (t + s) % n                 # from its own unit on, then the others'
+            u = (who * n // team + s) % n   # from its own share on, then the others'
             if claim(flags, u):             # no other member has taken unit u
                 work(u)
 
@@ -113,10 +114,16 @@ def _peek(typingctx, flags, u):
     return sig, codegen
 
 
+#: the most members a loop of units has on threads: one per unit up to this many (each member
+#: reads every unit's flag, so a loop of many small units would spend its time reading them)
+MAX_MEMBERS = 64
+
+
 @njit(cache=True, nogil=True, inline="always")
 def members_threaded(n):
-    """The members sharing a loop of ``n`` units on threads: one per unit."""
-    return n
+    """The members sharing a loop of ``n`` units on threads: one per unit, at most
+    ``MAX_MEMBERS`` (each then starting at its own share of the units)."""
+    return min(n, MAX_MEMBERS)
 
 
 @njit(cache=True, nogil=True, inline="always")

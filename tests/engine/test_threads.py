@@ -11,7 +11,7 @@ OBS = {"sigma_xy": {"every": 0.02}, "pressure": {"every": 0.02}, "energy": {"eve
        "velocity_profile": {"every": 0.1, "bins": 8}, "f_perp": {"every": 0.02}}
 
 SCENES = {
-    # N = 4096: several chunks of the leap-frog step (engine.integrate.CHUNK) and 16 blocks
+    # N = 4096: several chunks of the leap-frog step (engine.integrate.STEP_CHUNK) and 16 blocks
     "chain": {"n_particles": 4096, "chains": {"count": 1, "length": 64}, "protocol": {"rate": 0.05, "strain": 0.15},
               "observables": OBS, "seed": 2},
     "cyclic": {"n_particles": 1024, "chains": {"count": 1, "length": 32},
