@@ -39,7 +39,7 @@ from .space import strain_and_rate, wrap_one, wrapped_offset
 from .status import LIST_FULL, NONFINITE, OK, OVERLAP, SPEED
 from .terms import Frame, add_forces, update_topology
 from .terms.base import term_forces
-from .threads import TWINS, claim, members, threaded
+from .threads import TWINS, claim, clear, members, threaded, unit
 
 #: pos, vel, force (N, 2) [length, length / time, force]; rad (N,) [length]
 Particles = namedtuple("Particles", ["pos", "vel", "force", "rad"])
@@ -89,13 +89,11 @@ def _pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms):
     flags = np.empty((nb + 1) // 2, dtype=np.int64)
     for colour in range(2):
         nq = (nb - colour + 1) // 2
-        for u in range(nq):
-            flags[u] = 0
+        clear(flags, nq)
         team = members(nq)
         for who in prange(team):  # the colour's blocks, each done by the member that claims it (engine.threads)
             for s in range(nq):
-                nxt = who * nq // team + s  # its own share first, then the others'
-                q = nxt if nxt < nq else nxt - nq
+                q = unit(who, s, nq, team)
                 if claim(flags, q):
                     b = 2 * q + colour
                     alarms[b] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, b, force)
@@ -195,13 +193,11 @@ def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
         strain2, rate2 = strain_and_rate(t2, drive.protocol, drive.rate, drive.amplitude, drive.ramp)
         offset2 = wrapped_offset(strain2, Lx, Ly)
         image_v = rate2 * Ly
-        for u in range(nchunks):
-            flags[u] = 0
+        clear(flags, nchunks)
         team = members(nchunks)
         for who in prange(team):  # the chunks, each done by the member that claims it (engine.threads)
             for s in range(nchunks):
-                nxt = who * nchunks // team + s  # its own share first, then the others'
-                q = nxt if nxt < nchunks else nxt - nchunks
+                q = unit(who, s, nchunks, team)
                 if claim(flags, q):
                     lo = q * STEP_CHUNK
                     hi = min(lo + STEP_CHUNK, n)

@@ -30,7 +30,7 @@ from .stability import dt_bound, omega_max
 from .status import LIST_FULL, NOT_CONVERGED, OK
 from .terms import assemble, split
 from .terms import reach as term_reach
-from .threads import TWINS, claim, members, threaded, using
+from .threads import TWINS, claim, clear, members, threaded, unit, using
 from .terms.base import MONOMER
 from .topology import Topology
 
@@ -279,13 +279,11 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
     fmax = np.inf
     for step in range(settings.max_steps):
         pair_forces(pair, others, pos, rad, Lx, Ly, 0.0, nl, force, alarms)
-        for v in range(nchunks):
-            flags[v] = 0
+        clear(flags, nchunks)
         team = members(nchunks)
         for who in prange(team):  # each chunk done by the member that claims it (engine.threads)
             for s in range(nchunks):
-                nxt = who * nchunks // team + s  # its own share first, then the others'
-                q = nxt if nxt < nchunks else nxt - nchunks
+                q = unit(who, s, nchunks, team)
                 if claim(flags, q):
                     lo = q * CHUNK
                     fmax2, p, vn, fn = _fire_sums(force, vel, mobile, lo, min(lo + CHUNK, n))
@@ -319,13 +317,11 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
             alpha = 0.1
             npos = 0
             keep = 0.0  # from rest
-        for v in range(nchunks):
-            flags[v] = 0
+        clear(flags, nchunks)
         team = members(nchunks)
         for who in prange(team):
             for s in range(nchunks):
-                nxt = who * nchunks // team + s  # its own share first, then the others'
-                q = nxt if nxt < nchunks else nxt - nchunks
+                q = unit(who, s, nchunks, team)
                 if claim(flags, q):
                     lo = q * CHUNK
                     _fire_move(pos, vel, force, inv_mass, lo, min(lo + CHUNK, n), keep, mix, dt, max_move, Lx, Ly)

@@ -69,7 +69,7 @@ from numba.core import types as nbtypes
 from numba.experimental import structref
 
 from .space import displacement
-from .threads import TWINS, claim, members, threaded
+from .threads import TWINS, claim, clear, members, threaded, unit
 
 #: what :func:`try_refresh` does / did: test only, rebuild the sliding-plane part, rebuild everything.
 #: numpy integers, not Python ints: numba types a Python int constant as a literal and compiles a
@@ -570,13 +570,11 @@ def _copy_shares_source(lens, base, stride, at, spi, spj, spc, pi, pj, pc):
     to slot ``at[u]`` of ``pi``/``pj``/``pc`` (other arrays), the units at once."""
     nu = lens.shape[0]
     flags = np.empty(nu, dtype=np.int64)
-    for v in range(nu):
-        flags[v] = 0
+    clear(flags, nu)
     team = members(nu)
     for who in prange(team):  # each unit done by the member that claims it (engine.threads)
         for s in range(nu):
-            nxt = who * nu // team + s  # its own share first, then the others'
-            u = nxt if nxt < nu else nxt - nu
+            u = unit(who, s, nu, team)
             if claim(flags, u):
                 b = base + u * stride
                 o = at[u]
@@ -607,13 +605,11 @@ def build_parallel(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, sta
     lens = np.empty(nstrips, dtype=np.int64)
     lohi = np.empty((nstrips, 10), dtype=np.int64)
     flags = np.empty(nstrips, dtype=np.int64)
-    for v in range(nstrips):
-        flags[v] = 0
+    clear(flags, nstrips)
     team = members(nstrips)
     for who in prange(team):  # each strip searched by the member that claims it (engine.threads)
         for s in range(nstrips):
-            nxt = who * nstrips // team + s  # its own share first, then the others'
-            st = nxt if nxt < nstrips else nxt - nstrips
+            st = unit(who, s, nstrips, team)
             if claim(flags, st):
                 b = st * stride
                 lens[st] = _strip_pairs(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, st, b,
@@ -730,13 +726,11 @@ def build_cross_parallel(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, sta
         return build_cross(nl, pos, rad, Lx, Ly, offset, excl_prev, excl_next, start)
     lens = np.empty(nch, dtype=np.int64)
     flags = np.empty(nch, dtype=np.int64)
-    for v in range(nch):
-        flags[v] = 0
+    clear(flags, nch)
     team = members(nch)
     for who in prange(team):  # each chunk searched by the member that claims it (engine.threads)
         for s in range(nch):
-            nxt = who * nch // team + s  # its own share first, then the others'
-            q = nxt if nxt < nch else nxt - nch
+            q = unit(who, s, nch, team)
             if claim(flags, q):
                 b = start + q * stride
                 lo = q * CROSS_CHUNK
@@ -1060,13 +1054,11 @@ def before_search_parallel(nl, pos, rad, Lx, Ly, strain, full, compact):
     ncy = nl.ncy
     nsec = 3 if compact else 2  # (a loop inside a section, or this inside prange(), keeps numba from threading it)
     flags = np.empty(3, dtype=np.int64)
-    for v in range(3):
-        flags[v] = 0
+    clear(flags, 3)
     team = members(nsec)
     for who in prange(team):  # each section done by the member that claims it (engine.threads)
         for s in range(nsec):
-            nxt = who * nsec // team + s  # its own share first, then the others'
-            sec = nxt if nxt < nsec else nxt - nsec
+            sec = unit(who, s, nsec, team)
             if not claim(flags, sec):
                 continue
             if sec == 0:

@@ -20,11 +20,12 @@ for a moment (on a shared VM, or beside another process) holds the others idle: 
 development VM, the threads of a two-thread run stood idle 13-25 % of the time while the other
 summed its share of the force blocks (docs/measured/threads.md, "2026-12-22").  A loop written as
 
+    clear(flags, n)                   # no unit claimed yet
     team = members(n)                 # up to n members on threads, one on one thread
     for who in prange(team):
         for s in range(n):
-            u = (who * n // team + s) % n   # from its own share on, then the others'
-            if claim(flags, u):             # no other member has taken unit u
+            u = unit(who, s, n, team)   # from its own share on, then the others'
+            if claim(flags, u):         # no other member has taken unit u
                 work(u)
 
 does each unit once, by whichever member claims it first (an atomic exchange).  ``prange``
@@ -70,6 +71,22 @@ def threaded(fn, name, *, wrapper=True, loops=True, **twins):
 def members(n):
     """The members sharing a loop of ``n`` units: one, in a one-thread kernel."""
     return 1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def unit(who, s, n, team):
+    """The unit member ``who`` of ``team`` looks at in its ``s``-th try: from the first of its
+    share (``who * n // team``) on, around the ``n`` units."""
+    u = who * n // team + s
+    return u if u < n else u - n
+
+
+@njit(cache=True, nogil=True)
+def clear(flags, n):
+    """No unit of ``flags[:n]`` claimed (a plain loop: in a ``parallel=True`` kernel an array
+    expression would be a parallel loop of its own)."""
+    for u in range(n):
+        flags[u] = 0
 
 
 @njit(cache=True, nogil=True, inline="always")

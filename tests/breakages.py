@@ -155,12 +155,12 @@ BREAKAGES = [
      "one's pairs"),
     # -- threads: the units handed out as claimed (engine.threads)
     ("threads_blocks_claims_kept", "threads", "engine/integrate.py",
-     "        for u in range(nq):\n            flags[u] = 0\n", "",
+     "        clear(flags, nq)\n", "",
      ["tests/engine/test_threads.py"],
      "the force blocks' claims are not cleared before each colour: on threads the odd colour's blocks, claimed "
      "in the even one, are never summed"),
     ("threads_chunks_claims_kept", "threads", "engine/integrate.py",
-     "        for u in range(nchunks):\n            flags[u] = 0\n", "",
+     "        clear(flags, nchunks)\n", "",
      ["tests/engine/test_threads.py"],
      "the leap-frog chunks' claims are not cleared before each step: on threads only the first step moves "
      "the particles"),
