@@ -8,9 +8,9 @@ order, so both give the same bits whatever the number of threads.
 
     threaded(fn, name)     the parallel twin of the kernel source ``fn`` (``wrapper=False``:
                            callable from kernels only; ``**twins``: the twins it calls)
-    members(), claim(flags, u)
-                           in a kernel source: how many threads share a loop of units, and
-                           whether this one takes unit u (``TWINS``: their threaded forms)
+    members(n), unit(who, s, n, team), clear(flags, n), claim(flags, u)
+                           in a kernel source: a loop of n units handed out as claimed
+                           (below; ``TWINS``: the threaded forms of members and claim)
     check(threads)         refuse a thread count numba cannot give (before a run starts)
     using(threads)         a context manager: numba's thread count for kernels called inside
 
@@ -132,7 +132,8 @@ def _peek(typingctx, flags, u):
 
 
 #: the most members a loop of units has on threads: one per unit up to this many (each member
-#: reads every unit's flag, so a loop of many small units would spend its time reading them)
+#: reads every unit's flag, so a loop of many small units would spend its time reading them).
+#: A loop then keeps at most this many threads busy; raise it for a machine with more.
 MAX_MEMBERS = 64
 
 

@@ -3,9 +3,10 @@ engine.partition), also when a checkpoint written on one count continues on anot
 
 import numpy as np
 import pytest
+from numba import njit, prange
 
 from chainshear.engine import PulledChainScene, prepare, run, scene_from_dict
-from chainshear.engine.threads import available
+from chainshear.engine.threads import TWINS, MAX_MEMBERS, available, claim, clear, members, threaded, unit, using
 
 OBS = {"sigma_xy": {"every": 0.02}, "pressure": {"every": 0.02}, "energy": {"every": 0.05},
        "velocity_profile": {"every": 0.1, "bins": 8}, "f_perp": {"every": 0.02}}
@@ -85,3 +86,37 @@ def test_a_thread_count_that_changes_between_samples_gives_the_same_bits():
 
     assert _bits(run(scene, pk, threads=share)) == _bits(run(scene, pk, threads=1))
     assert len(set(asked)) == 3, "the count was not asked between samples"
+
+
+def _claimed_source(n, done, order):
+    """A loop of ``n`` units handed out as claimed (engine.threads): each unit adds 1 to
+    ``done[u]`` and, on one thread, its place in the loop to ``order[u]``."""
+    flags = np.empty(n, dtype=np.int64)
+    clear(flags, n)
+    team = members(n)
+    for who in prange(team):
+        for s in range(n):
+            u = unit(who, s, n, team)
+            if claim(flags, u):
+                done[u] += 1
+                order[u] = s
+
+
+_claimed_one = njit(cache=True)(_claimed_source)
+_claimed_threaded = threaded(_claimed_source, "claimed_threaded", **TWINS)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 7, MAX_MEMBERS, MAX_MEMBERS + 1, 200])
+def test_a_claimed_loop_does_every_unit_once_on_any_number_of_threads(n):
+    """The loops that hand their units out as claimed (the force blocks, the chunks, the list's
+    strips and sections) do each unit exactly once on 1, 2 and 3 threads, also with more units
+    than members; on one thread in unit order."""
+    done, order = np.zeros(n, dtype=np.int64), np.full(n, -1, dtype=np.int64)
+    _claimed_one(n, done, order)
+    assert (done == 1).all() and (order == np.arange(n)).all()
+    for k in (1, 2, 3):
+        for _ in range(20):
+            done[:] = 0
+            with using(k):
+                _claimed_threaded(n, done, order)
+            assert (done == 1).all(), f"{k} threads: units done {sorted(set(done.tolist()))} times"
