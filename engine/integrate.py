@@ -78,23 +78,23 @@ def _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, bulk, cross, b, forc
     return w + term_forces(pair, Frame(pos, rad, Lx, Ly, offset, pi[c0:c1], pj[c0:c1], pc[c0:c1], c1 - c0), force)
 
 
-def _pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms):
+def _pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms, claims):
     """Add every term's forces to ``force``: the pair term (params ``pair``) block by block, the
     blocks of one colour at once (they write disjoint particles), then the pairs that fit no
-    block, then the ``others`` tuple's terms, whole.  ``alarms`` (blocks + 1,) is scratch.
+    block, then the ``others`` tuple's terms, whole.  ``alarms`` and ``claims`` (blocks + 1,)
+    are scratch (the caller allocates them once, outside its steps).
     Returns the alarms raised.  Each particle's sum has one order on any number of threads."""
     pi, pj, pc = nl.pi, nl.pj, nl.pc
     seg_b, seg_c = nl.blocks.bulk, nl.blocks.cross
     nb = seg_b.shape[0] - 2
-    flags = np.empty((nb + 1) // 2, dtype=np.int64)
     for colour in range(2):
         nq = (nb - colour + 1) // 2
-        clear(flags, nq)
+        clear(claims, nq)
         team = members(nq)
         for who in prange(team):  # the colour's blocks, each done by the member that claims it (engine.threads)
             for s in range(nq):
                 q = unit(who, s, nq, team)
-                if claim(flags, q):
+                if claim(claims, q):
                     b = 2 * q + colour
                     alarms[b] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, b, force)
     alarms[nb] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, nb, force)
@@ -160,8 +160,9 @@ def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
     n = pos.shape[0]
     nchunks = (n + STEP_CHUNK - 1) // STEP_CHUNK
     alarms = np.zeros(nl.blocks.bulk.shape[0] - 1, dtype=np.int64)
+    claims = np.empty(nl.blocks.bulk.shape[0] - 1, dtype=np.int64)  # the force blocks'
     parts = np.zeros((nchunks, 3))
-    flags = np.empty(nchunks, dtype=np.int64)
+    flags = np.empty(nchunks, dtype=np.int64)  # the chunks' claims
     c = eta * dt / (2.0 * mass)
     a = 1.0 - c
     inv = 1.0 / (1.0 + c)
@@ -186,7 +187,7 @@ def _time_loop(particles, drive, nl, params, pair, others, step0, nsteps):
                 return LIST_FULL, k, need, full, cross, FULL
             full += 1
         npairs = counts[0] + counts[1]
-        worst = pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms)
+        worst = pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms, claims)
         if worst > 0:
             return OVERLAP, k, npairs, full, cross, CHECK
         t2 = (step0 + k + 1) * dt

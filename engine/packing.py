@@ -268,8 +268,9 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
     force = np.zeros_like(pos)
     nchunks = chunks(n)
     parts = np.zeros((nchunks, 4))
-    flags = np.empty(nchunks, dtype=np.int64)
+    flags = np.empty(nchunks, dtype=np.int64)  # the chunks' claims
     alarms = np.zeros(nl.blocks.bulk.shape[0] - 1, dtype=np.int64)
+    claims = np.empty(nl.blocks.bulk.shape[0] - 1, dtype=np.int64)  # the force blocks'
     dt = 0.1 * dt_max
     alpha = 0.1
     npos = 0
@@ -278,7 +279,7 @@ def _fire(pos, rad, mobile, Lx, Ly, nl, pair, others, settings):
         return LIST_FULL, 0, np.inf
     fmax = np.inf
     for step in range(settings.max_steps):
-        pair_forces(pair, others, pos, rad, Lx, Ly, 0.0, nl, force, alarms)
+        pair_forces(pair, others, pos, rad, Lx, Ly, 0.0, nl, force, alarms, claims)
         clear(flags, nchunks)
         team = members(nchunks)
         for who in prange(team):  # each chunk done by the member that claims it (engine.threads)

@@ -10,7 +10,7 @@ order, so both give the same bits whatever the number of threads.
                            callable from kernels only; ``**twins``: the twins it calls)
     members(n), unit(who, s, n, team), clear(flags, n), claim(flags, u)
                            in a kernel source: a loop of n units handed out as claimed
-                           (below; ``TWINS``: the threaded forms of members and claim)
+                           (below; ``TWINS``: the threaded forms of members, clear, claim)
     check(threads)         refuse a thread count numba cannot give (before a run starts)
     using(threads)         a context manager: numba's thread count for kernels called inside
 
@@ -33,7 +33,7 @@ gives each thread a contiguous run of members, so a thread starts on the units o
 (the ones a plain ``prange`` over the units would give it) and, once through them, takes what
 the others have not reached.  Each unit's work is the same whoever does it, so the bits are
 the same as in unit order, on any number of threads.  On one thread ``members(n)`` is 1 and
-``claim`` is True without a memory access: the loop is the plain loop over the units.  (No
+``clear`` and ``claim`` touch no memory: the loop is the plain loop over the units.  (No
 thread count is read inside a kernel: numba's ``get_num_threads`` there keeps it from caching.)
 
 numba sizes its thread pool once per process, from ``NUMBA_NUM_THREADS`` (default: the
@@ -81,12 +81,11 @@ def unit(who, s, n, team):
     return u if u < n else u - n
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def clear(flags, n):
-    """No unit of ``flags[:n]`` claimed (a plain loop: in a ``parallel=True`` kernel an array
-    expression would be a parallel loop of its own)."""
-    for u in range(n):
-        flags[u] = 0
+    """No unit of ``flags[:n]`` claimed: nothing to do in a one-thread kernel, which never reads
+    them."""
+    pass
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -95,40 +94,42 @@ def claim(flags, u):
     return True
 
 
+def _is_flags(flags):
+    return isinstance(flags, nbtypes.Array) and flags.ndim == 1 and flags.dtype == nbtypes.int64
+
+
+def _flag_pointer(context, builder, signature, args):
+    """The address of ``flags[u]`` for an intrinsic's first two arguments (flags, u)."""
+    aryty = signature.args[0]
+    ary = context.make_array(aryty)(context, builder, args[0])
+    idx = context.cast(builder, args[1], signature.args[1], nbtypes.intp)
+    return cgutils.get_item_pointer(context, builder, aryty, ary, [idx])
+
+
 @intrinsic
 def _swap(typingctx, flags, u, value):
     """``flags[u] = value`` as one atomic exchange; returns the value it replaced.  ``flags`` a
     1-d int64 array, ``u`` an index inside it (unchecked)."""
-    if not (isinstance(flags, nbtypes.Array) and flags.ndim == 1 and flags.dtype == nbtypes.int64):
+    if not _is_flags(flags):
         return None
-    sig = nbtypes.int64(flags, u, value)
 
     def codegen(context, builder, signature, args):
-        aryty = signature.args[0]
-        ary = context.make_array(aryty)(context, builder, args[0])
-        idx = context.cast(builder, args[1], signature.args[1], nbtypes.intp)
         val = context.cast(builder, args[2], signature.args[2], nbtypes.int64)
-        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx])
-        return builder.atomic_rmw("xchg", ptr, val, "monotonic")
+        return builder.atomic_rmw("xchg", _flag_pointer(context, builder, signature, args), val, "monotonic")
 
-    return sig, codegen
+    return nbtypes.int64(flags, u, value), codegen
 
 
 @intrinsic
 def _peek(typingctx, flags, u):
     """``flags[u]``, read as one atomic load (another thread may be writing it)."""
-    if not (isinstance(flags, nbtypes.Array) and flags.ndim == 1 and flags.dtype == nbtypes.int64):
+    if not _is_flags(flags):
         return None
-    sig = nbtypes.int64(flags, u)
 
     def codegen(context, builder, signature, args):
-        aryty = signature.args[0]
-        ary = context.make_array(aryty)(context, builder, args[0])
-        idx = context.cast(builder, args[1], signature.args[1], nbtypes.intp)
-        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, [idx])
-        return builder.load_atomic(ptr, "monotonic", 8)
+        return builder.load_atomic(_flag_pointer(context, builder, signature, args), "monotonic", 8)
 
-    return sig, codegen
+    return nbtypes.int64(flags, u), codegen
 
 
 #: the most members a loop of units has on threads: one per unit up to this many (each member
@@ -144,6 +145,14 @@ def members_threaded(n):
     return min(n, MAX_MEMBERS)
 
 
+@njit(cache=True, nogil=True)
+def clear_threaded(flags, n):
+    """No unit of ``flags[:n]`` claimed (a plain loop: in a ``parallel=True`` kernel an array
+    expression would be a parallel loop of its own).  Outside ``prange``."""
+    for u in range(n):
+        flags[u] = 0
+
+
 @njit(cache=True, nogil=True, inline="always")
 def claim_threaded(flags, u):
     """Whether this member takes unit ``u``: True for the one member whose exchange finds
@@ -152,8 +161,8 @@ def claim_threaded(flags, u):
     return _peek(flags, u) == 0 and _swap(flags, u, 1) == 0
 
 
-#: the threaded forms of :func:`members` and :func:`claim`, for :func:`threaded`'s ``twins``
-TWINS = {"members": members_threaded, "claim": claim_threaded}
+#: the threaded forms of :func:`members`, :func:`clear` and :func:`claim`, for :func:`threaded`'s ``twins``
+TWINS = {"members": members_threaded, "clear": clear_threaded, "claim": claim_threaded}
 
 
 def available():

@@ -155,7 +155,7 @@ BREAKAGES = [
      "one's pairs"),
     # -- threads: the units handed out as claimed (engine.threads)
     ("threads_blocks_claims_kept", "threads", "engine/integrate.py",
-     "        clear(flags, nq)\n", "",
+     "        clear(claims, nq)\n", "",
      ["tests/engine/test_threads.py"],
      "the force blocks' claims are not cleared before each colour: on threads the odd colour's blocks, claimed "
      "in the even one, are never summed"),
