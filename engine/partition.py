@@ -91,8 +91,11 @@ FROM_START = np.int64(0)
 
 #: positions, cell rows and strain at a build: the origin of the skin check; edge (N,) the
 #: particles (increasing index) whose row is one of the four at the sliding plane (rows 0, 1,
-#: ncy - 2, ncy - 1), nedge (1,) how many: what :func:`plane_stale` reads instead of every particle
-Reference = namedtuple("Reference", ["pos", "row", "strain", "edge", "nedge"])
+#: ncy - 2, ncy - 1), nedge (1,) how many: what :func:`plane_stale` reads instead of every particle;
+#: order (N,) the particles by row (increasing index within each), row r holding
+#: order[row_at[r]:row_at[r + 1]] (row_at (ncy + 1,)), valid while indexed[0] is 1: what the bulk
+#: part's threaded test reads (:func:`bulk_slack_parallel`; built by its first call after a build)
+Reference = namedtuple("Reference", ["pos", "row", "strain", "edge", "nedge", "order", "row_at", "indexed"])
 #: scratch arrays of the skin check: per-row mean displacement (rows, 2), count (rows,),
 #: largest deviation (rows,), and each particle's displacement (N, 2)
 Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
@@ -200,8 +203,9 @@ def _pairs(cap):
     return Pairs(np.empty(cap, dtype=np.int32), np.empty(cap, dtype=np.int32), np.empty(cap))
 
 
-def _reference(n):
+def _reference(n, ncy):
     return Reference(np.zeros((n, 2)), np.zeros(n, dtype=np.int32), np.zeros(1), np.zeros(n, dtype=np.int32),
+                     np.zeros(1, dtype=np.int64), np.zeros(n, dtype=np.int32), np.zeros(ncy + 1, dtype=np.int64),
                      np.zeros(1, dtype=np.int64))
 
 
@@ -212,6 +216,7 @@ def set_edges(ref, ncy):
     idx = np.flatnonzero((row < EDGE_ROWS) | (row >= ncy - EDGE_ROWS))
     ref.edge[: idx.size] = idx
     ref.nedge[0] = idx.size
+    ref.indexed[0] = 0  # the rows changed: the row index is built again when a test needs it
 
 
 def _new_parts(n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=None, excl_next=None,
@@ -234,7 +239,7 @@ def _new_parts(n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=No
         fast=float(fast_deviation),
         cells=_cells(n, ncx * ncy),
         zone=np.zeros(n, dtype=np.bool_), pi=np.empty(cap, dtype=np.int32), pj=np.empty(cap, dtype=np.int32),
-        pc=np.empty(cap), counts=np.array([-1, 0], dtype=np.int64), bulk=_reference(n), cross=_reference(n),
+        pc=np.empty(cap), counts=np.array([-1, 0], dtype=np.int64), bulk=_reference(n, ncy), cross=_reference(n, ncy),
         margin=np.full(2, -1.0),
         scratch=Scratch(np.zeros((ncy, 2)), np.zeros(ncy), np.zeros(ncy), np.zeros((n, 2))),
         excl_prev=excl_prev, excl_next=excl_next, spare=_pairs(cap), blocks=_blocks(n, ncy, block_rows))
@@ -768,6 +773,7 @@ def set_reference(ref, pos, Ly, ncy, strain):
             ne += 1
     ref.nedge[0] = ne
     ref.strain[0] = strain
+    ref.indexed[0] = 0
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -796,13 +802,22 @@ def slack(nl, ref, pos, Lx, Ly, offset, strain, skip, use_skip):
     """How much further (length) any unlisted pair's separation may still change before it could
     reach contact, for the list built at ``ref`` (local-frame skin check) and the particles not
     marked in ``skip`` (every particle when ``use_skip`` is false: the cross part's test).
-    Negative: the list may miss a contact now.  Uses the list's scratch arrays.  ``skip`` is
-    always an array, never None, so that both parts' tests share one compiled specialisation."""
-    skin, r_max, reach = nl.skin, nl.r_max, nl.reach
+    Negative: the list may miss a contact now.  Uses the list's scratch arrays
+    (:func:`row_stats`, then :func:`least_slack`).  ``skip`` is always an array, never None, so
+    that both parts' tests share one compiled specialisation."""
+    row_stats(nl, ref, pos, Lx, Ly, offset, skip, use_skip)
+    return least_slack(nl, ref, Lx, Ly, strain)
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def row_stats(nl, ref, pos, Lx, Ly, offset, skip, use_skip):
+    """The first part of :func:`slack`, into the list's scratch: every particle's displacement
+    since ``ref`` (``disp``, the skipped ones unwritten) and per cell row (of ``ref.row``) the
+    mean displacement (``row_sum``), the particles (``row_cnt``) and the largest deviation from
+    the mean (``row_dev``) [length]; each row's sums in increasing particle index."""
     row_sum, row_cnt, row_dev, disp = nl.scratch
     ref_pos, ref_row = ref.pos, ref.row
     nrows = row_cnt.shape[0]
-    h = Ly / nrows
     row_sum[:, :] = 0.0
     row_cnt[:] = 0.0
     row_dev[:] = 0.0
@@ -830,11 +845,23 @@ def slack(nl, ref, pos, Lx, Ly, offset, strain, skip, use_skip):
         e2 = ex * ex + ey * ey
         if e2 > row_dev[r]:
             row_dev[r] = e2
+    for r in range(nrows):
+        row_dev[r] = math.sqrt(row_dev[r])
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def least_slack(nl, ref, Lx, Ly, strain):
+    """The second part of :func:`slack`: its value [length] from the rows' statistics in the
+    scratch (:func:`row_stats`, or the same bits row by row: :func:`bulk_slack_parallel`,
+    :func:`restat`) -- each row's own spread, then the row pairs out to the distance no pair
+    can close, with the image offset's change since the build."""
+    skin, r_max, reach = nl.skin, nl.r_max, nl.reach
+    row_sum, row_cnt, row_dev, _ = nl.scratch
+    nrows = row_cnt.shape[0]
+    h = Ly / nrows
     dmax = 0.0
     amax = 0.0
     least = skin
-    for r in range(nrows):  # every row's, before any early return: the scratch then holds them all
-        row_dev[r] = math.sqrt(row_dev[r])
     for r in range(nrows):
         if row_cnt[r] > 0:
             least = min(least, skin - 2.0 * row_dev[r])
@@ -869,6 +896,188 @@ def slack(nl, ref, pos, Lx, Ly, offset, strain, skip, use_skip):
                 return least
             g += 1
     return least
+
+
+#: the bulk part's threaded staleness test (:func:`bulk_slack_parallel`) sums this many cell rows
+#: per unit, and its row index is sorted in chunks of ``INDEX_CHUNK`` particle indices
+#: (:func:`index_rows_parallel`): constants of the engine, never the thread count (34 units of
+#: ~2000 particles at N = 65536, 9 at 4096)
+SLACK_ROWS = 4
+INDEX_CHUNK = 4096
+
+
+def index_rows_parallel(ref, nrows):
+    """``ref.order``/``ref.row_at`` from ``ref.row``: the particles by row, increasing index within
+    each (a stable counting sort, chunk by chunk of ``INDEX_CHUNK`` indices: each chunk counts
+    its rows, then places its particles from its own offsets; integers only, so the same index
+    on any number of threads).  The source of :func:`index_rows` and its threaded twin."""
+    row, order, row_at = ref.row, ref.order, ref.row_at
+    n = row.shape[0]
+    nch = (n + INDEX_CHUNK - 1) // INDEX_CHUNK
+    at = np.empty((nch, nrows), dtype=np.int64)
+    flags = np.empty(nch, dtype=np.int64)
+    clear(flags, nch)
+    team = members(nch)
+    for who in prange(team):  # each chunk's rows counted by the member that claims it (engine.threads)
+        for s in range(nch):
+            q = unit(who, s, nch, team)
+            if claim(flags, q):
+                for r in range(nrows):
+                    at[q, r] = 0
+                for i in range(q * INDEX_CHUNK, min(q * INDEX_CHUNK + INDEX_CHUNK, n)):
+                    at[q, row[i]] += 1
+    m = 0
+    for r in range(nrows):  # row by row, chunk by chunk: each chunk's first slot in each row
+        row_at[r] = m
+        for q in range(nch):
+            c = at[q, r]
+            at[q, r] = m
+            m += c
+    row_at[nrows] = m
+    clear(flags, nch)
+    for who in prange(team):  # each chunk's particles placed by the member that claims it
+        for s in range(nch):
+            q = unit(who, s, nch, team)
+            if claim(flags, q):
+                for i in range(q * INDEX_CHUNK, min(q * INDEX_CHUNK + INDEX_CHUNK, n)):
+                    r = row[i]
+                    order[at[q, r]] = i
+                    at[q, r] += 1
+    ref.indexed[0] = 1
+
+
+#: the row index on one thread (its threaded twin: :data:`index_rows_threaded`)
+index_rows = njit(cache=True, nogil=True, no_cpython_wrapper=True)(index_rows_parallel)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _row_of(r, order, lo, hi, skip, pos, ref_pos, Lx, Ly, offset, fresh, disp, row_sum, row_cnt, row_dev):
+    """Row ``r``'s mean displacement, count and largest deviation, over its particles
+    order[lo:hi] not marked in ``skip``: :func:`row_stats`' sums in its order (increasing index),
+    so its bits.  ``fresh``: each displacement computed and written into ``disp`` on the way
+    (one pass, the sums' first), else read from it."""
+    sx = 0.0
+    sy = 0.0
+    sc = 0.0
+    for k in range(lo, hi):
+        i = order[k]
+        if skip[i]:
+            continue
+        if fresh:
+            dx, dy = _since(pos[i, 0], pos[i, 1], ref_pos[i, 0], ref_pos[i, 1], Lx, Ly, offset)
+            disp[i, 0] = dx
+            disp[i, 1] = dy
+        else:
+            dx = disp[i, 0]
+            dy = disp[i, 1]
+        sx += dx
+        sy += dy
+        sc += 1.0
+    if sc > 0:
+        sx /= sc
+        sy /= sc
+    m = 0.0
+    for k in range(lo, hi):
+        i = order[k]
+        if skip[i]:
+            continue
+        ex = disp[i, 0] - sx
+        ey = disp[i, 1] - sy
+        e2 = ex * ex + ey * ey
+        if e2 > m:
+            m = e2
+    row_sum[r, 0] = sx
+    row_sum[r, 1] = sy
+    row_cnt[r] = sc
+    row_dev[r] = math.sqrt(m)
+
+
+def bulk_slack_parallel(nl, pos, Lx, Ly, offset, strain):
+    """:func:`slack` of the bulk part (the zone skipped), row by row: each unit of ``SLACK_ROWS``
+    cell rows sums its rows over their particles in increasing index (from the reference's row
+    index, built here the first time after a build), so every row's sums, and the scratch and
+    the result, are :func:`slack`'s bits on any number of threads.  The source of
+    :data:`bulk_slack_threaded`; on one thread :func:`bulk_slack` runs :func:`slack` itself,
+    which needs no index (a bulk test mostly runs once per build there)."""
+    ref = nl.bulk
+    row_sum, row_cnt, row_dev, disp = nl.scratch
+    nrows = row_cnt.shape[0]
+    if ref.indexed[0] == 0:
+        index_rows(ref, nrows)
+    order, row_at, ref_pos, zone = ref.order, ref.row_at, ref.pos, nl.zone
+    nu = (nrows + SLACK_ROWS - 1) // SLACK_ROWS
+    flags = np.empty(nu, dtype=np.int64)
+    clear(flags, nu)
+    team = members(nu)
+    for who in prange(team):  # each unit's rows done by the member that claims it (engine.threads)
+        for s in range(nu):
+            q = unit(who, s, nu, team)
+            if claim(flags, q):
+                for r in range(q * SLACK_ROWS, min(q * SLACK_ROWS + SLACK_ROWS, nrows)):
+                    _row_of(r, order, row_at[r], row_at[r + 1], zone, pos, ref_pos, Lx, Ly, offset, True, disp,
+                            row_sum, row_cnt, row_dev)
+    return least_slack(nl, ref, Lx, Ly, strain)
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def bulk_slack(nl, pos, Lx, Ly, offset, strain):
+    """:func:`slack` of the bulk part, the zone particles skipped (its threaded twin, the same
+    bits: :data:`bulk_slack_threaded`)."""
+    return slack(nl, nl.bulk, pos, Lx, Ly, offset, strain, nl.zone, SKIP_MARKED)
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def restat(nl, ref, pos, Lx, Ly, offset, strain, moved, nm):
+    """:func:`slack` of ``ref`` with the zone skipped (the same arguments), right after a test of
+    the same positions (whose scratch this reads) and after the particles ``moved[:nm]`` joined the zone
+    (:func:`zone_fast`): only the rows that held them are summed again, from the displacements
+    that test wrote, over the same particles in the same order as a new test, so the scratch
+    and the result are its bits -- every other row's statistics are unchanged.  Rows by the
+    reference's row index when it is built, else in one pass over the particles' rows."""
+    row_sum, row_cnt, row_dev, disp = nl.scratch
+    zone, ref_row = nl.zone, ref.row
+    nrows = row_cnt.shape[0]
+    hit = np.zeros(nrows, dtype=np.bool_)
+    for k in range(nm):
+        hit[ref_row[moved[k]]] = True
+    if ref.indexed[0] != 0:
+        order, row_at = ref.order, ref.row_at
+        for r in range(nrows):
+            if hit[r]:
+                _row_of(r, order, row_at[r], row_at[r + 1], zone, pos, ref.pos, Lx, Ly, offset, False, disp,
+                        row_sum, row_cnt, row_dev)
+        return least_slack(nl, ref, Lx, Ly, strain)
+    for r in range(nrows):
+        if hit[r]:
+            row_sum[r, 0] = 0.0
+            row_sum[r, 1] = 0.0
+            row_cnt[r] = 0.0
+            row_dev[r] = 0.0
+    n = zone.shape[0]
+    for i in range(n):  # as row_stats, for the rows hit
+        r = ref_row[i]
+        if zone[i] or not hit[r]:
+            continue
+        row_sum[r, 0] += disp[i, 0]
+        row_sum[r, 1] += disp[i, 1]
+        row_cnt[r] += 1.0
+    for r in range(nrows):
+        if hit[r] and row_cnt[r] > 0:
+            row_sum[r, 0] /= row_cnt[r]
+            row_sum[r, 1] /= row_cnt[r]
+    for i in range(n):
+        r = ref_row[i]
+        if zone[i] or not hit[r]:
+            continue
+        ex = disp[i, 0] - row_sum[r, 0]
+        ey = disp[i, 1] - row_sum[r, 1]
+        e2 = ex * ex + ey * ey
+        if e2 > row_dev[r]:
+            row_dev[r] = e2
+    for r in range(nrows):
+        if hit[r]:
+            row_dev[r] = math.sqrt(row_dev[r])
+    return least_slack(nl, ref, Lx, Ly, strain)
 
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
@@ -992,7 +1201,9 @@ def zone_fast(nl, pos, Lx, Ly, offset, strain):
         return False
     for k in range(nm):
         zone[moved[k]] = True
-    left = slack(nl, nl.bulk, pos, Lx, Ly, offset, strain, zone, SKIP_MARKED)
+    # the test again without them (np.int64: numba's first typing pass, which sees nm = 0 only,
+    # would compile a second restat for the literal 0)
+    left = restat(nl, nl.bulk, pos, Lx, Ly, offset, strain, moved, np.int64(nm))
     if left < lim:
         for k in range(nm):
             zone[moved[k]] = False
@@ -1235,7 +1446,7 @@ def try_refresh(nl, pos, rad, Lx, Ly, offset, strain, mode):
         mode = FULL
     if mode == CHECK:
         if margin[0] < 0.0:
-            margin[0] = slack(nl, nl.bulk, pos, Lx, Ly, offset, strain, zone, SKIP_MARKED)
+            margin[0] = bulk_slack(nl, pos, Lx, Ly, offset, strain)
             if margin[0] < 0.0:
                 compact = zone_fast(nl, pos, Lx, Ly, offset, strain)
                 mode = CROSS if compact else FULL
@@ -1277,7 +1488,11 @@ _sort_units_threaded = threaded(_sort_units, "sort_units_threaded", wrapper=Fals
 arrange_threaded = threaded(arrange_parallel, "arrange_threaded", wrapper=False, loops=False,
                             _sort_units_apart=_sort_units_threaded)
 before_search_threaded = threaded(before_search_parallel, "before_search_threaded", wrapper=False, **TWINS)
+index_rows_threaded = threaded(index_rows_parallel, "index_rows_threaded", wrapper=False, **TWINS)
+bulk_slack_threaded = threaded(bulk_slack_parallel, "bulk_slack_threaded", wrapper=False, index_rows=index_rows_threaded,
+                               **TWINS)
 try_refresh_threaded = threaded(try_refresh.py_func, "try_refresh_threaded", loops=False, build=build_threaded,
+                                bulk_slack=bulk_slack_threaded,
                                 build_cross=build_cross_threaded, before_search=before_search_threaded,
                                 arrange=arrange_threaded)
 
@@ -1308,6 +1523,10 @@ def ahead():
             ("arrange", arrange, (ref, k, k, seg)),
             ("set_reference", set_reference, (ref_t, pos, x, k, x)),
             ("slack", slack, (ref, ref_t, pos, x, x, x, x, mask, flag)),
+            ("row_stats", row_stats, (ref, ref_t, pos, x, x, x, mask, flag)),
+            ("least_slack", least_slack, (ref, ref_t, x, x, x)),
+            ("bulk_slack", bulk_slack, (ref, pos, x, x, x, x)),
+            ("restat", restat, (ref, ref_t, pos, x, x, x, x, typeof(np.zeros(1, dtype=np.int32)), k)),
             ("plane_stale", plane_stale, (ref, ref_t, pos, x, x, x, x)),
             ("zone_fast", zone_fast, (ref, pos, x, x, x, x)),
             ("compact_bulk", compact_bulk, (ref,)),

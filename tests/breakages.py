@@ -153,6 +153,23 @@ BREAKAGES = [
      "        if lens[u] >= 10 * stride:\n            return False\n", [T_PARTITION],
      "a unit of the threaded searches (a chunk of the plane search) that outgrows its share overwrites the next "
      "one's pairs"),
+    ("list_row_index_kept", "neighbour list", "engine/partition.py",
+     "    ref.strain[0] = strain\n    ref.indexed[0] = 0\n", "    ref.strain[0] = strain\n", [T_PARTITION],
+     "a build keeps the previous reference's row index: the threaded bulk test then sums each row over the "
+     "particles that were in it at the build before"),
+    ("list_bulk_units_last_row", "neighbour list", "engine/partition.py",
+     "for r in range(q * SLACK_ROWS, min(q * SLACK_ROWS + SLACK_ROWS, nrows)):",
+     "for r in range(q * SLACK_ROWS, min(q * SLACK_ROWS + SLACK_ROWS - 1, nrows)):", [T_PARTITION],
+     "the threaded bulk test's units leave the last of their rows out"),
+    ("list_row_index_chunks_reversed", "neighbour list", "engine/partition.py",
+     "            c = at[q, r]\n            at[q, r] = m\n",
+     "            c = at[nch - 1 - q, r]\n            at[nch - 1 - q, r] = m\n", [T_PARTITION],
+     "the row index, in chunks, places each row's chunks in reverse order (not increasing index within a row)"),
+    ("list_second_test_rows_kept", "neighbour list", "engine/partition.py",
+     "            row_sum[r, 0] = 0.0\n            row_sum[r, 1] = 0.0\n            row_cnt[r] = 0.0\n",
+     "            row_sum[r, 0] = 0.0\n            row_sum[r, 1] = 0.0\n", [T_PARTITION],
+     "the bulk part's second test (particles joined the plane part), by one pass over the particles, adds "
+     "the rows it sums again onto their old counts"),
     # -- threads: the units handed out as claimed (engine.threads)
     ("threads_blocks_claims_kept", "threads", "engine/integrate.py",
      "        clear(claims, nq)\n", "",

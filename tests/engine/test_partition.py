@@ -211,6 +211,8 @@ def _same_bits(a, b, scratch=True):
         for name, x in getattr(ta, part)._asdict().items():
             if (part, name) in (("blocks", "tally"), ("scratch", "disp")):
                 continue  # scratch: written only where a pass does not skip, read only after it
+            if name in ("order", "row_at", "indexed"):
+                continue  # a reference's row index: built from its rows by the threaded bulk test only
             assert x.tobytes() == getattr(getattr(tb, part), name).tobytes(), f"{part}.{name}"
 
 
@@ -253,6 +255,71 @@ def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(ban
         assert biggest >= stride, "every strip fitted its share: the fallback was not tested"
     else:
         assert biggest < stride, "a strip outgrew its share: the threaded search was not tested"
+
+
+def test_the_row_index_is_a_stable_sort_by_row_on_any_number_of_threads():
+    """A reference's row index (what the bulk part's threaded staleness test reads): every
+    particle once, by row, in increasing index within each row, with the rows' offsets -- the
+    same on one thread and on 1 and 3 threads of the twin, with chunks that end inside a row and a
+    last chunk shorter than the others."""
+    from chainshear.engine.partition import INDEX_CHUNK, _reference
+    from chainshear.engine.threads import using
+    from tests.engine.lists import index_by_rows
+
+    n, nrows = 3 * INDEX_CHUNK + 123, 37
+    rng = np.random.default_rng(3)
+    row = np.sort(rng.integers(0, nrows, n)).astype(np.int32)  # long runs of one row ...
+    mix = rng.random(n) < 0.4
+    row[mix] = rng.integers(0, nrows, int(mix.sum()))  # ... broken up, as a sheared packing's are
+    row[:50] = nrows - 1  # a row whose particles are in the first chunk and the last
+    want = np.argsort(row, kind="stable")
+    at = np.r_[0, np.cumsum(np.bincount(row, minlength=nrows))]
+    for threads, k in ((False, 1), (True, 1), (True, 3)):
+        ref = _reference(n, nrows)
+        ref.row[:] = row
+        with using(k):
+            index_by_rows(ref, nrows, threads)
+        assert ref.indexed[0] == 1
+        assert (ref.order == want).all(), f"threads={threads}, {k}: not a stable sort by row"
+        assert (ref.row_at == at).all()
+
+
+def test_the_bulk_test_row_by_row_and_again_after_particles_join_keeps_the_bits_of_new_full_tests():
+    """The bulk part's staleness test on threads (units of rows summed from the row index) and
+    its second test after particles join the plane part (``restat``: only the rows that held
+    them summed again, from the first test's displacements) keep, bit for bit, the list and the
+    tests' scratch of a list whose every bulk test is a new full one (``slack``): on one thread
+    (the rows again by one pass over the particles) and on 3 threads (the rows again by the row
+    index), through full rebuilds, plane-part rebuilds and particles joining the plane part."""
+    from numba import njit
+
+    from chainshear.engine import partition as P
+    from chainshear.engine.threads import threaded, using
+
+    full_again = njit(nogil=True)(lambda nl, ref, pos, Lx, Ly, offset, strain, moved, nm:
+                                  P.slack(nl, ref, pos, Lx, Ly, offset, strain, nl.zone, P.SKIP_MARKED))
+    zone_fast_full = threaded(P.zone_fast.py_func, "zone_fast_full_test", loops=False, restat=full_again)
+    whole_refresh = threaded(P.try_refresh.py_func, "try_refresh_full_bulk_tests", loops=False,
+                             zone_fast=zone_fast_full)
+    n = 16384
+    L = float(np.sqrt(n * np.pi * 1.2 ** 2 / 0.9))
+    one, three, pos, rad, rng = _twin_lists(n, L, False, seed=6)
+    whole = _twin_lists(n, L, False, seed=6)[0]
+    again = indexed = 0  # second tests (particles joined the plane part without a full rebuild)
+    for offset, strain, mode in _sheared_walk(pos, rng, L, (one, three, whole)):
+        before = int(whole.zone.sum())
+        what = _refresh(whole, whole_refresh, pos, rad, L, offset, strain, mode)
+        assert _refresh(one, P.try_refresh, pos, rad, L, offset, strain, mode) == what
+        with using(3):
+            assert _refresh(three, P.try_refresh_threaded, pos, rad, L, offset, strain, mode) == what
+        _same_bits(one, whole)
+        _same_bits(three, whole)
+        if what == P.CROSS and int(whole.zone.sum()) > before:
+            again += 1
+            indexed += int(three.bulk.indexed[0])
+            assert one.bulk.indexed[0] == 0, "the one-thread bulk test built a row index"
+    assert again >= 2, f"particles joined the plane part {again} times: the second test was not tested"
+    assert indexed == again, "the threaded second test did not read the row index"
 
 
 def _refresh(nl, fn, pos, rad, L, offset, strain, mode):
