@@ -47,8 +47,10 @@ SECONDS_PROCESS = 1.0
 #: sheared-packing set on the development machine, 2026-12-18; 11.0 s on 2026-12-19 with the
 #: threaded bulk search among them (6.4 s without it, the same hour); 12.2-13.2 s later that day
 #: with the threaded plane search too (the one-thread set 16.9-17.4 s in the same runs, as
-#: SECONDS_FIRST_SET says; the pulled chain has none)
-SECONDS_THREADED_SET = {"sheared_packing": 12.5, "pulled_chain": 0.0}
+#: SECONDS_FIRST_SET says; the pulled chain has none); ~3.5 s more on 2026-12-22 with the
+#: threaded bulk staleness test (a first threaded run after the one-thread set: 22.7-23.5 s
+#: before, 26.6 s after, the same hour)
+SECONDS_THREADED_SET = {"sheared_packing": 16.0, "pulled_chain": 0.0}
 
 
 def _patch_cache_file(method, wrap):

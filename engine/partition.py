@@ -899,58 +899,32 @@ def least_slack(nl, ref, Lx, Ly, strain):
 
 
 #: the bulk part's threaded staleness test (:func:`bulk_slack_parallel`) sums this many cell rows
-#: per unit, and its row index is sorted in chunks of ``INDEX_CHUNK`` particle indices
-#: (:func:`index_rows_parallel`): constants of the engine, never the thread count (34 units of
-#: ~2000 particles at N = 65536, 9 at 4096)
+#: per unit: a constant of the engine, never the thread count (34 units at N = 65536, 9 at 4096)
 SLACK_ROWS = 4
-INDEX_CHUNK = 4096
 
 
-def index_rows_parallel(ref, nrows):
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def index_rows(ref, nrows):
     """``ref.order``/``ref.row_at`` from ``ref.row``: the particles by row, increasing index within
-    each (a stable counting sort, chunk by chunk of ``INDEX_CHUNK`` indices: each chunk counts
-    its rows, then places its particles from its own offsets; integers only, so the same index
-    on any number of threads).  The source of :func:`index_rows` and its threaded twin."""
+    each (a stable counting sort), and ``ref.indexed`` set.  On one thread even in a threaded
+    run: it runs once per reference (~400 µs at N = 65536, where the reference serves ~14 tests
+    with a chain), and a threaded form compiled ~3 s longer on a first run."""
     row, order, row_at = ref.row, ref.order, ref.row_at
-    n = row.shape[0]
-    nch = (n + INDEX_CHUNK - 1) // INDEX_CHUNK
-    at = np.empty((nch, nrows), dtype=np.int64)
-    flags = np.empty(nch, dtype=np.int64)
-    clear(flags, nch)
-    team = members(nch)
-    for who in prange(team):  # each chunk's rows counted by the member that claims it (engine.threads)
-        for s in range(nch):
-            q = unit(who, s, nch, team)
-            if claim(flags, q):
-                for r in range(nrows):
-                    at[q, r] = 0
-                for i in range(q * INDEX_CHUNK, min(q * INDEX_CHUNK + INDEX_CHUNK, n)):
-                    at[q, row[i]] += 1
-    m = 0
-    for r in range(nrows):  # row by row, chunk by chunk: each chunk's first slot in each row
-        row_at[r] = m
-        for q in range(nch):
-            c = at[q, r]
-            at[q, r] = m
-            m += c
-    row_at[nrows] = m
-    clear(flags, nch)
-    for who in prange(team):  # each chunk's particles placed by the member that claims it
-        for s in range(nch):
-            q = unit(who, s, nch, team)
-            if claim(flags, q):
-                for i in range(q * INDEX_CHUNK, min(q * INDEX_CHUNK + INDEX_CHUNK, n)):
-                    r = row[i]
-                    order[at[q, r]] = i
-                    at[q, r] += 1
+    for r in range(nrows + 1):
+        row_at[r] = 0
+    for i in range(row.shape[0]):
+        row_at[row[i] + 1] += 1
+    for r in range(nrows):
+        row_at[r + 1] += row_at[r]
+    at = row_at[:nrows].copy()  # each row's next free slot
+    for i in range(row.shape[0]):
+        r = row[i]
+        order[at[r]] = i
+        at[r] += 1
     ref.indexed[0] = 1
 
 
-#: the row index on one thread (its threaded twin: :data:`index_rows_threaded`)
-index_rows = njit(cache=True, nogil=True, no_cpython_wrapper=True)(index_rows_parallel)
-
-
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
 def _row_of(r, order, lo, hi, skip, pos, ref_pos, Lx, Ly, offset, fresh, disp, row_sum, row_cnt, row_dev):
     """Row ``r``'s mean displacement, count and largest deviation, over its particles
     order[lo:hi] not marked in ``skip``: :func:`row_stats`' sums in its order (increasing index),
@@ -1488,9 +1462,7 @@ _sort_units_threaded = threaded(_sort_units, "sort_units_threaded", wrapper=Fals
 arrange_threaded = threaded(arrange_parallel, "arrange_threaded", wrapper=False, loops=False,
                             _sort_units_apart=_sort_units_threaded)
 before_search_threaded = threaded(before_search_parallel, "before_search_threaded", wrapper=False, **TWINS)
-index_rows_threaded = threaded(index_rows_parallel, "index_rows_threaded", wrapper=False, **TWINS)
-bulk_slack_threaded = threaded(bulk_slack_parallel, "bulk_slack_threaded", wrapper=False, index_rows=index_rows_threaded,
-                               **TWINS)
+bulk_slack_threaded = threaded(bulk_slack_parallel, "bulk_slack_threaded", wrapper=False, **TWINS)
 try_refresh_threaded = threaded(try_refresh.py_func, "try_refresh_threaded", loops=False, build=build_threaded,
                                 bulk_slack=bulk_slack_threaded,
                                 build_cross=build_cross_threaded, before_search=before_search_threaded,

@@ -4,7 +4,7 @@ module): every pair in one part, and an O(N^2) search with the list's own criter
 from numba import njit
 
 from chainshear.engine.partition import (SKIP_NONE, arrange, arrange_threaded, build, edge_stats, fill_cells,
-                                         index_rows, index_rows_threaded, plane_stale, slack)
+                                         index_rows, plane_stale, slack)
 from chainshear.engine.space import displacement
 
 
@@ -79,10 +79,6 @@ def sort_into_blocks(nl, start, n, threads):
 
 
 @njit(cache=True, nogil=True)
-def index_by_rows(ref, nrows, threads):
-    """The row index of reference ``ref`` (``index_rows``, or with ``threads`` its threaded twin;
-    for tests)."""
-    if threads:
-        index_rows_threaded(ref, nrows)
-    else:
-        index_rows(ref, nrows)
+def index_by_rows(ref, nrows):
+    """The row index of reference ``ref`` (``index_rows``; for tests)."""
+    index_rows(ref, nrows)

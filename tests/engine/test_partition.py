@@ -257,31 +257,26 @@ def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(ban
         assert biggest < stride, "a strip outgrew its share: the threaded search was not tested"
 
 
-def test_the_row_index_is_a_stable_sort_by_row_on_any_number_of_threads():
+def test_the_row_index_is_a_stable_sort_by_row():
     """A reference's row index (what the bulk part's threaded staleness test reads): every
-    particle once, by row, in increasing index within each row, with the rows' offsets -- the
-    same on one thread and on 1 and 3 threads of the twin, with chunks that end inside a row and a
-    last chunk shorter than the others."""
-    from chainshear.engine.partition import INDEX_CHUNK, _reference
-    from chainshear.engine.threads import using
+    particle once, by row, in increasing index within each row, with the rows' offsets, for rows
+    in long runs broken up as a sheared packing's are, an empty row, and a row at both ends."""
+    from chainshear.engine.partition import _reference
     from tests.engine.lists import index_by_rows
 
-    n, nrows = 3 * INDEX_CHUNK + 123, 37
+    n, nrows = 12000, 37
     rng = np.random.default_rng(3)
     row = np.sort(rng.integers(0, nrows, n)).astype(np.int32)  # long runs of one row ...
     mix = rng.random(n) < 0.4
     row[mix] = rng.integers(0, nrows, int(mix.sum()))  # ... broken up, as a sheared packing's are
-    row[:50] = nrows - 1  # a row whose particles are in the first chunk and the last
-    want = np.argsort(row, kind="stable")
-    at = np.r_[0, np.cumsum(np.bincount(row, minlength=nrows))]
-    for threads, k in ((False, 1), (True, 1), (True, 3)):
-        ref = _reference(n, nrows)
-        ref.row[:] = row
-        with using(k):
-            index_by_rows(ref, nrows, threads)
-        assert ref.indexed[0] == 1
-        assert (ref.order == want).all(), f"threads={threads}, {k}: not a stable sort by row"
-        assert (ref.row_at == at).all()
+    row[row == 5] = 6  # a row without particles
+    row[:50] = nrows - 1  # a row whose particles come first and last
+    ref = _reference(n, nrows)
+    ref.row[:] = row
+    index_by_rows(ref, nrows)
+    assert ref.indexed[0] == 1
+    assert (ref.order == np.argsort(row, kind="stable")).all(), "not a stable sort by row"
+    assert (ref.row_at == np.r_[0, np.cumsum(np.bincount(row, minlength=nrows))]).all()
 
 
 def test_the_bulk_test_row_by_row_and_again_after_particles_join_keeps_the_bits_of_new_full_tests():
