@@ -904,23 +904,34 @@ SLACK_ROWS = 4
 
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
-def index_rows(ref, nrows):
-    """``ref.order``/``ref.row_at`` from ``ref.row``: the particles by row, increasing index within
-    each (a stable counting sort), and ``ref.indexed`` set.  On one thread even in a threaded
-    run: it runs once per reference (~400 µs at N = 65536, where the reference serves ~14 tests
-    with a chain), and a threaded form compiled ~3 s longer on a first run."""
-    row, order, row_at = ref.row, ref.order, ref.row_at
+def sort_by_row(row, keep, order, row_at):
+    """The particles i whose row ``row[i]`` is marked in ``keep`` (nrows,), by row, in increasing
+    index within each (a stable counting sort): row r's are order[row_at[r]:row_at[r + 1]]
+    (``row_at`` (nrows + 1,)); ``order`` must hold them all."""
+    nrows = keep.shape[0]
     for r in range(nrows + 1):
         row_at[r] = 0
     for i in range(row.shape[0]):
-        row_at[row[i] + 1] += 1
+        r = row[i]
+        if keep[r]:
+            row_at[r + 1] += 1
     for r in range(nrows):
         row_at[r + 1] += row_at[r]
     at = row_at[:nrows].copy()  # each row's next free slot
     for i in range(row.shape[0]):
         r = row[i]
-        order[at[r]] = i
-        at[r] += 1
+        if keep[r]:
+            order[at[r]] = i
+            at[r] += 1
+
+
+@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
+def index_rows(ref, nrows):
+    """``ref.order``/``ref.row_at`` from ``ref.row``: every particle by row (:func:`sort_by_row`),
+    and ``ref.indexed`` set.  On one thread even in a threaded run: it runs once per reference
+    (~400 µs at N = 65536, where the reference serves ~14 tests with a chain), and a threaded
+    form made a first threaded run compile ~3 s longer."""
+    sort_by_row(ref.row, np.ones(nrows, dtype=np.bool_), ref.order, ref.row_at)
     ref.indexed[0] = 1
 
 
@@ -1006,8 +1017,8 @@ def restat(nl, ref, pos, Lx, Ly, offset, strain, moved, nm):
     the same positions (whose scratch this reads) and after the particles ``moved[:nm]`` joined the zone
     (:func:`zone_fast`): only the rows that held them are summed again, from the displacements
     that test wrote, over the same particles in the same order as a new test, so the scratch
-    and the result are its bits -- every other row's statistics are unchanged.  Rows by the
-    reference's row index when it is built, else in one pass over the particles' rows."""
+    and the result are its bits -- every other row's statistics are unchanged.  The rows'
+    particles from the reference's row index when it is built, else sorted here."""
     row_sum, row_cnt, row_dev, disp = nl.scratch
     zone, ref_row = nl.zone, ref.row
     nrows = row_cnt.shape[0]
@@ -1016,41 +1027,14 @@ def restat(nl, ref, pos, Lx, Ly, offset, strain, moved, nm):
         hit[ref_row[moved[k]]] = True
     if ref.indexed[0] != 0:
         order, row_at = ref.order, ref.row_at
-        for r in range(nrows):
-            if hit[r]:
-                _row_of(r, order, row_at[r], row_at[r + 1], zone, pos, ref.pos, Lx, Ly, offset, False, disp,
-                        row_sum, row_cnt, row_dev)
-        return least_slack(nl, ref, Lx, Ly, strain)
+    else:  # the rows hit, sorted from one pass over the particles' rows
+        order = np.empty(zone.shape[0], dtype=np.int32)
+        row_at = np.empty(nrows + 1, dtype=np.int64)
+        sort_by_row(ref_row, hit, order, row_at)
     for r in range(nrows):
         if hit[r]:
-            row_sum[r, 0] = 0.0
-            row_sum[r, 1] = 0.0
-            row_cnt[r] = 0.0
-            row_dev[r] = 0.0
-    n = zone.shape[0]
-    for i in range(n):  # as row_stats, for the rows hit
-        r = ref_row[i]
-        if zone[i] or not hit[r]:
-            continue
-        row_sum[r, 0] += disp[i, 0]
-        row_sum[r, 1] += disp[i, 1]
-        row_cnt[r] += 1.0
-    for r in range(nrows):
-        if hit[r] and row_cnt[r] > 0:
-            row_sum[r, 0] /= row_cnt[r]
-            row_sum[r, 1] /= row_cnt[r]
-    for i in range(n):
-        r = ref_row[i]
-        if zone[i] or not hit[r]:
-            continue
-        ex = disp[i, 0] - row_sum[r, 0]
-        ey = disp[i, 1] - row_sum[r, 1]
-        e2 = ex * ex + ey * ey
-        if e2 > row_dev[r]:
-            row_dev[r] = e2
-    for r in range(nrows):
-        if hit[r]:
-            row_dev[r] = math.sqrt(row_dev[r])
+            _row_of(r, order, row_at[r], row_at[r + 1], zone, pos, ref.pos, Lx, Ly, offset, False, disp,
+                    row_sum, row_cnt, row_dev)
     return least_slack(nl, ref, Lx, Ly, strain)
 
 

@@ -165,11 +165,11 @@ BREAKAGES = [
      "        row_at[r + 1] += row_at[r]\n", "        row_at[r + 1] = row_at[r]\n", [T_PARTITION],
      "the row index's offsets are not summed up: its rows overlap, and the threaded bulk test sums them over "
      "the wrong particles"),
-    ("list_second_test_rows_kept", "neighbour list", "engine/partition.py",
-     "            row_sum[r, 0] = 0.0\n            row_sum[r, 1] = 0.0\n            row_cnt[r] = 0.0\n",
-     "            row_sum[r, 0] = 0.0\n            row_sum[r, 1] = 0.0\n", [T_PARTITION],
-     "the bulk part's second test (particles joined the plane part), by one pass over the particles, adds "
-     "the rows it sums again onto their old counts"),
+    ("list_second_test_unbuilt_index", "neighbour list", "engine/partition.py",
+     "    if ref.indexed[0] != 0:\n        order, row_at = ref.order, ref.row_at\n",
+     "    if True:\n        order, row_at = ref.order, ref.row_at\n", [T_PARTITION],
+     "the bulk part's second test (particles joined the plane part) reads the row index where none was built "
+     "(on one thread): the rows it sums again come out empty"),
     # -- threads: the units handed out as claimed (engine.threads)
     ("threads_blocks_claims_kept", "threads", "engine/integrate.py",
      "        clear(claims, nq)\n", "",
