@@ -929,8 +929,8 @@ def sort_by_row(row, keep, order, row_at):
 def index_rows(ref, nrows):
     """``ref.order``/``ref.row_at`` from ``ref.row``: every particle by row (:func:`sort_by_row`),
     and ``ref.indexed`` set.  On one thread even in a threaded run: it runs once per reference
-    (~400 µs at N = 65536, where the reference serves ~14 tests with a chain), and a threaded
-    form made a first threaded run compile ~3 s longer."""
+    (~400 µs at N = 65536, where the reference serves ~14 tests with a chain); a threaded form
+    (with the row helper inlined as well) made a first threaded run compile 2-6 s longer."""
     sort_by_row(ref.row, np.ones(nrows, dtype=np.bool_), ref.order, ref.row_at)
     ref.indexed[0] = 1
 

@@ -284,7 +284,7 @@ def test_the_bulk_test_row_by_row_and_again_after_particles_join_keeps_the_bits_
     its second test after particles join the plane part (``restat``: only the rows that held
     them summed again, from the first test's displacements) keep, bit for bit, the list and the
     tests' scratch of a list whose every bulk test is a new full one (``slack``): on one thread
-    (the rows again by one pass over the particles) and on 3 threads (the rows again by the row
+    (the rows hit sorted from the particles' rows) and on 3 threads (the rows from the row
     index), through full rebuilds, plane-part rebuilds and particles joining the plane part."""
     from numba import njit
 
