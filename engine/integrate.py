@@ -19,11 +19,12 @@ returns a status code of :mod:`engine.status`: OK, NONFINITE, OVERLAP, SPEED, or
 Threads.  The kernel is compiled twice from one source: :func:`time_loop` on one thread and
 :func:`time_loop_threaded` (numba ``parallel=True``; its thread count is numba's, set by the
 caller).  Both run the same work in the same units, fixed by the scene and never by the thread
-count: the pair term block by block (two colours of blocks, each colour's blocks at once; see
-"Blocks" in :mod:`engine.partition`), the other terms whole, and the leap-frog step in chunks of
+count: the pair term block by block (blocks that write disjoint particles at once, an odd block
+after the two even ones beside it; see "Blocks" in :mod:`engine.partition` and
+:func:`_pair_forces`), the other terms whole, and the leap-frog step in chunks of
 ``STEP_CHUNK`` particles whose partial results (the largest speeds, the sum of squared speeds)
 are combined in chunk order.  So both give the same bits, on any number of threads.  On threads
-the blocks of a colour and the chunks are handed out as they are claimed (:mod:`engine.threads`):
+the blocks and the chunks are handed out as they are claimed (:mod:`engine.threads`):
 a thread that is through its own share takes what the others have not reached, so a core
 that runs slower for a while does not hold the other idle at the loop's end.
 """
@@ -39,7 +40,7 @@ from .space import strain_and_rate, wrap_one, wrapped_offset
 from .status import LIST_FULL, NONFINITE, OK, OVERLAP, SPEED
 from .terms import Frame, add_forces, update_topology
 from .terms.base import term_forces
-from .threads import TWINS, claim, clear, members, threaded, unit
+from .threads import TWINS, claim, clear, finish, finished, members, taken, threaded, unit
 
 #: pos, vel, force (N, 2) [length, length / time, force]; rad (N,) [length]
 Particles = namedtuple("Particles", ["pos", "vel", "force", "rad"])
@@ -78,25 +79,45 @@ def _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, bulk, cross, b, forc
     return w + term_forces(pair, Frame(pos, rad, Lx, Ly, offset, pi[c0:c1], pj[c0:c1], pc[c0:c1], c1 - c0), force)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def block_at(u, nb):
+    """The block summed ``u``-th of ``nb``: 0, 2, 1, 4, 3, 6, 5, ..., nb - 2, nb - 3, nb - 1, so
+    that each odd block comes after the two even blocks beside it (b - 1 and b + 1, around the
+    box), which write the same particles (strips b and b + 1) and must be summed first."""
+    if u == 0 or u == nb - 1:
+        return u
+    k = (u + 1) // 2
+    return 2 * k if u % 2 == 1 else 2 * k - 1
+
+
 def _pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms, claims):
-    """Add every term's forces to ``force``: the pair term (params ``pair``) block by block, the
-    blocks of one colour at once (they write disjoint particles), then the pairs that fit no
-    block, then the ``others`` tuple's terms, whole.  ``alarms`` and ``claims`` (blocks + 1,)
-    are scratch (the caller allocates them once, outside its steps).
-    Returns the alarms raised.  Each particle's sum has one order on any number of threads."""
+    """Add every term's forces to ``force``: the pair term (params ``pair``) block by block, then
+    the pairs that fit no block, then the ``others`` tuple's terms, whole.  Each particle's sum
+    has one order on any number of threads: its even block's pairs, then its odd block's.  On
+    threads the blocks are claimed in the order of :func:`block_at`, an odd block only once the
+    two even blocks beside it are done (engine.threads: ``finished``); blocks that write
+    disjoint particles run at once, with no barrier between the colours.  ``alarms`` and
+    ``claims`` (blocks + 1,) are scratch (the caller allocates them once, outside its steps).
+    Returns the alarms raised."""
     pi, pj, pc = nl.pi, nl.pj, nl.pc
     seg_b, seg_c = nl.blocks.bulk, nl.blocks.cross
     nb = seg_b.shape[0] - 2
-    for colour in range(2):
-        nq = (nb - colour + 1) // 2
-        clear(claims, nq)
-        team = members(nq)
-        for who in prange(team):  # the colour's blocks, each done by the member that claims it (engine.threads)
-            for s in range(nq):
-                q = unit(who, s, nq, team)
-                if claim(claims, q):
-                    b = 2 * q + colour
+    clear(claims, nb)
+    team = members(nb)
+    for who in prange(team):  # the blocks, each done by the member that claims it (engine.threads)
+        left = True
+        while left:  # on one thread a single pass, in block_at's order
+            left = False
+            for s in range(nb):
+                b = block_at(unit(who, s, nb, team), nb)
+                if taken(claims, b):
+                    continue
+                if b % 2 == 1 and not (finished(claims, b - 1) and finished(claims, b + 1 if b + 1 < nb else 0)):
+                    left = True  # an even block beside it is still being summed: come back to it
+                    continue
+                if claim(claims, b):
                     alarms[b] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, b, force)
+                    finish(claims, b)
     alarms[nb] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, nb, force)
     worst = add_forces(others, Frame(pos, rad, Lx, Ly, offset, pi, pj, pc, nl.counts[0] + nl.counts[1]), force)
     for b in range(nb + 1):

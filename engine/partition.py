@@ -29,7 +29,9 @@ the geometry and the scene.  Each particle carries the strip its cell was in whe
 were searched (:class:`Blocks` ``label``), and a pair belongs to block b, the lower strip of its
 two particles (which are in the same or neighbouring strips: the search looks one row away at
 most), so that block b writes only particles of strips b and b + 1.  Blocks of one colour (even
-b, then odd b) therefore write disjoint particles and run at once; a pair whose particles ended
+b, then odd b) therefore write disjoint particles and may run at once (on threads an odd block
+starts as soon as the two even blocks beside it are done, with no barrier between the colours:
+:func:`engine.integrate._pair_forces`); a pair whose particles ended
 up farther apart (possible only in the plane part, whose strips are set again at each of its
 rebuilds) is summed after all blocks, alone.  Every particle's force is then summed in one order
 -- its even block's pairs, its odd block's, the rest, each in list order -- whether one thread

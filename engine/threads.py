@@ -10,7 +10,9 @@ order, so both give the same bits whatever the number of threads.
                            callable from kernels only; ``**twins``: the twins it calls)
     members(n), unit(who, s, n, team), clear(flags, n), claim(flags, u)
                            in a kernel source: a loop of n units handed out as claimed
-                           (below; ``TWINS``: the threaded forms of members, clear, claim)
+                           (below; ``TWINS``: the threaded forms of these and the next)
+    taken(flags, u), finish(flags, u), finished(flags, u)
+                           the same loop where a unit waits for others (below)
     check(threads)         refuse a thread count numba cannot give (before a run starts)
     using(threads)         a context manager: numba's thread count for kernels called inside
 
@@ -35,6 +37,35 @@ the others have not reached.  Each unit's work is the same whoever does it, so t
 the same as in unit order, on any number of threads.  On one thread ``members(n)`` is 1 and
 ``clear`` and ``claim`` touch no memory: the loop is the plain loop over the units.  (No
 thread count is read inside a kernel: numba's ``get_num_threads`` there keeps it from caching.)
+
+A unit that must wait for others (an odd force block for the two even blocks beside it, which
+write the same particles) is skipped until they are done, and the member passes over the units
+again while any it skipped is left:
+
+    clear(flags, n)
+    team = members(n)
+    for who in prange(team):
+        left = True
+        while left:
+            left = False
+            for s in range(n):
+                u = order(unit(who, s, n, team))   # an order in which a unit follows those it waits on
+                if taken(flags, u):                # another member has it
+                    continue
+                if not all(finished(flags, w) for w in waits_on(u)):
+                    left = True                    # come back to it
+                    continue
+                if claim(flags, u):
+                    work(u)
+                    finish(flags, u)               # its writes seen by whoever finds it finished
+
+The waits replace a barrier between groups of units (the colours): a member that is through
+its share goes on with any unit whose inputs are ready instead of waiting for the slowest unit
+of a group.  ``finish`` stores with release order and ``finished`` loads with acquire order, so
+a unit's writes are seen by the units that wait on it.  No member waits on a unit nobody can
+start: a claimed unit's member is at work on it, and the units with no waits are always ready.
+On one thread ``taken`` is False and ``finished`` True, and ``order`` must list each unit after
+those it waits on: the one pass is the plain loop in that order, the order the bits follow.
 
 numba sizes its thread pool once per process, from ``NUMBA_NUM_THREADS`` (default: the
 machine's cores); a run may use up to that many.  The threading layer is numba's choice (OpenMP
@@ -94,6 +125,25 @@ def claim(flags, u):
     return True
 
 
+@njit(cache=True, nogil=True, inline="always")
+def taken(flags, u):
+    """Whether another member has claimed unit ``u``: never, in a one-thread kernel."""
+    return False
+
+
+@njit(cache=True, nogil=True, inline="always")
+def finish(flags, u):
+    """Mark unit ``u`` done, for the units that wait on it: nothing to do in a one-thread kernel."""
+    pass
+
+
+@njit(cache=True, nogil=True, inline="always")
+def finished(flags, u):
+    """Whether unit ``u`` is done: always, in a one-thread kernel, which does the units in an
+    order where a unit comes after those it waits on."""
+    return True
+
+
 def _is_flags(flags):
     return isinstance(flags, nbtypes.Array) and flags.ndim == 1 and flags.dtype == nbtypes.int64
 
@@ -132,6 +182,33 @@ def _peek(typingctx, flags, u):
     return nbtypes.int64(flags, u), codegen
 
 
+@intrinsic
+def _publish(typingctx, flags, u, value):
+    """``flags[u] = value`` as one atomic store with release order: every write this thread
+    made before it is seen by a thread whose :func:`_acquire` reads ``value``."""
+    if not _is_flags(flags):
+        return None
+
+    def codegen(context, builder, signature, args):
+        val = context.cast(builder, args[2], signature.args[2], nbtypes.int64)
+        builder.store_atomic(val, _flag_pointer(context, builder, signature, args), "release", 8)
+        return context.get_dummy_value()
+
+    return nbtypes.none(flags, u, value), codegen
+
+
+@intrinsic
+def _acquire(typingctx, flags, u):
+    """``flags[u]``, read as one atomic load with acquire order (see :func:`_publish`)."""
+    if not _is_flags(flags):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.load_atomic(_flag_pointer(context, builder, signature, args), "acquire", 8)
+
+    return nbtypes.int64(flags, u), codegen
+
+
 #: the most members a loop of units has on threads: one per unit up to this many (each member
 #: reads every unit's flag, so a loop of many small units would spend its time reading them).
 #: A loop then keeps at most this many threads busy; raise it for a machine with more.
@@ -161,8 +238,28 @@ def claim_threaded(flags, u):
     return _peek(flags, u) == 0 and _swap(flags, u, 1) == 0
 
 
-#: the threaded forms of :func:`members`, :func:`clear` and :func:`claim`, for :func:`threaded`'s ``twins``
-TWINS = {"members": members_threaded, "clear": clear_threaded, "claim": claim_threaded}
+@njit(cache=True, nogil=True, inline="always")
+def taken_threaded(flags, u):
+    """Whether some member has claimed unit ``u`` (it may still be at work on it)."""
+    return _peek(flags, u) != 0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def finish_threaded(flags, u):
+    """Unit ``u`` done: its writes are seen by any member that then finds it :func:`finished`."""
+    _publish(flags, u, 2)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def finished_threaded(flags, u):
+    """Whether unit ``u`` is done, and its writes seen by this member."""
+    return _acquire(flags, u) == 2
+
+
+#: the threaded forms of :func:`members`, :func:`clear`, :func:`claim`, :func:`taken`,
+#: :func:`finish` and :func:`finished`, for :func:`threaded`'s ``twins``
+TWINS = {"members": members_threaded, "clear": clear_threaded, "claim": claim_threaded, "taken": taken_threaded,
+         "finish": finish_threaded, "finished": finished_threaded}
 
 
 def available():

@@ -172,10 +172,21 @@ BREAKAGES = [
      "(on one thread): the rows it sums again come out empty"),
     # -- threads: the units handed out as claimed (engine.threads)
     ("threads_blocks_claims_kept", "threads", "engine/integrate.py",
-     "        clear(claims, nq)\n", "",
+     "    clear(claims, nb)\n", "",
      ["tests/engine/test_threads.py"],
-     "the force blocks' claims are not cleared before each colour: on threads the odd colour's blocks, claimed "
-     "in the even one, are never summed"),
+     "the force blocks' claims are not cleared before each force sum: on threads the blocks, claimed and "
+     "finished in the first sum, are never summed again"),
+    ("threads_odd_block_early", "threads", "engine/integrate.py",
+     "                if b % 2 == 1 and not (finished(claims, b - 1)",
+     "                if False and not (finished(claims, b - 1)",
+     ["tests/engine/test_threads.py"],
+     "an odd force block does not wait for the even blocks beside it: on threads a particle's odd-block "
+     "pairs may be summed before its even-block ones (and into the same forces at once)"),
+    ("threads_block_order", "threads", "engine/integrate.py",
+     "    return 2 * k if u % 2 == 1 else 2 * k - 1\n", "    return u\n",
+     ["tests/engine/test_threads.py"],
+     "the force blocks are listed in plain order: on one thread an odd block is summed before the even block "
+     "after it, so a particle's sum order depends on the thread count"),
     ("threads_chunks_claims_kept", "threads", "engine/integrate.py",
      "        clear(flags, nchunks)\n", "",
      ["tests/engine/test_threads.py"],

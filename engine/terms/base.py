@@ -82,7 +82,7 @@ class Term:
                   a term that neither overrides :meth:`lammps` nor says why is refused too.
     pairwise      whether the term sums over the neighbour pairs ``frame.pi/pj[:npairs]`` and
                   nothing else: the integrator may then call it block by block (a frame of one
-                  block's pairs at a time, blocks of one colour on several threads at once; see
+                  block's pairs at a time, blocks of disjoint particles on several threads at once; see
                   :mod:`engine.partition`), so its ``forces`` must touch only the particles of
                   the pairs it is given.  The first such term declared (contacts) is; the
                   others are summed after it, whole, on one thread (:func:`split`).

@@ -6,7 +6,10 @@ import pytest
 from numba import njit, prange
 
 from chainshear.engine import PulledChainScene, prepare, run, scene_from_dict
-from chainshear.engine.threads import TWINS, MAX_MEMBERS, available, claim, clear, members, threaded, unit, using
+from chainshear.engine.integrate import block_at, pair_forces, pair_forces_threaded
+from chainshear.engine.sheared import ShearedPacking
+from chainshear.engine.threads import (TWINS, MAX_MEMBERS, available, claim, clear, finish, finished, members, taken,
+                                       threaded, unit, using)
 
 OBS = {"sigma_xy": {"every": 0.02}, "pressure": {"every": 0.02}, "energy": {"every": 0.05},
        "velocity_profile": {"every": 0.1, "bins": 8}, "f_perp": {"every": 0.02}}
@@ -120,3 +123,89 @@ def test_a_claimed_loop_does_every_unit_once_on_any_number_of_threads(n):
             with using(k):
                 _claimed_threaded(n, done, order)
             assert (done == 1).all(), f"{k} threads: units done {sorted(set(done.tolist()))} times"
+
+
+@pytest.mark.parametrize("nb", [1, 2, 4, 6, 16, 66, 68, 134])
+def test_the_force_blocks_come_in_an_order_where_each_odd_block_follows_its_even_neighbours(nb):
+    """``block_at`` lists every block once, and each odd block after the two even blocks beside
+    it around the box (they write its particles, and are summed first on any number of threads)."""
+    order = [block_at(u, nb) for u in range(nb)]
+    assert sorted(order) == list(range(nb))
+    place = {b: u for u, b in enumerate(order)}
+    for b in range(1, nb, 2):
+        assert place[b] > place[b - 1] and place[b] > place[(b + 1) % nb], (b, order)
+
+
+def _waiting_source(nb, work, seen, runs):
+    """The force blocks' loop (engine.integrate._pair_forces) with a stand-in for the sums: an even
+    unit spins ``work`` iterations, then writes its stamp; an odd unit records the stamps of the two
+    even units beside it, as it finds them."""
+    flags = np.empty(nb, dtype=np.int64)
+    stamp = np.zeros(nb, dtype=np.int64)
+    clear(flags, nb)
+    team = members(nb)
+    for who in prange(team):
+        left = True
+        while left:
+            left = False
+            for s in range(nb):
+                b = block_at(unit(who, s, nb, team), nb)
+                if taken(flags, b):
+                    continue
+                if b % 2 == 1 and not (finished(flags, b - 1) and finished(flags, b + 1 if b + 1 < nb else 0)):
+                    left = True
+                    continue
+                if claim(flags, b):
+                    runs[b] += 1
+                    if b % 2 == 0:
+                        x = 0.0
+                        for k in range(work[b]):
+                            x += np.sqrt(k + 1.0)
+                        stamp[b] = 1 + (x < 0)
+                    else:
+                        seen[b, 0] = stamp[b - 1]
+                        seen[b, 1] = stamp[b + 1 if b + 1 < nb else 0]
+                    finish(flags, b)
+
+
+_waiting_one = njit(cache=True)(_waiting_source)
+_waiting_threaded = threaded(_waiting_source, "waiting_threaded", **TWINS)
+
+
+@pytest.mark.parametrize("nb", [2, 4, 16, 68])
+def test_an_odd_force_block_waits_for_the_even_blocks_beside_it_on_any_number_of_threads(nb):
+    """Without a barrier between the colours, an odd unit runs only after the even units beside it
+    have finished, and sees their writes; every unit runs once.  The even units' work varies (the
+    first and the last of each thread's share slow), so that a thread would overtake the other."""
+    rng = np.random.default_rng(nb)
+    for k in (1, 2, 3):
+        for _ in range(30):
+            work = rng.integers(0, 20000, nb)
+            seen, runs = np.zeros((nb, 2), dtype=np.int64), np.zeros(nb, dtype=np.int64)
+            with using(k):
+                (_waiting_one if k == 1 else _waiting_threaded)(nb, work, seen, runs)
+            assert (runs == 1).all(), f"{k} threads: units run {sorted(set(runs.tolist()))} times"
+            assert (seen[1::2] == 1).all(), f"{k} threads: an odd unit ran before an even one beside it finished"
+
+
+def test_the_force_sum_on_threads_gives_the_bits_of_one_thread_every_time():
+    """The contact forces of a sheared chain scene (16 blocks, a plane part), summed on 2 and 3
+    threads again and again: each time the bits of the one-thread sum (its even block's pairs,
+    then its odd block's, for every particle), whichever thread gets which block."""
+    m = ShearedPacking(SCENES["chain"], threads=2)
+    m.advance(400)
+    nl = m.nl
+    nb = nl.blocks.bulk.shape[0] - 2
+    assert nb >= 4 and nl.counts[1] > 0
+    alarms, claims = np.zeros(nb + 1, dtype=np.int64), np.zeros(nb + 1, dtype=np.int64)
+
+    def forces(kernel):
+        f = np.zeros_like(m.pos)
+        assert kernel(m.pair, m.others, m.pos, m.rad, m.Lx, m.Ly, m.offset(), nl.t, f, alarms, claims) == 0
+        return f.tobytes()
+
+    want = forces(pair_forces)
+    for k in (2, 3):
+        with using(k):
+            got = {forces(pair_forces_threaded) for _ in range(50)}
+        assert got == {want}, f"{k} threads: {len(got)} different force arrays"
