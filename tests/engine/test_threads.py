@@ -1,6 +1,8 @@
 """Threads: a run gives the same bits on 1, 2 or 3 threads (engine.threads, "Blocks" in
 engine.partition), also when a checkpoint written on one count continues on another."""
 
+import hashlib
+
 import numpy as np
 import pytest
 from numba import njit, prange
@@ -202,10 +204,11 @@ def test_the_force_sum_on_threads_gives_the_bits_of_one_thread_every_time():
     def forces(kernel):
         f = np.zeros_like(m.pos)
         assert kernel(m.pair, m.others, m.pos, m.rad, m.Lx, m.Ly, m.offset(), nl.t, f, alarms, claims) == 0
-        return f.tobytes()
+        return hashlib.sha1(f.tobytes()).hexdigest()
 
     want = forces(pair_forces)
     for k in (2, 3):
         with using(k):
-            got = {forces(pair_forces_threaded) for _ in range(50)}
-        assert got == {want}, f"{k} threads: {len(got)} different force arrays"
+            got = [forces(pair_forces_threaded) for _ in range(50)]
+        wrong = sum(h != want for h in got)
+        assert wrong == 0, f"{k} threads: {wrong} of 50 force sums differ from the one-thread bits"
