@@ -71,10 +71,11 @@ def _any_nonfinite(vel):
 
 
 @njit(cache=True, nogil=True)
-def _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, bulk, cross, b, force):
-    """Add the forces of the pair term (params ``pair``) of block ``b``: its bulk pairs, then its
-    plane-part pairs.  Returns the alarms raised."""
-    a0, a1, c0, c1 = bulk[b], bulk[b + 1], cross[b], cross[b + 1]
+def _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, bulk, end, cross, b, force):
+    """Add the forces of the pair term (params ``pair``) of block ``b``: its bulk pairs (up to its
+    end, before any gap: engine.partition, ``Blocks``), then its plane-part pairs.  Returns the
+    alarms raised."""
+    a0, a1, c0, c1 = bulk[b], end[b], cross[b], cross[b + 1]
     w = term_forces(pair, Frame(pos, rad, Lx, Ly, offset, pi[a0:a1], pj[a0:a1], pc[a0:a1], a1 - a0), force)
     return w + term_forces(pair, Frame(pos, rad, Lx, Ly, offset, pi[c0:c1], pj[c0:c1], pc[c0:c1], c1 - c0), force)
 
@@ -92,7 +93,9 @@ def block_at(u, nb):
 
 def _pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms, claims):
     """Add every term's forces to ``force``: the pair term (params ``pair``) block by block, then
-    the pairs that fit no block, then the ``others`` tuple's terms, whole.  Each particle's sum
+    the pairs that fit no block, then the ``others`` tuple's terms, whole (a pair term among them
+    reads ``pi[:counts[0] + counts[1]]``: such a scene's list keeps no gaps,
+    engine.packing.neighbor_list).  Each particle's sum
     has one order on any number of threads: its even block's pairs, then its odd block's.  On
     threads the blocks are claimed in the order of :func:`block_at`, an odd block only once the
     two even blocks beside it are done (engine.threads: ``finished``); blocks that write
@@ -100,7 +103,7 @@ def _pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms, clai
     ``claims`` (blocks + 1,) are scratch (the caller allocates them once, outside its steps).
     Returns the alarms raised."""
     pi, pj, pc = nl.pi, nl.pj, nl.pc
-    seg_b, seg_c = nl.blocks.bulk, nl.blocks.cross
+    seg_b, end_b, seg_c = nl.blocks.bulk, nl.blocks.end, nl.blocks.cross
     nb = seg_b.shape[0] - 2
     clear(claims, nb)
     team = members(nb)
@@ -116,9 +119,10 @@ def _pair_forces(pair, others, pos, rad, Lx, Ly, offset, nl, force, alarms, clai
                     left = True  # an even block beside it is still being summed: come back to it
                     continue
                 if claim(claims, b):
-                    alarms[b] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, b, force)
+                    alarms[b] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, end_b, seg_c, b,
+                                            force)
                     finish(claims, b)
-    alarms[nb] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, seg_c, nb, force)
+    alarms[nb] = _pair_block(pair, pos, rad, Lx, Ly, offset, pi, pj, pc, seg_b, end_b, seg_c, nb, force)
     worst = add_forces(others, Frame(pos, rad, Lx, Ly, offset, pi, pj, pc, nl.counts[0] + nl.counts[1]), force)
     for b in range(nb + 1):
         worst += alarms[b]

@@ -29,6 +29,7 @@ from .space import wrap_range
 from .stability import dt_bound, omega_max
 from .status import LIST_FULL, NOT_CONVERGED, OK
 from .terms import assemble, split
+from .terms import declared as declared_terms
 from .terms import reach as term_reach
 from .threads import TWINS, claim, clear, members, threaded, unit, using
 from .terms.base import MONOMER
@@ -356,12 +357,17 @@ def neighbor_list(scene, rad, Lx, Ly, topology, relax=False):
     """The neighbour list of ``scene`` for particles of radii ``rad`` in an Lx x Ly box [length]
     with ``topology``'s exclusions: the scene's skin, plane rows and blocks, the reach of the
     terms it declares (``relax``: those FIRE uses; FIRE's list moves no particle to the plane
-    part, ``fast_deviation`` 0).  The one place a list is made from a scene."""
+    part, ``fast_deviation`` 0).  The one place a list is made from a scene.  Its bulk blocks
+    may keep gaps (``NeighborList(gaps=True)``: a compaction of only the blocks that held pairs
+    of particles joining the plane part) when the pair term summed block by block is the one
+    pairwise term the scene declares; a second one reads the whole list, which must then hold
+    every pair once at every step."""
     fast = 0.0 if relax else scene.numerics.fast_deviation
+    pairwise = sum(1 for t in declared_terms(scene, relax) if t.pairwise)
     return NeighborList(rad.shape[0], Lx, Ly, float(rad.max()), scene.numerics.skin,
                         plane_rows=scene.numerics.plane_rows, fast_deviation=fast, excl_prev=topology.excl_prev,
                         excl_next=topology.excl_next, block_rows=scene.numerics.block_rows,
-                        reach=term_reach(scene, relax))
+                        reach=term_reach(scene, relax), gaps=pairwise == 1)
 
 
 def relax(scene, pos, rad, chain_start, chain_len, mobile, threads=1):

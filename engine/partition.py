@@ -38,7 +38,12 @@ rebuilds) is summed after all blocks, alone.  Every particle's force is then sum
 runs the blocks or sixteen.  The bulk search visits the particles strip by strip
 (:func:`group`), so its pairs come out block by block; the plane part's search writes to
 ``nl.spare``, and :func:`arrange` sorts those pairs into ``pi``/``pj``/``pc`` block by block,
-stably, after each of its rebuilds.
+stably, after each of its rebuilds.  When particles join the plane part (:func:`zone_fast`),
+only the bulk blocks that hold their pairs drop them, each in place, leaving a gap at its end
+(``Blocks.end``; a list with ``gaps``, the default a scene gets when its one pair term is
+summed by blocks): no pair moves to another block or changes its order within one, and the
+pairs after the first dropped one are not all moved.  A reader of the whole list (an
+observable, a second pair term) gets it with the gaps closed (:func:`close_gaps`).
 
 Threads.  :func:`try_refresh_threaded` is :func:`try_refresh` calling the threaded twins
 (engine.threads) of :func:`build_parallel` and :func:`build_cross_parallel`: the bulk search
@@ -47,10 +52,11 @@ with its strips searched at once, each into its own share of ``nl.spare``, then 
 plane part's search by chunks of ``CROSS_CHUNK`` particle indices at once, each into its own
 share of ``pi``/``pj``/``pc`` past the bulk pairs, then copied into ``nl.spare`` in chunk order
 -- the pairs :func:`build_cross` writes, in its order.  Before the searches, the cell sort (with
-the strip labels), the references and the bulk part's compaction write disjoint arrays and run
-at once, as sections (:func:`before_search_parallel`), and the plane part's sort into blocks
-runs by units of pairs at once (:func:`arrange_parallel`; integer counts, the same list).  The
-strips, the chunks, the shares' copies and the sections are handed out as they are claimed
+the strip labels) and the references write disjoint arrays and run at once, as sections
+(:func:`before_search_parallel`), then the bulk blocks that drop pairs are compacted at once
+(:func:`compact_bulk_parallel`), and the plane part's sort into blocks runs by units of pairs
+at once (:func:`arrange_parallel`; integer counts, the same list).  The strips, the chunks,
+the shares' copies, the sections and the blocks are handed out as they are claimed
 (:mod:`engine.threads`): each is done once, by whichever thread takes it.  The sections'
 passes and the staleness tests stay on one thread (threaded twins of the per-particle passes
 were measured slower or no faster: docs/measured/threads.md).
@@ -113,10 +119,14 @@ Scratch = namedtuple("Scratch", ["row_sum", "row_cnt", "row_dev", "disp"])
 #: be rebuilt); bulk/cross: :class:`Reference` of each part; margin (2,) each part's remaining
 #: slack [length]; excl_prev, excl_next (N,) bonded partners left out of the list (-1: none), or
 #: None when nothing is excluded; spare: :class:`Pairs` the plane part's search writes into,
-#: which :func:`arrange` then sorts into ``pi``/``pj``/``pc`` by block; blocks: :class:`Blocks`.
+#: which :func:`arrange` then sorts into ``pi``/``pj``/``pc`` by block; blocks: :class:`Blocks`;
+#: gaps (bool): the bulk part may keep a gap at the end of each block when particles join the
+#: plane part (only the blocks holding their pairs are compacted, :func:`compact_bulk`), for a
+#: list whose pairs only the block-by-block pair term reads; else every such event closes the
+#: gaps at once, so that ``pi[:counts[0] + counts[1]]`` always holds every pair once.
 NList = namedtuple("NList", ["skin", "r_max", "reach", "ncx", "ncy", "plane_rows", "fast", "cells", "zone", "pi", "pj", "pc",
                              "counts", "bulk", "cross", "margin", "scratch", "excl_prev", "excl_next", "spare",
-                             "blocks"])
+                             "blocks", "gaps"])
 
 
 @structref.register
@@ -141,11 +151,11 @@ structref.define_proxy(NListRef, NListType, NList._fields)
 
 @njit(cache=True)
 def _as_ref(skin, r_max, reach, ncx, ncy, plane_rows, fast, cells, zone, pi, pj, pc, counts, bulk, cross, margin,
-            scratch, excl_prev, excl_next, spare, blocks):
+            scratch, excl_prev, excl_next, spare, blocks, gaps):
     """An :class:`NListRef` of these fields (compiled once and cached, unlike the proxy's own
     constructor, which numba compiles afresh in every process)."""
     return NListRef(skin, r_max, reach, ncx, ncy, plane_rows, fast, cells, zone, pi, pj, pc, counts, bulk, cross,
-                    margin, scratch, excl_prev, excl_next, spare, blocks)
+                    margin, scratch, excl_prev, excl_next, spare, blocks, gaps)
 
 
 #: pair arrays: pi, pj (capacity,) int32, pc (capacity,) contact distances [length]
@@ -154,12 +164,16 @@ Pairs = namedtuple("Pairs", ["pi", "pj", "pc"])
 #: the decomposition of the pairs into blocks that threads may sum at once (see "Blocks" in
 #: the module docstring).  strip (ncy,) the strip of each cell row; label (N,) each particle's
 #: strip, set when its pairs were searched; bulk, cross (blocks + 2,) offsets into ``pi``: block
-#: b's pairs of the bulk part are pi[bulk[b]:bulk[b + 1]] (of the plane part the same with
-#: ``cross``), and slot ``blocks`` holds the pairs that fit no block, summed last, alone;
-#: tally (blocks + 1,) scratch of :func:`group`; members (N,) the particles
-#: grouped by strip (increasing index within each), strip s holding members[first[s]:first[s + 1]]:
-#: the order of the bulk search (:func:`group`; a new list has every particle in strip 0).
-Blocks = namedtuple("Blocks", ["strip", "label", "bulk", "cross", "tally", "members", "first"])
+#: b's pairs of the bulk part are pi[bulk[b]:end[b]] (of the plane part pi[cross[b]:cross[b + 1]]),
+#: and slot ``blocks`` holds the pairs that fit no block, summed last, alone; end (blocks + 1,)
+#: where each bulk block's pairs end: slots end[b] .. bulk[b + 1] - 1 are a gap, the pairs a
+#: block dropped when particles joined the plane part (:func:`compact_bulk`; none after a full
+#: build, and none in a list without ``gaps``); hit (blocks + 1,) scratch: the bulk blocks that
+#: hold pairs of the particles that just joined (:func:`zone_fast`); tally (blocks + 1,)
+#: scratch of :func:`group`; members (N,) the particles grouped by strip (increasing index
+#: within each), strip s holding members[first[s]:first[s + 1]]: the order of the bulk search
+#: (:func:`group`; a new list has every particle in strip 0).
+Blocks = namedtuple("Blocks", ["strip", "label", "bulk", "cross", "end", "hit", "tally", "members", "first"])
 
 
 def n_blocks(ncy, block_rows):
@@ -176,7 +190,8 @@ def _blocks(n, ncy, block_rows):
     strip = np.minimum(np.arange(ncy) // block_rows, nb - 1).astype(np.int32)
     i64 = np.int64
     return Blocks(strip, np.zeros(n, dtype=np.int32), np.zeros(nb + 2, dtype=i64), np.zeros(nb + 2, dtype=i64),
-                  np.zeros(nb + 1, dtype=i64), np.arange(n, dtype=np.int32), np.array([0] + [n] * nb, dtype=i64))
+                  np.zeros(nb + 1, dtype=i64), np.zeros(nb + 1, dtype=np.bool_), np.zeros(nb + 1, dtype=i64),
+                  np.arange(n, dtype=np.int32), np.array([0] + [n] * nb, dtype=i64))
 
 
 #: the particles sorted by cell (a stable counting sort: increasing index within each cell), with
@@ -222,7 +237,7 @@ def set_edges(ref, ncy):
 
 
 def _new_parts(n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=None, excl_next=None,
-               fast_deviation=0.0, block_rows=2, reach=0.0):
+               fast_deviation=0.0, block_rows=2, reach=0.0, gaps=False):
     """A new list's :class:`NList` (the arguments as :class:`NeighborList`'s)."""
     ncx, ncy = grid_shape(Lx, Ly, r_max, skin, reach)
     if ncx < 3 or ncy < 3:
@@ -244,7 +259,8 @@ def _new_parts(n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=No
         pc=np.empty(cap), counts=np.array([-1, 0], dtype=np.int64), bulk=_reference(n, ncy), cross=_reference(n, ncy),
         margin=np.full(2, -1.0),
         scratch=Scratch(np.zeros((ncy, 2)), np.zeros(ncy), np.zeros(ncy), np.zeros((n, 2))),
-        excl_prev=excl_prev, excl_next=excl_next, spare=_pairs(cap), blocks=_blocks(n, ncy, block_rows))
+        excl_prev=excl_prev, excl_next=excl_next, spare=_pairs(cap), blocks=_blocks(n, ncy, block_rows),
+        gaps=np.bool_(gaps))
 
 
 class NeighborList:
@@ -254,9 +270,9 @@ class NeighborList:
     ``nl.counts``, ...).  ``npairs`` is -1 when the list must be rebuilt."""
 
     def __init__(self, n, Lx, Ly, r_max, skin, capacity=None, plane_rows=2, excl_prev=None, excl_next=None,
-                 fast_deviation=0.0, block_rows=2, reach=0.0):
+                 fast_deviation=0.0, block_rows=2, reach=0.0, gaps=False):
         self._set(_new_parts(n, Lx, Ly, r_max, skin, capacity, plane_rows, excl_prev, excl_next, fast_deviation,
-                             block_rows, reach))
+                             block_rows, reach, gaps))
 
     def _set(self, parts):
         self.parts = parts
@@ -312,7 +328,32 @@ class NeighborList:
         return {"zone": t.zone, "ref_pos": t.bulk.pos, "ref_row": t.bulk.row, "ref_strain": t.bulk.strain,
                 "cref_pos": t.cross.pos, "cref_row": t.cross.row, "cref_strain": t.cross.strain,
                 "counts": t.counts, "margin": t.margin, "label": t.blocks.label, "bulk_at": t.blocks.bulk,
-                "cross_at": t.blocks.cross}
+                "cross_at": t.blocks.cross, "bulk_end": t.blocks.end}
+
+    @property
+    def has_gaps(self):
+        """Whether a bulk block ends before the next one starts (:class:`Blocks` ``end``)."""
+        b = self.parts.blocks
+        return self.npairs >= 0 and not np.array_equal(b.end, b.bulk[1:])
+
+    def pairs(self):
+        """(pi, pj, pc) of every listed pair once, in list order (the bulk blocks without their
+        gaps, then the plane part): views when there is no gap, else copies."""
+        t, n = self.parts, max(self.npairs, 0)
+        if not self.has_gaps:
+            return t.pi[:n], t.pj[:n], t.pc[:n]
+        b = t.blocks
+        runs = [np.arange(lo, hi) for lo, hi in zip(b.bulk[:-1], b.end)] + [np.arange(b.bulk[-1], n)]
+        at = np.concatenate(runs)
+        return t.pi[at], t.pj[at], t.pc[at]
+
+    def close_gaps(self):
+        """Move the pairs down over the bulk part's gaps (:func:`close_gaps`), so that
+        ``pi[:npairs]`` holds every pair once, in the order the blocks sum them: what a reader
+        of the whole list (an observable, a second pair term) needs.  Changes no pair's order
+        within its block, so no force bit."""
+        if self.has_gaps:
+            close_gaps(self.t, WITH_PLANE)
 
     def restore(self, st):
         cap = int(st["nl_capacity"])
@@ -320,6 +361,9 @@ class NeighborList:
             self._set(self.parts._replace(pi=np.empty(cap, dtype=np.int32), pj=np.empty(cap, dtype=np.int32),
                                           pc=np.empty(cap), spare=_pairs(cap)))
         for key, arr in self._state_arrays().items():
+            if key == "bulk_end" and f"nl_{key}" not in st:  # a checkpoint from before the gaps: none
+                arr[...] = st["nl_bulk_at"][1:]
+                continue
             arr[...] = st[f"nl_{key}"]
         for ref in (self.parts.bulk, self.parts.cross):  # the rows at the plane's particles, from the rows
             set_edges(ref, self.parts.ncy)
@@ -454,7 +498,16 @@ def build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start):
                              lohi)
     seg[nstrips] = count  # the bulk search leaves no pair to the serial rest
     seg[nstrips + 1] = count
+    _no_gaps(nl.blocks)
     return count - start
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _no_gaps(blk):
+    """Every bulk block ending where the next starts (after a full build)."""
+    end, seg = blk.end, blk.bulk
+    for b in range(end.shape[0]):
+        end[b] = seg[b + 1]
 
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
@@ -624,6 +677,7 @@ def build_parallel(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, sta
     if not _share_offsets(lens, stride, start, seg):
         return build(nl, pos, rad, Lx, Ly, offset, skip, excl_prev, excl_next, start)
     seg[nstrips + 1] = seg[nstrips]  # the bulk search leaves no pair to the serial rest
+    _no_gaps(nl.blocks)
     _copy_shares(lens, 0, stride, seg, spi, spj, spc, pi, pj, pc)
     return seg[nstrips] - start
 
@@ -1128,9 +1182,10 @@ def zone_fast(nl, pos, Lx, Ly, offset, strain):
     row means): instead of rebuilding everything, move the bulk particles that deviate from
     their row's mean displacement by more than ``nl.fast`` x skin -- in a chain scene, the
     beads and the disks they drag -- into the often-rebuilt part.  Their pairs leave the bulk
-    part (:func:`compact_bulk`, which the caller runs: a stable compaction, the others keep their
-    order) and the caller rebuilds the cross part, which holds every pair of a zone particle, so
-    each pair is listed once.  Returns False with nothing changed (the caller then rebuilds all)
+    part (:func:`compact_bulk`, which the caller runs on the blocks marked here in
+    ``blocks.hit``: a stable compaction, the others keep their order) and the caller rebuilds
+    the cross part, which holds every pair of a zone particle, so each pair is listed once.
+    Returns False with nothing changed (the caller then rebuilds all)
     when ``nl.fast`` is 0, no particle qualifies, the part would take in more than
     ``ZONE_EXTRA`` of all particles, or the bulk would keep less than ``nl.fast`` x skin of
     slack without them."""
@@ -1169,37 +1224,108 @@ def zone_fast(nl, pos, Lx, Ly, offset, strain):
             zone[moved[k]] = False
         return False
     nl.margin[0] = left
+    # the bulk blocks holding their pairs: a bulk pair is in the block of the lower of its two
+    # strips (neighbours around the box, _block_of), or in the rest
+    hit, label = nl.blocks.hit, nl.blocks.label
+    nb = hit.shape[0] - 1
+    hit[:] = False
+    hit[nb] = True
+    for k in range(nm):
+        s = label[moved[k]]
+        hit[s] = True
+        hit[s - 1 if s > 0 else nb - 1] = True
     return True
 
 
-@njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
-def compact_bulk(nl):
-    """Drop from the bulk part every pair with a zone particle (after :func:`zone_fast`): a
-    stable compaction, block by block, the blocks' offsets and the bulk count following; the
-    pairs before the first dropped one stay where they are, unwritten."""
-    zone, pi, pj, pc = nl.zone, nl.pi, nl.pj, nl.pc
-    seg = nl.blocks.bulk
-    nseg = seg.shape[0] - 1
-    out = 0
+@njit(cache=True, nogil=True, inline="always")
+def _compact_block(zone, pi, pj, pc, lo, hi):
+    """Drop the pairs with a zone particle from slots lo .. hi - 1, keeping the others' order (the
+    pairs before the first dropped one stay where they are, unwritten); returns the new end."""
+    p = lo
+    while p < hi and not (zone[pi[p]] or zone[pj[p]]):
+        p += 1
+    out = p
+    for q in range(p, hi):
+        i = pi[q]
+        j = pj[q]
+        if zone[i] or zone[j]:
+            continue
+        pi[out] = i
+        pj[out] = j
+        pc[out] = pc[q]
+        out += 1
+    return out
+
+
+#: :func:`close_gaps`' ``plane``, as numpy booleans (one specialisation; see SKIP_MARKED)
+WITH_PLANE, BULK_ONLY = np.bool_(True), np.bool_(False)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _move_down(pi, pj, pc, lo, hi, to):
+    """Pairs lo .. hi - 1 to slots from ``to`` <= lo, in order (a forward copy: safe where they overlap)."""
+    if to != lo:
+        for q in range(lo, hi):
+            pi[to] = pi[q]
+            pj[to] = pj[q]
+            pc[to] = pc[q]
+            to += 1
+
+
+@njit(cache=True, nogil=True)
+def close_gaps(nl, plane):
+    """Move each bulk block down onto the end of the one before, over the gaps
+    :func:`compact_bulk` left, the blocks' offsets and the bulk count following; with ``plane``,
+    the plane part too, onto the bulk part's new end (its offsets following).  No pair changes
+    its order within its block, so the force sums keep their bits; ``pi[:counts[0] +
+    counts[1]]`` then holds every pair once (:meth:`NeighborList.close_gaps`)."""
+    pi, pj, pc, counts = nl.pi, nl.pj, nl.pc, nl.counts
+    blk = nl.blocks
+    seg, end, cross = blk.bulk, blk.end, blk.cross
+    nseg = end.shape[0]
+    out = seg[0]
     for b in range(nseg):
-        lo, hi = seg[b], seg[b + 1]
+        lo, hi = seg[b], end[b]
         seg[b] = out
-        p = lo
-        if out == lo:  # nothing dropped yet: pass over the kept pairs in place
-            while p < hi and not (zone[pi[p]] or zone[pj[p]]):
-                p += 1
-            out = p
-        for q in range(p, hi):
-            i = pi[q]
-            j = pj[q]
-            if zone[i] or zone[j]:
-                continue
-            pi[out] = i
-            pj[out] = j
-            pc[out] = pc[q]
-            out += 1
+        _move_down(pi, pj, pc, lo, hi, out)
+        out += hi - lo
+        end[b] = out
+    gap = seg[nseg] - out
     seg[nseg] = out
-    nl.counts[0] = out
+    counts[0] = out
+    if plane and gap > 0:
+        _move_down(pi, pj, pc, cross[0], cross[nseg], cross[0] - gap)
+        for b in range(nseg + 1):
+            cross[b] -= gap
+
+
+def compact_bulk_parallel(nl):
+    """Drop from the bulk part every pair with a zone particle (after :func:`zone_fast`): in each
+    block that may hold such pairs (``blocks.hit``), a stable compaction in place, the block's
+    end (``blocks.end``) following, so that the block keeps a gap at its end; the other blocks
+    are not read (with a chain across the box at N = 65536, a median event touched 22 of 66
+    blocks, a third of the pairs: docs/measured/threads.md, "2026-12-24").  Without ``gaps``
+    the gaps are then closed (:func:`close_gaps`), the bulk part one run of pairs again.  The
+    blocks at once, each by the member that claims it (the source of :func:`compact_bulk` and
+    its threaded twin): each block's pairs keep their order, so the bits are the same."""
+    zone, pi, pj, pc = nl.zone, nl.pi, nl.pj, nl.pc
+    blk = nl.blocks
+    seg, end, hit = blk.bulk, blk.end, blk.hit
+    nseg = end.shape[0]
+    flags = np.empty(nseg, dtype=np.int64)
+    clear(flags, nseg)
+    team = members(nseg)
+    for who in prange(team):  # each block compacted by the member that claims it (engine.threads)
+        for s in range(nseg):
+            b = unit(who, s, nseg, team)
+            if hit[b] and claim(flags, b):
+                end[b] = _compact_block(zone, pi, pj, pc, seg[b], end[b])
+    if not nl.gaps:
+        close_gaps(nl, BULK_ONLY)
+
+
+#: the bulk compaction on one thread (its threaded twin: :data:`compact_bulk_threaded`)
+compact_bulk = njit(cache=True, nogil=True, no_cpython_wrapper=True)(compact_bulk_parallel)
 
 
 @njit(cache=True, nogil=True, no_cpython_wrapper=True)  # kernels call it: no wrapper
@@ -1218,14 +1344,16 @@ def before_search_parallel(nl, pos, rad, Lx, Ly, strain, full, compact):
     source of :func:`before_search` and its threaded twin, which runs them at once): the cell
     sort and strip labels (``full``: of every particle, the zone set from the rows and the
     strips grouped; else of the plane part's rows, :func:`fill_zone_cells`); the references
-    (``full``: both parts', else the plane part's); with ``compact``, :func:`compact_bulk`.
+    (``full``: both parts', else the plane part's); then, with ``compact``, :func:`compact_bulk`
+    (its blocks at once in the threaded twin: as a third section beside these it was the
+    longest, and streamed no faster for the company).
     The references are written before the searches know whether the list fits: a list that
     does not is rebuilt at once, at the same state, after growing (:meth:`NeighborList.refresh`,
     the time loop's callers), which writes them again with the same bits."""
     ncy = nl.ncy
-    nsec = 3 if compact else 2  # (a loop inside a section, or this inside prange(), keeps numba from threading it)
-    flags = np.empty(3, dtype=np.int64)
-    clear(flags, 3)
+    nsec = 2  # (a loop inside a section, or this inside prange(), keeps numba from threading it)
+    flags = np.empty(nsec, dtype=np.int64)
+    clear(flags, nsec)
     team = members(nsec)
     for who in prange(team):  # each section done by the member that claims it (engine.threads)
         for s in range(nsec):
@@ -1241,12 +1369,12 @@ def before_search_parallel(nl, pos, rad, Lx, Ly, strain, full, compact):
                 else:
                     fill_zone_cells(nl, pos, rad, Lx, Ly)
                     set_labels(nl, ONLY_ZONE)
-            elif sec == 1:
+            else:
                 if full:
                     set_reference(nl.bulk, pos, Ly, ncy, strain)
                 set_reference(nl.cross, pos, Ly, ncy, strain)
-            else:
-                compact_bulk(nl)
+    if compact:
+        compact_bulk(nl)
 
 
 #: the sections one after the other, on one thread
@@ -1447,7 +1575,9 @@ build_cross_threaded = threaded(build_cross_parallel, "build_cross_threaded", wr
 _sort_units_threaded = threaded(_sort_units, "sort_units_threaded", wrapper=False)
 arrange_threaded = threaded(arrange_parallel, "arrange_threaded", wrapper=False, loops=False,
                             _sort_units_apart=_sort_units_threaded)
-before_search_threaded = threaded(before_search_parallel, "before_search_threaded", wrapper=False, **TWINS)
+compact_bulk_threaded = threaded(compact_bulk_parallel, "compact_bulk_threaded", wrapper=False, **TWINS)
+before_search_threaded = threaded(before_search_parallel, "before_search_threaded", wrapper=False,
+                                  compact_bulk=compact_bulk_threaded, **TWINS)
 bulk_slack_threaded = threaded(bulk_slack_parallel, "bulk_slack_threaded", wrapper=False, **TWINS)
 try_refresh_threaded = threaded(try_refresh.py_func, "try_refresh_threaded", loops=False, build=build_threaded,
                                 bulk_slack=bulk_slack_threaded,
@@ -1488,6 +1618,7 @@ def ahead():
             ("plane_stale", plane_stale, (ref, ref_t, pos, x, x, x, x)),
             ("zone_fast", zone_fast, (ref, pos, x, x, x, x)),
             ("compact_bulk", compact_bulk, (ref,)),
+            ("close_gaps", close_gaps, (ref, flag)),
             ("set_zone", set_zone, (ref, pos, x)),
             ("before_search", before_search, (ref, pos, rad, x, x, x, flag, flag)),
             ("as_ref", _as_ref, tuple(typeof(v) for v in t))]

@@ -125,9 +125,24 @@ BREAKAGES = [
      "        ux = mean[b, 0] + shift - mean[a, 0]\n", "        ux = mean[b, 0] - mean[a, 0]\n", [T_PARTITION],
      "the plane part's quick staleness test forgets the offset's change (it then finds few stale lists: "
      "the same results, slower)"),
-    ("list_compact_prefix", "neighbour list", "engine/partition.py", "            out = p\n", "            out = lo\n",
+    ("list_compact_prefix", "neighbour list", "engine/partition.py", "    out = p\n", "    out = lo\n",
      [T_PARTITION], "the bulk part's compaction (particles joining the plane part) writes over the pairs it kept in "
      "place"),
+    ("list_hit_block_below", "neighbour list", "engine/partition.py",
+     "        hit[s - 1 if s > 0 else nb - 1] = True\n", "", [T_PARTITION],
+     "a particle joining the plane part leaves its pairs with the strip below in the bulk part (only its own "
+     "strip's block is compacted): those pairs are then listed twice"),
+    ("list_gap_end_kept", "neighbour list", "engine/partition.py",
+     "                end[b] = _compact_block(zone, pi, pj, pc, seg[b], end[b])\n",
+     "                _compact_block(zone, pi, pj, pc, seg[b], end[b])\n", [T_PARTITION],
+     "a compacted bulk block keeps its old end: the dropped pairs' stale copies past its new end are summed again"),
+    ("list_gaps_after_build", "neighbour list", "engine/partition.py",
+     "    seg[nstrips + 1] = count\n    _no_gaps(nl.blocks)\n", "    seg[nstrips + 1] = count\n", [T_PARTITION],
+     "a full rebuild on one thread leaves the blocks' ends of the list before it"),
+    ("list_close_gaps_plane", "neighbour list", "engine/partition.py",
+     "        for b in range(nseg + 1):\n            cross[b] -= gap\n", "", [T_PARTITION],
+     "closing the bulk part's gaps (before observables read the whole list) moves the plane part's pairs but not "
+     "its blocks' offsets"),
     ("list_full_bulk_reference", "neighbour list", "engine/partition.py",
      "                if full:\n                    set_reference(nl.bulk, pos, Ly, ncy, strain)\n", "", [T_PARTITION],
      "a full rebuild leaves the bulk part's reference (the origin of its staleness test) at the previous build"),

@@ -33,11 +33,27 @@ def brute_force_pairs(pos, rad, Lx, Ly, offset, skin, excl_prev, excl_next):
     return out
 
 
+def bulk_pairs(nl):
+    """(pi, pj) of the bulk part's pairs, block by block, without the blocks' gaps."""
+    import numpy as np
+
+    blk = nl.blocks
+    at = np.concatenate([np.arange(lo, hi) for lo, hi in zip(blk.bulk[:-1], blk.end)])
+    return nl.pi[at], nl.pj[at]
+
+
+def plane_pairs(nl):
+    """(pi, pj) of the plane part's pairs."""
+    n0, n = int(nl.counts[0]), int(nl.counts[0] + nl.counts[1])
+    return nl.pi[n0:n], nl.pj[n0:n]
+
+
 def check_blocks(nl):
     """Assert the invariants that let threads share the force sums (engine.partition, "Blocks"):
-    the blocks' segments tile each part of the list in order, the blocks of one colour write
-    disjoint sets of particles, and the work is spread: no block holds more than twice the
-    mean block's pairs.  Returns the number of pairs left to the serial rest."""
+    the blocks' segments tile each part of the list in order (a bulk block's pairs ending at or
+    before the next block's start), the blocks of one colour write disjoint sets of particles,
+    and the work is spread: no block holds more than twice the mean block's pairs.  Returns the
+    number of pairs left to the serial rest."""
     import numpy as np
 
     blk = nl.blocks
@@ -46,16 +62,18 @@ def check_blocks(nl):
     for seg, lo, hi in ((blk.bulk, 0, n0), (blk.cross, n0, n)):
         assert seg[0] == lo and seg[-1] == hi, "the segments do not tile the part"
         assert (np.diff(seg) >= 0).all(), "segments out of order"
+    assert ((blk.bulk[:-1] <= blk.end) & (blk.end <= blk.bulk[1:])).all(), "a bulk block ends outside its slots"
+    ends = {"bulk": blk.end, "cross": blk.cross[1:]}
     for colour in range(2):
         owner = {}
         for b in range(colour, nb, 2):
-            parts = [nl.pi[seg[b]:seg[b + 1]] for seg in (blk.bulk, blk.cross)]
-            parts += [nl.pj[seg[b]:seg[b + 1]] for seg in (blk.bulk, blk.cross)]
+            runs = [(blk.bulk[b], ends["bulk"][b]), (blk.cross[b], ends["cross"][b])]
+            parts = [nl.pi[lo:hi] for lo, hi in runs] + [nl.pj[lo:hi] for lo, hi in runs]
             for p in np.unique(np.concatenate(parts)).tolist():
                 assert owner.setdefault(p, b) == b, f"particle {p} written by blocks {owner[p]} and {b} at once"
-    sizes = np.diff(blk.bulk)[:nb] + np.diff(blk.cross)[:nb]
+    sizes = (blk.end - blk.bulk[:-1])[:nb] + np.diff(blk.cross)[:nb]
     assert sizes.max() <= 2 * sizes.mean(), f"unbalanced blocks: {sizes.tolist()}"
-    return int(blk.bulk[nb + 1] - blk.bulk[nb] + blk.cross[nb + 1] - blk.cross[nb])
+    return int(blk.end[nb] - blk.bulk[nb] + blk.cross[nb + 1] - blk.cross[nb])
 
 
 @njit(cache=True, nogil=True)

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from chainshear.engine import Chains, Numerics, Protocol, Scene, prepare
 from chainshear.engine.partition import NeighborList
-from tests.engine.lists import brute_force_pairs, build_all, check_blocks
+from tests.engine.lists import brute_force_pairs, build_all, bulk_pairs, check_blocks, plane_pairs
 from chainshear.engine import ShearedPacking
 from tests.conftest import random_config
 
@@ -62,8 +62,9 @@ def test_list_stays_complete_during_a_long_sheared_run(plane_rows):
         sim.advance(97)
         off = sim.offset_at(sim.step)
         nl = sim.nl
-        pairs = list(zip(nl.pi[:nl.npairs].tolist(), nl.pj[:nl.npairs].tolist()))
-        listed = _as_set(nl.pi, nl.pj, nl.npairs)
+        pi, pj, _ = nl.pairs()
+        pairs = list(zip(pi.tolist(), pj.tolist()))
+        listed = _as_set(pi, pj, len(pi))
         assert len(listed) == len(pairs)
         contacts = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, 0.0, sim.topology.excl_prev, sim.topology.excl_next))
         assert contacts <= listed
@@ -80,8 +81,8 @@ def test_the_list_keeps_up_with_images_that_outrun_the_particles():
     steps = int(round(1.5 / (0.5 * scene.numerics.dt)))
     for _ in range(steps):
         sim.advance(1)
-        nl = sim.nl
-        listed = _as_set(nl.pi, nl.pj, nl.npairs)
+        pi, pj, _ = sim.nl.pairs()
+        listed = _as_set(pi, pj, len(pi))
         contacts = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, sim.offset_at(sim.step), 0.0, None, None))
         assert contacts <= listed, (sim.step, contacts - listed)
     assert sim.n_cross_builds > 10
@@ -115,20 +116,21 @@ def test_fast_particles_join_the_plane_part_and_every_contact_stays_listed_once(
         sim = ShearedPacking(scene, pk)
         sim.ready()
         sim.advance(1500)
-        grew = 0  # steps at which the zone grew without a full rebuild
+        grew = gaps = 0  # steps at which the zone grew without a full rebuild; the bulk part had gaps
         rest = steps = 0  # pairs that fit no block, summed over the steps
         before = (sim.n_builds, int(sim.nl.zone.sum()))
         for step in range(600):
             sim.advance(1)
             nl = sim.nl
-            nb, n = int(nl.counts[0]), nl.npairs
             zone = nl.zone
             now = (sim.n_builds, int(zone.sum()))
             grew += now[0] == before[0] and now[1] > before[1]
+            gaps += nl.has_gaps
             before = now
-            pi, pj = nl.pi[:n], nl.pj[:n]
-            assert not (zone[pi[:nb]] | zone[pj[:nb]]).any(), "a bulk pair with a zone particle"
-            assert (zone[pi[nb:]] | zone[pj[nb:]]).all(), "a plane-part pair without a zone particle"
+            (bi, bj), (ci, cj) = bulk_pairs(nl), plane_pairs(nl)
+            assert not (zone[bi] | zone[bj]).any(), "a bulk pair with a zone particle"
+            assert (zone[ci] | zone[cj]).all(), "a plane-part pair without a zone particle"
+            pi, pj, n = np.r_[bi, ci], np.r_[bj, cj], bi.size + ci.size
             listed = _as_set(pi, pj, n)
             assert len(listed) == n, "a pair listed twice"
             off = sim.offset_at(sim.step)
@@ -141,13 +143,15 @@ def test_fast_particles_join_the_plane_part_and_every_contact_stays_listed_once(
         builds[fast] = sim.n_builds
         if fast:
             assert grew > 0, "no bulk particle ever joined the plane part"
+            assert gaps > 0, "the bulk part never kept a gap"
     assert builds[0.25] < builds[0.0]
 
 
 def test_a_run_restored_while_the_plane_part_holds_zoned_particles_continues_bit_for_bit():
-    """The zoned particles, the compacted bulk part and both references travel in the state: a
-    run restored at a step where the plane part holds extra particles continues exactly as the
-    uninterrupted one."""
+    """The zoned particles, the compacted bulk part (with its blocks' gaps) and both references
+    travel in the state: a run restored at a step where the plane part holds extra particles
+    continues exactly as the uninterrupted one.  And a state from before the gaps (no block
+    ends in it) restores as a list without gaps, and continues with the same bits too."""
     scene = Scene(n_particles=1024, chains=Chains(count=1, length=64), protocol=Protocol(rate=0.05, strain=3.0))
     pk = prepare(scene)
     a = ShearedPacking(scene, pk)
@@ -156,7 +160,7 @@ def test_a_run_restored_while_the_plane_part_holds_zoned_particles_continues_bit
     plane_rows = a.nl.plane_rows
     for _ in range(2000):  # to a step where zoned particles sit in the plane part
         rows = a.nl.bulk.row
-        if (a.nl.zone & (rows >= plane_rows) & (rows < a.nl.ncy - plane_rows)).any():
+        if (a.nl.zone & (rows >= plane_rows) & (rows < a.nl.ncy - plane_rows)).any() and a.nl.has_gaps:
             break
         a.advance(1)
     else:
@@ -167,13 +171,51 @@ def test_a_run_restored_while_the_plane_part_holds_zoned_particles_continues_bit
     for ra, rb in ((a.nl.bulk, b.nl.bulk), (a.nl.cross, b.nl.cross)):  # not in the state: found from the rows
         k = int(ra.nedge[0])
         assert int(rb.nedge[0]) == k and ra.edge[:k].tobytes() == rb.edge[:k].tobytes()
+    a.nl.close_gaps()  # a state as one from before the gaps: the same pairs, no gap, no block ends
+    old = {k: np.array(v, copy=True) for k, v in a.state().items() if k != "nl_bulk_end"}
+    c = ShearedPacking(scene, pk)
+    c.restore(old)
+    assert not c.nl.has_gaps and c.nl.blocks.end.tobytes() == a.nl.blocks.end.tobytes()
     a.advance(700)
     b.advance(700)
-    assert a.pos.tobytes() == b.pos.tobytes() and a.vel.tobytes() == b.vel.tobytes()
-    assert (a.n_builds, a.n_cross_builds) == (b.n_builds, b.n_cross_builds)
+    c.advance(700)
+    for x in (b, c):
+        assert a.pos.tobytes() == x.pos.tobytes() and a.vel.tobytes() == x.vel.tobytes()
+        assert (a.n_builds, a.n_cross_builds) == (x.n_builds, x.n_cross_builds)
 
 
-def _twin_lists(n, L, banded, seed, capacity=None):
+def test_a_list_that_keeps_gaps_sums_the_bits_of_one_that_closes_them():
+    """A chain run whose list keeps a gap at the end of each bulk block that dropped pairs (the
+    default: contacts the one pair term) and the same run with a list that closes them at
+    every such event (as a scene with a second pair term has) give the same bits: no pair
+    changes its place within its block.  The gaps do occur, and closing them leaves the list
+    the other run has."""
+    scene = Scene(n_particles=1024, chains=Chains(count=1, length=64), protocol=Protocol(rate=0.05, strain=3.0))
+    pk = prepare(scene)
+    a, b = ShearedPacking(scene, pk), ShearedPacking(scene, pk)
+    assert a.nl.parts.gaps
+    b.nl._set(b.nl.parts._replace(gaps=np.bool_(False)))
+    for sim in (a, b):
+        sim.ready()
+    seen = 0
+    for _ in range(30):
+        a.advance(100)
+        b.advance(100)
+        seen += a.nl.has_gaps
+        assert not b.nl.has_gaps
+        assert a.pos.tobytes() == b.pos.tobytes() and a.vel.tobytes() == b.vel.tobytes()
+        assert [x.tobytes() for x in a.nl.pairs()] == [x.tobytes() for x in b.nl.pairs()]
+    assert seen > 3, "the bulk part hardly ever kept a gap"
+    a.nl.close_gaps()
+    n = a.nl.npairs
+    assert n == b.nl.npairs
+    for name in ("pi", "pj", "pc"):
+        assert getattr(a.nl, name)[:n].tobytes() == getattr(b.nl, name)[:n].tobytes(), name
+    for name in ("bulk", "end", "cross"):
+        assert getattr(a.nl.blocks, name).tobytes() == getattr(b.nl.blocks, name).tobytes(), name
+
+
+def _twin_lists(n, L, banded, seed, capacity=None, gaps=False):
     """Two equal lists of ``n`` random disks (area fraction ~0.9; ``banded``: half of them
     crowded into the middle fifth of the box height, so that its strips hold most pairs), with
     the exclusions of a chain through the first 64; their positions, radii and a generator.
@@ -193,7 +235,7 @@ def _twin_lists(n, L, banded, seed, capacity=None):
     nxt[:63] = np.arange(1, 64)
     prev[1:64] = np.arange(0, 63)
     one, three = (NeighborList(n, L, L, rad.max(), 1.0, capacity=capacity, excl_prev=prev.copy(),
-                               excl_next=nxt.copy(), fast_deviation=0.25) for _ in range(2))
+                               excl_next=nxt.copy(), fast_deviation=0.25, gaps=gaps) for _ in range(2))
     return one, three, pos, rad, rng
 
 
@@ -216,29 +258,32 @@ def _same_bits(a, b, scratch=True):
             assert x.tobytes() == getattr(getattr(tb, part), name).tobytes(), f"{part}.{name}"
 
 
-@pytest.mark.parametrize("banded", [False, True], ids=["even", "banded"])
-def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(banded):
+@pytest.mark.parametrize("banded, gaps", [(False, True), (True, False)], ids=["even-gaps", "banded-closed"])
+def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(banded, gaps):
     """``try_refresh_threaded`` (the bulk search strip by strip, the plane part's chunk by
     chunk and its sort into blocks unit by unit, at once; engine.partition) keeps the list
     ``try_refresh`` keeps, bit for bit,
     through full rebuilds, plane-part rebuilds, particles joining the plane part and staleness
     tests, on 3 threads: with every strip's pairs in its share of the spare arrays (even), and
     with a strip too crowded for its share (banded: the bulk search falls back to one thread).
-    The plane part's chunks fit their shares in both (the fallback: the next test)."""
+    The plane part's chunks fit their shares in both (the fallback: the next test).  The even
+    lists keep gaps in their bulk blocks when particles join the plane part (its blocks
+    compacted at once on threads), the banded ones close them at once."""
     from chainshear.engine.partition import (ARRANGE_CHUNK, ARRANGE_UNITS, CHECK, CROSS, FULL, try_refresh,
                                              try_refresh_threaded)
     from chainshear.engine.threads import using
 
     n = 16384
     L = float(np.sqrt(n * np.pi * 1.2 ** 2 / 0.9))
-    one, three, pos, rad, rng = _twin_lists(n, L, banded, seed=4)
-    seen, zoned, biggest, units = set(), 0, 0, 0
+    one, three, pos, rad, rng = _twin_lists(n, L, banded, seed=4, gaps=gaps)
+    seen, zoned, biggest, units, gapped = set(), 0, 0, 0, 0
     strips = three.blocks.first.shape[0] - 1
     for offset, strain, mode in _sheared_walk(pos, rng, L, (one, three)):
         what = _refresh(one, try_refresh, pos, rad, L, offset, strain, mode)
         with using(3):
             assert _refresh(three, try_refresh_threaded, pos, rad, L, offset, strain, mode) == what
         _same_bits(one, three)
+        gapped += three.has_gaps
         seen.add(int(what))
         zoned = max(zoned, int(three.zone[:64].sum()))
         if what == FULL:
@@ -250,6 +295,7 @@ def test_the_threaded_list_kernels_give_the_one_thread_bits_at_every_refresh(ban
     if not banded:  # (the banded box's plane part is too small for units)
         assert units >= ARRANGE_UNITS, "the plane part's sort into blocks never ran on threads"
     assert zoned > 32, "the chain never joined the plane part"
+    assert (gapped > 0) == gaps, "the bulk part kept gaps" if not gaps else "the bulk part never kept a gap"
     stride = three.spare.pi.shape[0] // strips
     if banded:
         assert biggest >= stride, "every strip fitted its share: the fallback was not tested"
