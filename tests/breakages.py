@@ -140,9 +140,9 @@ BREAKAGES = [
      "    seg[nstrips + 1] = count\n    _no_gaps(nl.blocks)\n", "    seg[nstrips + 1] = count\n", [T_PARTITION],
      "a full rebuild on one thread leaves the blocks' ends of the list before it"),
     ("list_close_gaps_plane", "neighbour list", "engine/partition.py",
-     "        for b in range(nseg + 1):\n            cross[b] -= gap\n", "", [T_PARTITION],
-     "closing the bulk part's gaps (before observables read the whole list) moves the plane part's pairs but not "
-     "its blocks' offsets"),
+     "        _move_down(pi, pj, pc, cross[0], cross[nseg], cross[0] - gap)\n", "", [T_PARTITION],
+     "closing the bulk part's gaps (before observables read the whole list) moves the plane part's offsets but not "
+     "its pairs: its blocks then sum the bulk pairs left behind"),
     ("list_full_bulk_reference", "neighbour list", "engine/partition.py",
      "                if full:\n                    set_reference(nl.bulk, pos, Ly, ncy, strain)\n", "", [T_PARTITION],
      "a full rebuild leaves the bulk part's reference (the origin of its staleness test) at the previous build"),
