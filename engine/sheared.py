@@ -73,7 +73,9 @@ class ShearedPacking:
 
     def frame(self):
         """The configuration as the force terms see it (the list must be valid: :meth:`ready`),
-        the whole list in ``pi[:npairs]`` (its bulk part's gaps closed first)."""
+        the whole list in ``pi[:npairs]``: its bulk part's gaps are closed first
+        (:meth:`engine.partition.NeighborList.close_gaps`), here, where every reader of the whole
+        list (the observables, a term's energy or virial) takes it."""
         nl = self.nl
         nl.close_gaps()
         return terms.Frame(self.pos, self.rad, self.Lx, self.Ly, self.offset(), nl.pi, nl.pj, nl.pc, nl.npairs)
@@ -82,13 +84,11 @@ class ShearedPacking:
     def ready(self):
         """Make the configuration ready to measure (every model's protocol, called by the driver
         before observables): here, build the neighbour list if there is none (it is kept valid by
-        ``advance``), and close its bulk part's gaps, so that a reader of the whole list finds
-        every pair once (:meth:`engine.partition.NeighborList.close_gaps`)."""
+        ``advance``)."""
         if self.nl.npairs < 0:
             s = self.strain_at(self.step)
             self.nl.refresh(self.pos, self.rad, self.Lx, self.Ly, wrapped_offset(s, self.Lx, self.Ly), s, FULL)
             self.n_builds += 1
-        self.nl.close_gaps()
 
     # -- stepping -----------------------------------------------------------------------------
     def advance(self, nsteps):

@@ -189,14 +189,14 @@ def test_a_particle_that_joins_the_plane_part_leaves_none_of_its_pairs_in_the_bu
     pairs lie in its strip's block and in the one below (its partners of the strip below), and
     both drop them, so that every pair of the list is listed once, none of a zone particle in
     the bulk part -- with gaps and with the gaps closed at once."""
-    from chainshear.engine.partition import CHECK, CROSS, FULL
+    from chainshear.engine.partition import CHECK, CROSS, FULL, try_refresh
 
     n = 4096
     L = float(np.sqrt(n * np.pi * 1.2 ** 2 / 0.9))
     for gaps in (True, False):
         pos, rad = random_config(n, L, 7)
         nl = NeighborList(n, L, L, rad.max(), 1.0, fast_deviation=0.25, gaps=gaps)
-        assert _refresh(nl, _try_refresh(), pos, rad, L, 0.0, 0.0, FULL) == FULL
+        assert _refresh(nl, try_refresh, pos, rad, L, 0.0, 0.0, FULL) == FULL
         label, zone, blk = nl.blocks.label, nl.zone, nl.blocks
         nb = blk.bulk.shape[0] - 2
         k = nb // 2  # a pair of block k between strips k and k + 1: its upper disk's pair in the block below it
@@ -206,19 +206,13 @@ def test_a_particle_that_joins_the_plane_part_leaves_none_of_its_pairs_in_the_bu
         assert not zone[i] and label[i] == k + 1
         pos[i, 0] = (pos[i, 0] + 0.8) % L  # far ahead of its row
         nl.parts.margin[:] = -1.0
-        assert _refresh(nl, _try_refresh(), pos, rad, L, 0.0, 0.0, CHECK) == CROSS
+        assert _refresh(nl, try_refresh, pos, rad, L, 0.0, 0.0, CHECK) == CROSS
         assert zone[i], "the disk did not join the plane part"
         bi, bj = bulk_pairs(nl)
         assert not (zone[bi] | zone[bj]).any(), "a bulk pair of a zone particle"
         pi, pj, _ = nl.pairs()
         assert len(_as_set(pi, pj, len(pi))) == len(pi), "a pair listed twice"
         assert nl.has_gaps == gaps
-
-
-def _try_refresh():
-    from chainshear.engine.partition import try_refresh
-
-    return try_refresh
 
 
 def test_a_list_that_keeps_gaps_sums_the_bits_of_one_that_closes_them():

@@ -346,7 +346,8 @@ def test_freed_beads_meet_as_disks_and_the_list_stays_complete():
     sim.ready()
     off = sim.offset()
     nl = sim.nl
-    listed = {(min(a, b), max(a, b)) for a, b in zip(nl.pi[:nl.npairs].tolist(), nl.pj[:nl.npairs].tolist())}
+    pi, pj, _ = nl.pairs()
+    listed = {(min(a, b), max(a, b)) for a, b in zip(pi.tolist(), pj.tolist())}
     near = set(brute_force_pairs(sim.pos, sim.rad, sim.Lx, sim.Ly, off, 0.0, topo.excl_prev, topo.excl_next))
     assert near <= listed
     # the freed pairs are candidates of the list again (they are no longer excluded)
