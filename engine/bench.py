@@ -376,6 +376,83 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
     return rows
 
 
+#: issue 23's targets for ``chainshear bench --threads 1,2``: the two-thread efficiency (the
+#: speed-up over the ceiling) from N = 65536 on and below it, and the ratio to LAMMPS on as many
+#: MPI ranks; :func:`print_pool` prints them beside the pooled figures
+EFFICIENCY_TARGETS = ((65536, 0.90), (0, 0.75))
+LAMMPS_TARGET = 2.0
+
+
+def efficiency_target(n):
+    """The efficiency target for a scene of ``n`` particles (:data:`EFFICIENCY_TARGETS`)."""
+    return next(t for lo, t in EFFICIENCY_TARGETS if n >= lo)
+
+
+def pool(invocations):
+    """Pool the rounds of several ``chainshear bench --threads`` invocations, scene by scene.
+    ``invocations``: one list of rows per invocation, as :func:`thread_scaling` returns them (or
+    as ``--save`` wrote them: JSON, the thread counts as strings).  Each round keeps its own
+    efficiency, whether its ceiling was measured on alike cores (:func:`cores_alike`) and its
+    ratio to LAMMPS at equal cores, so a median over the alike rounds of several invocations is
+    a median over rounds, never of medians.  Returns one dict per scene, in first-seen order:
+    ``scene``, ``n``, ``invocations``, ``rounds``, ``alike``, and the medians ``efficiency``,
+    ``efficiency_alike``, ``vs_lammps``, ``vs_lammps_alike`` (None where no round has one), with
+    ``efficiency_range`` and ``vs_lammps_range`` over all rounds."""
+    scenes = {}
+    for rows in invocations:
+        for row in rows:
+            p = scenes.setdefault(row["scene"], {"scene": row["scene"], "n": int(row["n"]), "invocations": 0,
+                                                 "rounds": []})
+            p["invocations"] += 1
+            vs = row.get("vs_lammps_rounds") or [None] * len(row["efficiency_rounds"])
+            p["rounds"] += list(zip(row["efficiency_rounds"], row["alike_rounds"], vs))
+
+    def median(values):
+        return float(np.median(values)) if values else None
+
+    def span(values):
+        return (min(values), max(values)) if values else None
+
+    out = []
+    for p in scenes.values():
+        rounds = p.pop("rounds")
+        eff = [e for e, _, _ in rounds]
+        eff_alike = [e for e, ok, _ in rounds if ok]
+        vs = [v for _, _, v in rounds if v is not None]
+        vs_alike = [v for _, ok, v in rounds if ok and v is not None]
+        p.update(rounds=len(rounds), alike=len(eff_alike), efficiency=median(eff), efficiency_range=span(eff),
+                 efficiency_alike=median(eff_alike), vs_lammps=median(vs), vs_lammps_range=span(vs),
+                 vs_lammps_alike=median(vs_alike))
+        out.append(p)
+    return out
+
+
+def print_pool(pooled):
+    """Print :func:`pool`'s figures, one line per scene, with the targets (:data:`EFFICIENCY_TARGETS`,
+    :data:`LAMMPS_TARGET`) and whether the median over the alike rounds meets each."""
+    def pct(v):
+        return "-" if v is None else f"{100 * v:.0f} %"
+
+    def ratio(v):
+        return "-" if v is None else f"{v:.2f}x"
+
+    print(f"  {'scene':22s} {'runs':>4s} {'rounds':>6s} {'efficiency (range)':>22s} {'alike: efficiency':>18s} "
+          f"{'target':>6s} {'vs LAMMPS (range)':>22s} {'alike: vs LAMMPS':>17s} {'target':>6s}")
+    for p in pooled:
+        target = efficiency_target(p["n"])
+        lo, hi = p["efficiency_range"]
+        eff = f"{pct(p['efficiency'])} ({100 * lo:.0f}-{100 * hi:.0f} %)"
+        alike = f"{p['alike']}/{p['rounds']}: {pct(p['efficiency_alike'])}"
+        met = "" if p["efficiency_alike"] is None else (" met" if p["efficiency_alike"] >= target else " not met")
+        vs = "-"
+        if p["vs_lammps"] is not None:
+            a, b = p["vs_lammps_range"]
+            vs = f"{ratio(p['vs_lammps'])} ({a:.2f}-{b:.2f}x)"
+        vmet = "" if p["vs_lammps_alike"] is None else (" met" if p["vs_lammps_alike"] >= LAMMPS_TARGET else " not met")
+        print(f"  {p['scene']:22s} {p['invocations']:4d} {p['rounds']:6d} {eff:>22s} {alike + met:>18s} "
+              f"{100 * target:5.0f}% {vs:>22s} {ratio(p['vs_lammps_alike']) + vmet:>17s} {LAMMPS_TARGET:5.1f}x")
+
+
 def main(quick=False, sizes=None, vs_lammps=False, repeat=1):
     whole_runs(quick=quick, vs_lammps=vs_lammps, repeat=repeat)
     if vs_lammps:

@@ -14,7 +14,9 @@
     chainshear crosscheck STUDY.toml --sel DIM=VALUE ...   one task in chainshear and LAMMPS
     chainshear bench --vs-lammps        whole Fig. 1 runs in both engines, one core, side by side
     chainshear bench --threads 1,2      whole runs on 1 and 2 threads, the 2-process ceiling, LAMMPS on 2 ranks
-                                        (--repeat 5: each five times, median and ratio range)
+                                        (--repeat 5: each five times, median and ratio range;
+                                        --save F.json: every round kept, with the provenance)
+    chainshear bench --pool A.json ...  saved --threads invocations' rounds pooled, against the targets
 
 Exit codes: 0 success, 1 some task failed, 2 bad input (nothing was run or changed),
 3 the store is busy.
@@ -392,7 +394,88 @@ def cmd_export(args):
     return 0
 
 
+#: what ``chainshear bench --threads ... --save`` writes (JSON); ``--pool`` reads it
+BENCH_FORMAT = "chainshear bench --threads, 1"
+
+
+def _cpu_model():
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or "unknown"
+
+
+def _save_bench(path, rows):
+    """The rows of ``bench --threads`` with their provenance, as JSON, written atomically."""
+    import json
+    import platform
+    import time
+
+    from chainshear import engine
+
+    from .runner import _git_commit
+    from .store import atomic_write
+
+    doc = {"format": BENCH_FORMAT, "chainshear_version": engine.__version__, "git_commit": _git_commit(),
+           "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "host": platform.node(), "cpu": _cpu_model(),
+           "cpus": os.cpu_count(), "python": platform.python_version(), "argv": sys.argv[1:], "rows": rows}
+
+    def write(tmp):
+        with open(tmp, "w") as fh:
+            json.dump(doc, fh, indent=1)
+
+    atomic_write(path, write)
+
+
+def _bench_pool(paths):
+    """``bench --pool A.json B.json ...``: the rounds of saved ``bench --threads`` invocations,
+    pooled scene by scene (:func:`chainshear.engine.bench.pool`)."""
+    import json
+
+    from chainshear.engine.bench import pool, print_pool
+
+    docs = []
+    for path in paths:
+        with open(path) as fh:
+            try:
+                doc = json.load(fh)
+            except ValueError as err:
+                _err(f"error: --pool {path}: not JSON ({err}). Fix: give files written by bench --threads --save")
+                return 2
+        if not isinstance(doc, dict) or doc.get("format") != BENCH_FORMAT:
+            _err(f"error: --pool {path}: not a saved bench (format {doc.get('format') if isinstance(doc, dict) else None!r}, "
+                 f"expected {BENCH_FORMAT!r}). Fix: give files written by bench --threads --save")
+            return 2
+        docs.append(doc)
+    for path, doc in zip(paths, docs):
+        print(f"  {path}: {doc['created']}, commit {doc['git_commit'][:12]}, {doc['host']} ({doc['cpu']}, "
+              f"{doc['cpus']} CPUs): {' '.join(doc['argv'])}")
+    commits = sorted({d["git_commit"] for d in docs})
+    if len(commits) > 1:
+        print(f"  (the files come from {len(commits)} commits: their rounds are pooled as given; pool only "
+              f"invocations of one engine to compare it with the targets)")
+    print("Pooled rounds: each round's efficiency and ratio to LAMMPS at equal cores; 'alike': the rounds whose "
+          "ceiling was measured on alike cores, and the median over those, against the target")
+    print_pool(pool([d["rows"] for d in docs]))
+    return 0
+
+
 def cmd_bench(args):
+    if args.pool:
+        return _bench_pool(args.pool)
+    if args.save and not args.threads:
+        _err(f"error: --save {args.save}: only bench --threads saves its rounds. Fix: add --threads 1,2")
+        return 2
+    if args.save and os.path.exists(args.save):
+        _err(f"error: --save {args.save}: the file exists. Fix: give a new file name (a saved bench is never "
+             f"overwritten)")
+        return 2
     if args.pipeline:
         from .bench import main as pipeline_bench
 
@@ -408,9 +491,12 @@ def cmd_bench(args):
         if 1 not in counts or min(counts) < 1:
             print(f"--threads {args.threads!r}: include 1 (the speed-ups are over one thread)", file=sys.stderr)
             return 2
-        thread_scaling(sizes=tuple(args.sizes or ((4096, 16384) if args.quick else (4096, 65536, 262144))),
-                       strain=args.strain or (0.5 if args.quick else 2.0), threads=counts, repeat=args.repeat,
-                       dt=args.dt, rate=args.rate, chains=not args.no_chain)
+        rows = thread_scaling(sizes=tuple(args.sizes or ((4096, 16384) if args.quick else (4096, 65536, 262144))),
+                              strain=args.strain or (0.5 if args.quick else 2.0), threads=counts, repeat=args.repeat,
+                              dt=args.dt, rate=args.rate, chains=not args.no_chain)
+        if args.save:
+            _save_bench(args.save, rows)
+            print(f"saved: {args.save} (pool it with others: chainshear bench --pool {args.save} ...)")
         return 0
     return bench_main(quick=args.quick, sizes=args.sizes, vs_lammps=args.vs_lammps, repeat=args.repeat)
 
@@ -487,6 +573,10 @@ def _tool_parsers(sub, common):
                    help="with --threads: the time step (default 0.005, 0.0025 from N = 262144 on)")
     b.add_argument("--rate", type=float, default=0.05, help="with --threads: the shear rate (default 5e-2)")
     b.add_argument("--no-chain", action="store_true", help="with --threads: the chain-free scenes only")
+    b.add_argument("--save", default=None, metavar="FILE.json",
+                   help="with --threads: also write every round's figures and the provenance to this new file")
+    b.add_argument("--pool", nargs="+", default=None, metavar="FILE.json",
+                   help="instead: pool the rounds of saved --threads invocations, scene by scene, against the targets")
     b.set_defaults(func=cmd_bench)
 
     c = sub.add_parser("crosscheck", parents=[common],

@@ -50,3 +50,41 @@ def test_a_round_counts_as_on_alike_cores_only_if_its_side_by_side_runs_agree_an
     assert not cores_alike(1.3, [1.1, 1.12])  # the lone run slower than both: a ceiling above 2
     assert cores_alike(1.12 * (1.0 + 0.99 * ALIKE), [1.1, 1.12])
     assert not cores_alike(1.0, [1.0, 1.2], tol=0.1) and cores_alike(1.0, [1.0, 1.2], tol=0.25)
+
+
+def _rows(scene, n, efficiency, alike, vs=None):
+    row = {"scene": scene, "n": n, "efficiency_rounds": efficiency, "alike_rounds": alike,
+           "walls": {"1": [1.0] * len(efficiency), "2": [0.6] * len(efficiency)}}  # as JSON gives them back
+    if vs is not None:
+        row["vs_lammps_rounds"] = vs
+    return row
+
+
+def test_pool_takes_its_medians_over_the_rounds_of_every_invocation_not_over_their_medians():
+    """``chainshear bench --pool``: each round keeps its efficiency, its alike mark and its LAMMPS
+    ratio, so the median over the alike rounds of several invocations is over rounds; an
+    invocation whose LAMMPS failed adds rounds without a ratio."""
+    from chainshear.engine.bench import pool
+
+    first = [_rows("N = 4096, no chain", 4096, [0.6, 0.9, 0.8], [False, True, True], vs=[1.8, 2.2, 2.1])]
+    second = [_rows("N = 4096, no chain", 4096, [0.95], [True]),
+              _rows("N = 65536, L = W = 256", 65536, [0.7, 1.0], [False, False])]
+    free, chain = pool([first, second])
+    assert (free["scene"], free["invocations"], free["rounds"], free["alike"]) == ("N = 4096, no chain", 2, 4, 3)
+    assert free["efficiency"] == pytest.approx(0.85)  # the median of invocation medians would be 0.875
+    assert free["efficiency_alike"] == pytest.approx(0.9) and free["efficiency_range"] == (0.6, 0.95)
+    assert free["vs_lammps"] == pytest.approx(2.1) and free["vs_lammps_alike"] == pytest.approx(2.15)
+    assert free["vs_lammps_range"] == (1.8, 2.2)
+    assert (chain["n"], chain["rounds"], chain["alike"], chain["efficiency_alike"], chain["vs_lammps"]) == (
+        65536, 2, 0, None, None)
+
+
+def test_the_pooled_table_says_whether_each_median_over_alike_rounds_meets_its_target(capsys):
+    from chainshear.engine.bench import efficiency_target, pool, print_pool
+
+    assert efficiency_target(4096) == 0.75 and efficiency_target(65536) == 0.90 and efficiency_target(262144) == 0.90
+    print_pool(pool([[_rows("N = 4096, no chain", 4096, [0.8, 0.76], [True, True], vs=[2.5, 1.9]),
+                      _rows("N = 65536, no chain", 65536, [0.8, 0.95], [True, False], vs=[2.5, 2.5])]]))
+    free, big = capsys.readouterr().out.splitlines()[1:]
+    assert "2/2: 78 % met" in free and "2.20x met" in free  # 78 % meets 75 %; LAMMPS 2.2x meets 2x
+    assert "1/2: 80 % not met" in big and "90%" in big

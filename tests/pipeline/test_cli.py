@@ -1,0 +1,60 @@
+"""The ``chainshear`` command's bench files: ``bench --threads ... --save`` keeps every round with its
+provenance, never over an existing file, and ``bench --pool`` pools saved invocations."""
+
+import json
+
+import pytest
+
+from chainshear.pipeline.cli import BENCH_FORMAT, main
+
+
+@pytest.fixture
+def fake_scaling(monkeypatch):
+    """``engine.bench.thread_scaling`` replaced by one that records its calls and returns fixed
+    rows (the real one takes minutes; tests/engine/test_bench.py runs it)."""
+    import chainshear.engine.bench as bench
+
+    calls = []
+
+    def thread_scaling(**kw):
+        calls.append(kw)
+        return [{"scene": "N = 4096, no chain", "n": 4096, "walls": {1: [1.0, 1.1], 2: [0.6, 0.7]},
+                 "efficiency_rounds": [0.8, 0.6], "alike_rounds": [True, False], "vs_lammps_rounds": [2.1, 1.9]}]
+
+    monkeypatch.setattr(bench, "thread_scaling", thread_scaling)
+    return calls
+
+
+def test_bench_save_writes_every_round_with_its_provenance_and_never_over_a_file(tmp_path, fake_scaling, capsys):
+    path = str(tmp_path / "b.json")
+    assert main(["bench", "--threads", "1,2", "--sizes", "4096", "--repeat", "2", "--save", path]) == 0
+    doc = json.load(open(path))
+    assert doc["format"] == BENCH_FORMAT and doc["rows"][0]["efficiency_rounds"] == [0.8, 0.6]
+    assert doc["rows"][0]["walls"] == {"1": [1.0, 1.1], "2": [0.6, 0.7]}
+    assert {"git_commit", "created", "host", "cpu", "cpus", "python", "chainshear_version", "argv"} <= set(doc)
+    assert len(fake_scaling) == 1 and fake_scaling[0]["sizes"] == (4096,) and fake_scaling[0]["repeat"] == 2
+    before = open(path).read()
+    # an existing file: refused before anything runs, and left as it was
+    assert main(["bench", "--threads", "1,2", "--sizes", "4096", "--save", path]) == 2
+    assert len(fake_scaling) == 1 and open(path).read() == before
+    err = capsys.readouterr().err
+    assert f"--save {path}" in err and "exists" in err and "Fix:" in err
+    assert main(["bench", "--save", str(tmp_path / "c.json")]) == 2  # only --threads saves rounds
+    assert "--threads" in capsys.readouterr().err and not (tmp_path / "c.json").exists()
+
+
+def test_bench_pool_reads_saved_invocations_and_refuses_other_files(tmp_path, fake_scaling, capsys):
+    a, b = str(tmp_path / "a.json"), str(tmp_path / "b.json")
+    for p in (a, b):
+        assert main(["bench", "--threads", "1,2", "--sizes", "4096", "--save", p]) == 0
+    capsys.readouterr()
+    assert main(["bench", "--pool", a, b]) == 0
+    out = capsys.readouterr().out
+    line = next(s for s in out.splitlines() if s.strip().startswith("N = 4096, no chain"))
+    assert line.split()[5:7] == ["2", "4"]  # two invocations, four rounds
+    assert "2/4: 80 % met" in line and "2.10x met" in line
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"rows": []}))
+    assert main(["bench", "--pool", a, str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "Fix:" in err
