@@ -52,14 +52,30 @@ def _fsync_dir(path):
         os.close(fd)
 
 
+def _file_mode():
+    """The permissions a plain ``open(path, "w")`` gives a new file: 0o666 less the umask (read
+    once, at import: setting the umask to read it is process-wide, so not done while threads
+    may be creating files)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+#: what :func:`atomic_write` gives every file it writes (``tempfile.mkstemp`` creates 0o600)
+FILE_MODE = _file_mode()
+
+
 def atomic_write(path, writer):
-    """Call ``writer(tmp_path)`` then move the finished file onto ``path`` atomically."""
+    """Call ``writer(tmp_path)`` then move the finished file onto ``path`` atomically, with the
+    permissions a plain write would give it (:data:`FILE_MODE`: a store shared by a group stays
+    readable by it)."""
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.splitext(path)[1])
     os.close(fd)
     try:
         writer(tmp)
+        os.chmod(tmp, FILE_MODE)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)

@@ -305,3 +305,16 @@ def test_a_task_file_that_does_not_say_whether_it_has_particles_needs_none(tmp_p
     back = store.load_done(h)
     assert back is not None and "has_particles" not in back.attrs and os.path.exists(store.task_path(h))
 
+
+
+def test_a_file_written_atomically_gets_the_permissions_a_plain_write_gives(tmp_path):
+    """A store shared by a group stays readable by it: atomic_write's temporary file (0o600
+    from ``tempfile.mkstemp``) ends with the umask's mode, as ``open(path, "w")`` would give."""
+    from chainshear.pipeline.store import FILE_MODE, atomic_write
+
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    path = tmp_path / "sub" / "task.nc"
+    atomic_write(str(path), lambda tmp: open(tmp, "w").write("x"))
+    assert FILE_MODE == os.stat(plain).st_mode & 0o777
+    assert os.stat(path).st_mode & 0o777 == FILE_MODE  # 0o644 under the usual umask, not 0o600
