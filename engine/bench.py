@@ -2,7 +2,8 @@
 
     chainshear bench            (or: python -m chainshear.engine.bench)
     chainshear bench --vs-lammps
-    chainshear bench --threads 1,2 [--sizes 4096,65536,262144]
+    chainshear bench --threads 1,2 [--sizes 4096,65536,262144] [--save F.json]
+    chainshear bench --pool A.json B.json ...   (saved rounds pooled: :func:`pool`)
 
 0. Whole runs, the headline: the paper's scenes sheared from rest as a user runs them (the
    model built, the neighbour list built, every step), on one pinned core, with the kernels
