@@ -257,7 +257,7 @@ def _processes(scene, packing):
 
 
 def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_lammps=True, repeat=1, dt=None,
-                   rate=0.05, chains=True):
+                   rate=0.05, chains=True, chain_free=True):
     """Print (and return) whole runs on 1 and more threads beside the ceiling (as many one-thread
     runs side by side in processes) and LAMMPS on as many MPI ranks, for the Fig. 1 scene without
     a chain and with L = W (a chain of sqrt(N) beads across the sliding plane).  ``dt``: the time
@@ -266,7 +266,11 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
     (at 5e-2 a 262144-disk box cannot start from rest: its images hit the packing at 51 length
     units per time, faster than a contact can stop a disk; such a scene is ramped up over a strain
     of 0.05, ``protocol.ramp``, and LAMMPS, which has no ramp, is not run on it); ``chains``: the
-    L = W scenes too."""
+    L = W scenes; ``chain_free``: the scenes without a chain (either may be left out, not both: an
+    invocation of the L = W scenes alone skips the chain-free scenes' LAMMPS rounds, the longest
+    part of an invocation at N = 65536)."""
+    if not (chains or chain_free):
+        raise ValueError("thread_scaling: chains=False and chain_free=False leave no scene to run")
     from . import lammps as lmp
     from .simulate import run
 
@@ -304,7 +308,7 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
             base = Scene(n_particles=n, protocol=protocol, observables=Observables(sigma_xy=None),
                          numerics=Numerics(dt=step))
         w = int(round(math.sqrt(n)))
-        scenes = [(f"N = {n}, no chain" + (" (ramped)" if protocol.ramp else ""), base)]
+        scenes = [(f"N = {n}, no chain" + (" (ramped)" if protocol.ramp else ""), base)] if chain_free else []
         if chains:
             scenes.append((f"N = {n}, L = W = {w}", base.replace(chains=Chains(count=1, length=w))))
         for label, scene in scenes:

@@ -468,7 +468,14 @@ def _bench_pool(paths):
 
 def cmd_bench(args):
     if args.pool:
+        if args.threads or args.save:
+            _err(f"error: --pool pools saved files and runs nothing, so --threads/--save would be ignored. "
+                 f"Fix: run the bench first (--threads ... --save F.json), then pool: --pool {' '.join(args.pool)} F.json")
+            return 2
         return _bench_pool(args.pool)
+    if args.no_chain and args.chain_only:
+        _err("error: --no-chain with --chain-only leaves no scene. Fix: give one of them, or neither for both scenes")
+        return 2
     if args.save and not args.threads:
         _err(f"error: --save {args.save}: only bench --threads saves its rounds. Fix: add --threads 1,2")
         return 2
@@ -493,7 +500,8 @@ def cmd_bench(args):
             return 2
         rows = thread_scaling(sizes=tuple(args.sizes or ((4096, 16384) if args.quick else (4096, 65536, 262144))),
                               strain=args.strain or (0.5 if args.quick else 2.0), threads=counts, repeat=args.repeat,
-                              dt=args.dt, rate=args.rate, chains=not args.no_chain)
+                              dt=args.dt, rate=args.rate, chains=not args.no_chain,
+                              chain_free=not args.chain_only)
         if args.save:
             _save_bench(args.save, rows)
             print(f"saved: {args.save} (pool it with others: chainshear bench --pool {args.save} ...)")
@@ -573,6 +581,8 @@ def _tool_parsers(sub, common):
                    help="with --threads: the time step (default 0.005, 0.0025 from N = 262144 on)")
     b.add_argument("--rate", type=float, default=0.05, help="with --threads: the shear rate (default 5e-2)")
     b.add_argument("--no-chain", action="store_true", help="with --threads: the chain-free scenes only")
+    b.add_argument("--chain-only", action="store_true",
+                   help="with --threads: the L = W scenes only (skips the chain-free scenes' LAMMPS rounds)")
     b.add_argument("--save", default=None, metavar="FILE.json",
                    help="with --threads: also write every round's figures and the provenance to this new file")
     b.add_argument("--pool", nargs="+", default=None, metavar="FILE.json",

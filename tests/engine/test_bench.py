@@ -88,3 +88,10 @@ def test_the_pooled_table_says_whether_each_median_over_alike_rounds_meets_its_t
     free, big = capsys.readouterr().out.splitlines()[1:]
     assert "2/2: 78 % met" in free and "2.20x met" in free  # 78 % meets 75 %; LAMMPS 2.2x meets 2x
     assert "1/2: 80 % not met" in big and "90%" in big
+
+
+def test_thread_scaling_refuses_to_run_no_scene():
+    from chainshear.engine.bench import thread_scaling
+
+    with pytest.raises(ValueError, match="no scene"):
+        thread_scaling(sizes=(1024,), chains=False, chain_free=False, vs_lammps=False)

@@ -58,3 +58,21 @@ def test_bench_pool_reads_saved_invocations_and_refuses_other_files(tmp_path, fa
     assert main(["bench", "--pool", a, str(bad)]) == 2
     err = capsys.readouterr().err
     assert str(bad) in err and "Fix:" in err
+
+
+def test_bench_scene_choice_reaches_the_bench_and_contradictions_are_refused(tmp_path, fake_scaling, capsys):
+    assert main(["bench", "--threads", "1,2", "--sizes", "4096", "--chain-only"]) == 0
+    assert fake_scaling[-1]["chains"] is True and fake_scaling[-1]["chain_free"] is False
+    assert main(["bench", "--threads", "1,2", "--sizes", "4096", "--no-chain"]) == 0
+    assert fake_scaling[-1]["chains"] is False and fake_scaling[-1]["chain_free"] is True
+    calls = len(fake_scaling)
+    assert main(["bench", "--threads", "1,2", "--no-chain", "--chain-only"]) == 2
+    assert "--chain-only" in capsys.readouterr().err
+    # --pool runs nothing: given with --threads it is refused rather than silently only pooling
+    a = str(tmp_path / "a.json")
+    assert main(["bench", "--threads", "1,2", "--sizes", "4096", "--save", a]) == 0
+    calls += 1
+    capsys.readouterr()
+    assert main(["bench", "--pool", a, "--threads", "1,2"]) == 2
+    err = capsys.readouterr().err
+    assert "--pool" in err and "Fix:" in err and len(fake_scaling) == calls
