@@ -454,7 +454,8 @@ def _bench_pool(paths):
             return 2
         docs.append(doc)
     for path, doc in zip(paths, docs):
-        print(f"  {path}: {doc['created']}, commit {doc['git_commit'][:12]}, {doc['host']} ({doc['cpu']}, "
+        commit = doc["git_commit"][:12] + ("+dirty" if doc["git_commit"].endswith("+dirty") else "")
+        print(f"  {path}: {doc['created']}, commit {commit}, {doc['host']} ({doc['cpu']}, "
               f"{doc['cpus']} CPUs): {' '.join(doc['argv'])}")
     commits = sorted({d["git_commit"] for d in docs})
     if len(commits) > 1:

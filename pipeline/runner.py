@@ -30,11 +30,23 @@ from .states import Stored, TaskState
 from .store import Store, write_netcdf, write_text
 
 
-def _git_commit():
-    here = os.path.dirname(os.path.abspath(__file__))
+def _git_commit(where=None):
+    """The commit of the code that runs (``where``: a directory in its work tree; default this
+    package's), with ``+dirty`` appended when a tracked file differs from it (the marker
+    setuptools-scm gives such a tree), so a dataset made from edited code does not name a commit
+    whose code did not make it; untracked files (a venv, a results store) do not count.
+    ``unknown`` outside a git work tree or without git."""
+    here = where or os.path.dirname(os.path.abspath(__file__))
     try:
         out = subprocess.run(["git", "-C", here, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
-        return out.stdout.strip() or "unknown"
+        commit = out.stdout.strip()
+        if out.returncode != 0 or not commit:
+            return "unknown"
+        # exit 1: tracked files differ from HEAD (``diff`` refreshes the index's stat data first,
+        # so a file only touched is not reported)
+        dirty = subprocess.run(["git", "-C", here, "diff", "--quiet", "HEAD", "--"], capture_output=True,
+                               timeout=10).returncode == 1
+        return commit + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 

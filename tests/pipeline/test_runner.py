@@ -792,3 +792,31 @@ def test_looking_ahead_leaves_stored_failed_and_cuttable_runs_to_their_studies(t
     assert [(s["computed"], s["cut"], len(s["failed"])) for s in got] == [(1, 0, 1), (1, 5, 0)]
     assert runner.look_ahead([small], store.root, runner.Cluster("threads"), quiet=True) == 0
     assert runner.look_ahead([small, strains], store.root, runner.Cluster("sync"), quiet=True) == 0
+
+
+def test_git_commit_names_an_edited_tree_dirty_and_ignores_untracked_files(tmp_path):
+    """A dataset's ``git_commit``: HEAD's hash, with ``+dirty`` when tracked code differs from it."""
+    from chainshear.pipeline.runner import _git_commit
+
+    repo = str(tmp_path)
+    git = ["git", "-C", repo, "-c", "user.name=t", "-c", "user.email=t@t", "-c", "commit.gpgsign=false"]
+    if subprocess.run(["git", "--version"], capture_output=True).returncode != 0:
+        pytest.skip("git is not installed")
+    subprocess.run(git + ["init", "-q"], check=True)
+    (tmp_path / "code.py").write_text("x = 1\n")
+    subprocess.run(git + ["add", "code.py"], check=True)
+    subprocess.run(git + ["commit", "-qm", "first"], check=True)
+    head = subprocess.run(git + ["rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+    assert _git_commit(repo) == head
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "demo.nc").write_text("untracked")
+    assert _git_commit(repo) == head  # an untracked store or venv is not an edit
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert _git_commit(repo) == head + "+dirty"
+    (tmp_path / "code.py").write_text("x = 1\n")
+    assert _git_commit(repo) == head  # the same bits again: clean, even though the file was touched
+    assert _git_commit(str(tmp_path / "results")) == head  # from a directory inside the tree
+    outside = tmp_path.parent / (tmp_path.name + "-outside")
+    outside.mkdir()
+    if subprocess.run(["git", "-C", str(outside), "rev-parse", "HEAD"], capture_output=True).returncode != 0:
+        assert _git_commit(str(outside)) == "unknown"  # (unless the temporary directory is in a checkout)
