@@ -201,6 +201,8 @@ _SIDE_BY_SIDE = """
 import json, os, sys, time
 import numpy as np
 from chainshear.engine import Packing, kinds, run, scene_from_dict
+from chainshear.engine.bench import engine_digest
+print(engine_digest(), flush=True)
 scene = scene_from_dict(json.load(open(sys.argv[1])))
 with np.load(sys.argv[2]) as z:
     pk = Packing.from_arrays({k: z[k] for k in z.files})
@@ -230,13 +232,35 @@ def cores_alike(alone, side, tol=ALIKE):
     return max(side) <= (1.0 + tol) * min(side) and alone <= (1.0 + tol) * max(side)
 
 
+def engine_digest(where=None):
+    """A digest of the engine's source as it is on disk now (every ``.py`` file of this package
+    and its subpackages, by path and content): what a fresh process importing
+    ``chainshear.engine`` would run.  The bench's side-by-side processes print theirs, so that an
+    edit of the tree during a bench (its ceiling then measured on another engine than its
+    threaded runs) stops it instead of mixing two engines in one table.  ``where``: another copy
+    of the package's directory."""
+    import hashlib
+
+    here = where or os.path.dirname(os.path.abspath(__file__))
+    files = sorted(os.path.relpath(os.path.join(d, f), here) for d, _, names in os.walk(here) for f in names
+                   if f.endswith(".py"))
+    h = hashlib.sha256()
+    for name in files:  # (the term modules in terms/ too)
+        h.update(name.encode() + b"\0")
+        with open(os.path.join(here, name), "rb") as fh:
+            h.update(fh.read())
+    return h.hexdigest()[:16]
+
+
 @contextlib.contextmanager
-def _processes(scene, packing):
+def _processes(scene, packing, digest=None):
     """A function ``times(k)``: the wall times of ``k`` one-thread whole runs of ``scene`` (from
     ``packing``) started at once in ``k`` fresh processes, each after its own warm-up.
     ``times(1)`` is one such run alone, ``times(2)`` two side by side: their ratio is what the
     machine's cores deliver to independent tasks (the ceiling of threads), measured like with
-    like, both in fresh processes."""
+    like, both in fresh processes.  ``digest``: the engine's source the caller runs
+    (:func:`engine_digest`, default: as it is now); a process that imported another raises
+    RuntimeError."""
     import json
 
     with tempfile.TemporaryDirectory(prefix="chainshear-bench-") as tmp:
@@ -247,11 +271,21 @@ def _processes(scene, packing):
         env = dict(os.environ, NUMBA_NUM_THREADS="1")
         serial = itertools.count()  # each process its own ready mark
 
+        expected = digest or engine_digest()
+
         def times(k):
             marks = [os.path.join(tmp, f"p{next(serial)}") for _ in range(k)]
             procs = [subprocess.Popen([sys.executable, "-c", _SIDE_BY_SIDE, sp, pp, m, *marks], stdout=subprocess.PIPE,
                                       text=True, env=env) for m in marks]
-            return [float(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
+            lines = [p.communicate()[0].strip().splitlines() for p in procs]
+            for out, p in zip(lines, procs):
+                if p.returncode != 0 or len(out) < 2:
+                    raise RuntimeError(f"a side-by-side process failed (exit {p.returncode}): {out[-1:]}")
+                if out[-2] != expected:
+                    raise RuntimeError(f"the engine's source changed during the bench (this process runs {expected}, "
+                                       f"a fresh process imported {out[-2]}): its ceiling would be another engine's. "
+                                       f"Fix: leave engine/ unchanged until the bench ends, and run it again")
+            return [float(out[-1]) for out in lines]
 
         yield times
 
@@ -276,6 +310,7 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
 
     vs_lammps = vs_lammps and lmp.available()
     top = max(threads)
+    digest = engine_digest()  # the source this process imported (an edit later stops the bench)
     print(f"Whole runs from rest to strain {strain}, rate {rate:g}, dt = {dt or '0.005 (0.0025 from N = 262144)'}, "
           f"observables off, on {', '.join(map(str, threads))} "
           f"threads; 'ceiling': {top} one-thread runs side by side in {top} fresh processes, their throughput over "
@@ -327,7 +362,7 @@ def thread_scaling(sizes=(4096, 65536, 262144), strain=2.0, threads=(1, 2), vs_l
             lammps = vs_lammps and not scene.protocol.ramp
             walls = {k: [] for k in threads}
             alone, side, lmp_walls, lmp_error = [], [], {1: [], top: []}, None
-            with _processes(scene, pk) as times:
+            with _processes(scene, pk, digest) as times:
                 for _ in range(repeat):
                     side.append(times(top))
                     for k in sorted(threads, reverse=True):

@@ -411,18 +411,19 @@ def _cpu_model():
     return platform.processor() or "unknown"
 
 
-def _save_bench(path, rows):
-    """The rows of ``bench --threads`` with their provenance, as JSON, written atomically."""
+def _save_bench(path, rows, commit):
+    """The rows of ``bench --threads`` with their provenance, as JSON, written atomically;
+    ``commit``: the tree's when the bench started (:func:`pipeline.runner._git_commit`), the
+    code its runs imported, not the tree's at the end."""
     import json
     import platform
     import time
 
     from chainshear import engine
 
-    from .runner import _git_commit
-    from .store import atomic_write
+    from .store import atomic_create
 
-    doc = {"format": BENCH_FORMAT, "chainshear_version": engine.__version__, "git_commit": _git_commit(),
+    doc = {"format": BENCH_FORMAT, "chainshear_version": engine.__version__, "git_commit": commit,
            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "host": platform.node(), "cpu": _cpu_model(),
            "cpus": os.cpu_count(), "python": platform.python_version(), "argv": sys.argv[1:], "rows": rows}
 
@@ -430,7 +431,17 @@ def _save_bench(path, rows):
         with open(tmp, "w") as fh:
             json.dump(doc, fh, indent=1)
 
-    atomic_write(path, write)
+    # a new file only: another bench may have saved under this name since this one began (its
+    # name was checked free then); its rounds are then kept beside it, never over it
+    stem, ext = os.path.splitext(path)
+    for k in range(1, 1000):
+        where = path if k == 1 else f"{stem}-{k}{ext}"
+        try:
+            atomic_create(where, write)
+            return where
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"{path}: it and {stem}-2{ext} ... {stem}-999{ext} all exist")
 
 
 def _bench_pool(paths):
@@ -499,13 +510,22 @@ def cmd_bench(args):
         if 1 not in counts or min(counts) < 1:
             print(f"--threads {args.threads!r}: include 1 (the speed-ups are over one thread)", file=sys.stderr)
             return 2
-        rows = thread_scaling(sizes=tuple(args.sizes or ((4096, 16384) if args.quick else (4096, 65536, 262144))),
-                              strain=args.strain or (0.5 if args.quick else 2.0), threads=counts, repeat=args.repeat,
-                              dt=args.dt, rate=args.rate, chains=not args.no_chain,
-                              chain_free=not args.chain_only)
+        from .runner import _git_commit
+
+        commit = _git_commit()  # before the runs: the code they import
+        try:
+            rows = thread_scaling(sizes=tuple(args.sizes or ((4096, 16384) if args.quick else (4096, 65536, 262144))),
+                                  strain=args.strain or (0.5 if args.quick else 2.0), threads=counts,
+                                  repeat=args.repeat, dt=args.dt, rate=args.rate, chains=not args.no_chain,
+                                  chain_free=not args.chain_only)
+        except RuntimeError as err:  # a changed engine or a failed side-by-side process: nothing is saved
+            _err(f"error: {err}" + (f" (nothing saved to {args.save})" if args.save else ""))
+            return 1
         if args.save:
-            _save_bench(args.save, rows)
-            print(f"saved: {args.save} (pool it with others: chainshear bench --pool {args.save} ...)")
+            where = _save_bench(args.save, rows, commit)
+            if where != args.save:
+                print(f"{args.save} appeared during the bench (another one saved there): kept as it was")
+            print(f"saved: {where} (pool it with others: chainshear bench --pool {where} ...)")
         return 0
     return bench_main(quick=args.quick, sizes=args.sizes, vs_lammps=args.vs_lammps, repeat=args.repeat)
 

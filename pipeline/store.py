@@ -86,6 +86,26 @@ def atomic_write(path, writer):
         raise
 
 
+def atomic_create(path, writer):
+    """:func:`atomic_write` for a file that must not exist: the finished file is linked to
+    ``path`` only if nothing is there (FileExistsError otherwise, the file there left as it
+    was), so that two writers given one new name cannot replace each other's file."""
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.splitext(path)[1])
+    os.close(fd)
+    try:
+        writer(tmp)
+        os.chmod(tmp, FILE_MODE)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.link(tmp, path)  # atomic, and refuses an existing path
+        _fsync_dir(d)
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+
+
 def write_netcdf(ds, path, history=None, title=None):
     """Write ``ds`` atomically as CF-1.8 netCDF (see :mod:`pipeline.cf`).
 

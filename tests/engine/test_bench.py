@@ -95,3 +95,37 @@ def test_thread_scaling_refuses_to_run_no_scene():
 
     with pytest.raises(ValueError, match="no scene"):
         thread_scaling(sizes=(1024,), chains=False, chain_free=False, vs_lammps=False)
+
+
+def test_the_engine_digest_follows_every_source_file_of_the_engine(tmp_path):
+    """``engine_digest`` (what a fresh process importing the engine would run) changes with any
+    ``.py`` file of the package and with nothing else."""
+    import os
+    import shutil
+
+    from chainshear.engine import bench
+
+    here = os.path.dirname(os.path.abspath(bench.__file__))
+    copy = tmp_path / "engine"
+    shutil.copytree(here, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    given = bench.engine_digest(str(copy))
+    assert given == bench.engine_digest(str(copy)) == bench.engine_digest()
+    (copy / "notes.txt").write_text("not source")
+    assert bench.engine_digest(str(copy)) == given
+    with open(copy / "terms" / "contacts.py", "a") as fh:
+        fh.write("\n")
+    assert bench.engine_digest(str(copy)) != given
+
+
+def test_a_side_by_side_process_that_imported_another_engine_stops_the_bench():
+    """The ceiling's processes import the engine afresh: one whose source is not the bench's
+    (the tree edited during a bench) raises, naming the fix, instead of timing another engine."""
+    from chainshear.engine.bench import _processes
+
+    scene = Scene(n_particles=256, protocol=Protocol(rate=0.1, strain=0.01), observables=Observables(sigma_xy=None))
+    pk = prepare(scene)
+    with _processes(scene, pk, digest="0" * 16) as times:
+        with pytest.raises(RuntimeError, match="source changed during the bench.*Fix:"):
+            times(1)
+    with _processes(scene, pk) as times:
+        assert times(1)[0] > 0

@@ -76,3 +76,55 @@ def test_bench_scene_choice_reaches_the_bench_and_contradictions_are_refused(tmp
     assert main(["bench", "--pool", a, "--threads", "1,2"]) == 2
     err = capsys.readouterr().err
     assert "--pool" in err and "Fix:" in err and len(fake_scaling) == calls
+
+
+def test_bench_save_names_the_commit_its_runs_started_from_and_a_failed_bench_saves_nothing(tmp_path, monkeypatch,
+                                                                                            capsys):
+    """The saved commit is the tree's when the bench began (the code its runs imported), not
+    the tree's when it ended; a bench that stops (its engine's source changed under it, or a
+    side-by-side process failed) exits 1 and saves nothing."""
+    import chainshear.engine.bench as bench
+    import chainshear.pipeline.runner as runner
+
+    state = {"commit": "a" * 40}
+    monkeypatch.setattr(runner, "_git_commit", lambda where=None: state["commit"])
+
+    def edited_during(**kw):
+        state["commit"] = "a" * 40 + "+dirty"  # the tree edited while the runs went on
+        return [{"scene": "N = 4096, no chain", "n": 4096, "walls": {1: [1.0], 2: [0.6]},
+                 "efficiency_rounds": [0.8], "alike_rounds": [True], "vs_lammps_rounds": [2.1]}]
+
+    monkeypatch.setattr(bench, "thread_scaling", edited_during)
+    path = tmp_path / "b.json"
+    assert main(["bench", "--threads", "1,2", "--sizes", "4096", "--save", str(path)]) == 0
+    assert json.load(open(path))["git_commit"] == "a" * 40
+
+    def stopped(**kw):
+        raise RuntimeError("the engine's source changed during the bench (...). Fix: leave engine/ unchanged")
+
+    monkeypatch.setattr(bench, "thread_scaling", stopped)
+    capsys.readouterr()
+    other = tmp_path / "c.json"
+    assert main(["bench", "--threads", "1,2", "--sizes", "4096", "--save", str(other)]) == 1
+    err = " ".join(capsys.readouterr().err.split())  # (the message is wrapped)
+    assert "source changed" in err and "nothing saved" in err and not other.exists()
+
+
+def test_a_bench_saved_under_a_name_taken_during_its_run_goes_beside_that_file(tmp_path, monkeypatch, capsys):
+    """The name given to ``--save`` is checked free before the runs; if another bench saves
+    there meanwhile, this one's rounds go to ``<name>-2.json`` and the other file is left as it was."""
+    import chainshear.engine.bench as bench
+
+    path = tmp_path / "b.json"
+
+    def another_saves_meanwhile(**kw):
+        path.write_text("another bench's rounds")
+        return [{"scene": "N = 4096, no chain", "n": 4096, "walls": {1: [1.0], 2: [0.6]},
+                 "efficiency_rounds": [0.8], "alike_rounds": [True], "vs_lammps_rounds": [2.1]}]
+
+    monkeypatch.setattr(bench, "thread_scaling", another_saves_meanwhile)
+    assert main(["bench", "--threads", "1,2", "--sizes", "4096", "--save", str(path)]) == 0
+    assert path.read_text() == "another bench's rounds"
+    assert json.load(open(tmp_path / "b-2.json"))["rows"][0]["efficiency_rounds"] == [0.8]
+    assert "b-2.json" in capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b-2.json", "b.json"]  # no temporary file left

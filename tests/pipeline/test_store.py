@@ -318,3 +318,19 @@ def test_a_file_written_atomically_gets_the_permissions_a_plain_write_gives(tmp_
     atomic_write(str(path), lambda tmp: open(tmp, "w").write("x"))
     assert FILE_MODE == os.stat(plain).st_mode & 0o777
     assert os.stat(path).st_mode & 0o777 == FILE_MODE  # 0o644 under the usual umask, not 0o600
+
+
+def test_atomic_create_never_replaces_a_file_and_leaves_no_temporary_behind(tmp_path):
+    """``store.atomic_create``: a new file appears whole; over an existing one it raises
+    FileExistsError and the file there stays as it was."""
+    import pytest
+
+    from chainshear.pipeline.store import FILE_MODE, atomic_create
+
+    path = tmp_path / "a.json"
+    atomic_create(str(path), lambda tmp: open(tmp, "w").write("first"))
+    assert path.read_text() == "first" and (path.stat().st_mode & 0o777) == FILE_MODE
+    with pytest.raises(FileExistsError):
+        atomic_create(str(path), lambda tmp: open(tmp, "w").write("second"))
+    assert path.read_text() == "first"
+    assert [p.name for p in tmp_path.iterdir()] == ["a.json"]
