@@ -65,10 +65,12 @@ def _file_mode():
 FILE_MODE = _file_mode()
 
 
-def atomic_write(path, writer):
+def atomic_write(path, writer, new=False):
     """Call ``writer(tmp_path)`` then move the finished file onto ``path`` atomically, with the
     permissions a plain write would give it (:data:`FILE_MODE`: a store shared by a group stays
-    readable by it)."""
+    readable by it).  ``new``: only if nothing is at ``path`` (the file is linked there, which
+    fails with FileExistsError and leaves the file there as it was), so that two writers given
+    one new name cannot replace each other's file (:func:`atomic_create`)."""
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.splitext(path)[1])
@@ -78,7 +80,11 @@ def atomic_write(path, writer):
         os.chmod(tmp, FILE_MODE)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        if new:
+            os.link(tmp, path)  # atomic, and refuses an existing path
+            os.unlink(tmp)
+        else:
+            os.replace(tmp, path)
         _fsync_dir(d)
     except BaseException:
         with contextlib.suppress(OSError):
@@ -87,23 +93,8 @@ def atomic_write(path, writer):
 
 
 def atomic_create(path, writer):
-    """:func:`atomic_write` for a file that must not exist: the finished file is linked to
-    ``path`` only if nothing is there (FileExistsError otherwise, the file there left as it
-    was), so that two writers given one new name cannot replace each other's file."""
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.splitext(path)[1])
-    os.close(fd)
-    try:
-        writer(tmp)
-        os.chmod(tmp, FILE_MODE)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.link(tmp, path)  # atomic, and refuses an existing path
-        _fsync_dir(d)
-    finally:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+    """:func:`atomic_write` of a file that must not exist yet (FileExistsError if it does)."""
+    atomic_write(path, writer, new=True)
 
 
 def write_netcdf(ds, path, history=None, title=None):
