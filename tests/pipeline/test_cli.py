@@ -8,6 +8,11 @@ import pytest
 from chainshear.pipeline.cli import BENCH_FORMAT, main
 
 
+#: what a fake ``thread_scaling`` returns: one scene, one round
+ONE_ROUND = [{"scene": "N = 4096, no chain", "n": 4096, "walls": {1: [1.0], 2: [0.6]},
+              "efficiency_rounds": [0.8], "alike_rounds": [True], "vs_lammps_rounds": [2.1]}]
+
+
 @pytest.fixture
 def fake_scaling(monkeypatch):
     """``engine.bench.thread_scaling`` replaced by one that records its calls and returns fixed
@@ -91,8 +96,7 @@ def test_bench_save_names_the_commit_its_runs_started_from_and_a_failed_bench_sa
 
     def edited_during(**kw):
         state["commit"] = "a" * 40 + "+dirty"  # the tree edited while the runs went on
-        return [{"scene": "N = 4096, no chain", "n": 4096, "walls": {1: [1.0], 2: [0.6]},
-                 "efficiency_rounds": [0.8], "alike_rounds": [True], "vs_lammps_rounds": [2.1]}]
+        return ONE_ROUND
 
     monkeypatch.setattr(bench, "thread_scaling", edited_during)
     path = tmp_path / "b.json"
@@ -119,8 +123,7 @@ def test_a_bench_saved_under_a_name_taken_during_its_run_goes_beside_that_file(t
 
     def another_saves_meanwhile(**kw):
         path.write_text("another bench's rounds")
-        return [{"scene": "N = 4096, no chain", "n": 4096, "walls": {1: [1.0], 2: [0.6]},
-                 "efficiency_rounds": [0.8], "alike_rounds": [True], "vs_lammps_rounds": [2.1]}]
+        return ONE_ROUND
 
     monkeypatch.setattr(bench, "thread_scaling", another_saves_meanwhile)
     assert main(["bench", "--threads", "1,2", "--sizes", "4096", "--save", str(path)]) == 0
