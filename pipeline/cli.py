@@ -416,16 +416,12 @@ def _save_bench(path, rows, commit):
     ``commit``: the tree's when the bench started (:func:`pipeline.runner._git_commit`), the
     code its runs imported, not the tree's at the end."""
     import json
-    import platform
-    import time
 
-    from chainshear import engine
-
+    from .runner import stamp
     from .store import atomic_create
 
-    doc = {"format": BENCH_FORMAT, "chainshear_version": engine.__version__, "git_commit": commit,
-           "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "host": platform.node(), "cpu": _cpu_model(),
-           "cpus": os.cpu_count(), "python": platform.python_version(), "argv": sys.argv[1:], "rows": rows}
+    doc = {"format": BENCH_FORMAT, **stamp(commit), "cpu": _cpu_model(), "cpus": os.cpu_count(),
+           "argv": sys.argv[1:], "rows": rows}
 
     def write(tmp):
         with open(tmp, "w") as fh:

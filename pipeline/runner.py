@@ -51,9 +51,25 @@ def _git_commit(where=None):
         return "unknown"
 
 
-def provenance(study, scheduler):
+def stamp(commit=None):
+    """What every file this package writes says of the code and machine that made it: the
+    chainshear version, the git commit (``commit``, e.g. one taken when a long run began; default
+    the tree's now, :func:`_git_commit`), the time, the Python version and the host.  A study's
+    dataset (:func:`provenance`) and a saved bench (``chainshear bench --save``) both carry it."""
     from chainshear import engine
 
+    return {
+        "chainshear_version": engine.__version__,
+        "git_commit": _git_commit() if commit is None else commit,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "python": platform.python_version(),
+        "host": platform.node(),
+    }
+
+
+def provenance(study, scheduler):
+    """A study dataset's global attributes: the study (name, file, text, hash), :func:`stamp`, the
+    scheduler and the paper it reproduces."""
     return {
         "title": f"chainshear study {study.name}",
         "description": study.description,
@@ -61,12 +77,8 @@ def provenance(study, scheduler):
         "study_file": study.path or "",
         "study_text": study.text,
         "study_hash": study.hash,
-        "chainshear_version": engine.__version__,
-        "git_commit": _git_commit(),
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        **stamp(),
         "scheduler": str(scheduler),
-        "python": platform.python_version(),
-        "host": platform.node(),
         "references": "Regev & Reichhardt, Rheology and Shear Band Suppression in Particle and Chain Mixtures",
     }
 

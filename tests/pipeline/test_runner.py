@@ -820,3 +820,18 @@ def test_git_commit_names_an_edited_tree_dirty_and_ignores_untracked_files(tmp_p
     outside.mkdir()
     if subprocess.run(["git", "-C", str(outside), "rev-parse", "HEAD"], capture_output=True).returncode != 0:
         assert _git_commit(str(outside)) == "unknown"  # (unless the temporary directory is in a checkout)
+
+
+def test_a_dataset_and_a_saved_bench_carry_one_stamp(small_study, monkeypatch):
+    """``stamp``: the code and machine a file names, one set of fields for a study's dataset
+    (``provenance``) and a saved bench; a commit taken earlier (a bench's, at its start) is kept,
+    else the tree's now."""
+    from chainshear.pipeline import runner
+
+    monkeypatch.setattr(runner, "_git_commit", lambda where=None: "b" * 40)
+    now = runner.stamp()
+    assert set(now) == {"chainshear_version", "git_commit", "created", "python", "host"}
+    assert now["git_commit"] == "b" * 40 and runner.stamp("a" * 40)["git_commit"] == "a" * 40
+    prov = runner.provenance(load_study(small_study), "sync")
+    assert {k: prov[k] for k in now if k != "created"} == {k: v for k, v in now.items() if k != "created"}
+    assert prov["study_name"] and prov["scheduler"] == "sync" and prov["references"]
