@@ -17,6 +17,7 @@ from chainshear.engine import lammps
 from chainshear.engine import StressSampling, prepare, run
 
 from . import analysis as an
+from .store import save_figure
 from .study import StudyError
 
 
@@ -159,6 +160,6 @@ def _figure(study, label, found, tol, out_dir):
     os.makedirs(os.path.join(out_dir, "figures"), exist_ok=True)
     tag = label.replace(", ", "-").replace("=", "").replace(" ", "_")
     path = os.path.join(out_dir, "figures", f"crosscheck-{study.name}-{tag}.png")
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path

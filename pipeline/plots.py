@@ -29,6 +29,7 @@ import xarray as xr
 from . import analysis as an
 from .plotstyles import (CHOICES, COMMON_KEYS, KEYS, REQUIRED, SIDE_OUTPUTS, STYLES,  # noqa: F401
                          cmap_colors, style, subplots)
+from .store import atomic_write, save_figure
 
 
 def _label(da):
@@ -286,7 +287,7 @@ def animate(p, path, fps=8):
         _draw_frame(a, p, k, dim, arrows=False)
 
     anim = FuncAnimation(fig, draw, frames=p.sizes[dim])
-    anim.save(path, writer=PillowWriter(fps=fps))
+    atomic_write(path, lambda tmp: anim.save(tmp, writer=PillowWriter(fps=fps)))
     return path
 
 
@@ -373,7 +374,7 @@ def _one_plot(study, k, spec, ds, particles, out_dir):
     fig = fn(sub, spec, **kwargs)
     stem = os.path.join(out_dir, f"{study.name}-{spec.get('name', spec.get('style', 'lines') + str(k))}")
     for ext in ("png", "pdf"):
-        fig.savefig(f"{stem}.{ext}", dpi=130)
+        save_figure(fig, f"{stem}.{ext}", dpi=130)
     written.append(f"{stem}.png")
     if spec.get("animate") and psub is not None:
         written.append(animate(psub, f"{stem}.gif"))

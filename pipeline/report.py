@@ -296,7 +296,9 @@ def _error_figure(store, name, labels, errs, n_target, n_fixed):
     fig.suptitle(f"{name}: achieved error per point, fixed seeds vs an accuracy target (seeds marked)", fontsize=10)
     fig.tight_layout()
     os.makedirs(os.path.join(store, "figures"), exist_ok=True)
-    fig.savefig(os.path.join(store, "figures", f"{name}-accuracy_on_demand.png"), dpi=120)
+    from .store import save_figure
+
+    save_figure(fig, os.path.join(store, "figures", f"{name}-accuracy_on_demand.png"), dpi=120)
     plt.close(fig)
 
 

@@ -14,8 +14,10 @@ Layout (shared by every study run into the same store, so identical tasks are co
     <store>/<study>.nc                 the assembled study dataset (+ <study>_particles.nc)
     <store>/<study>.toml               the study file as last run
 
-Every write goes to a temporary file in the same directory, is flushed to disk and then
-renamed over the target (``os.replace``), so a killed run leaves only complete files.  A task
+Every write (figures too) goes to a temporary file in the same directory, is flushed to disk
+and then renamed over the target (``os.replace``), so a killed run leaves only complete files
+under their names; the temporary file a kill interrupted is removed by the next run, when it
+takes the store (:meth:`Store.sweep`).  A task
 file is trusted only if it opens, says ``complete = 1`` and carries the expected hash;
 anything else is moved to ``corrupt/`` and the task is recomputed.  Only the driver process
 writes task and study files; workers write nothing but their own checkpoints.
@@ -97,6 +99,14 @@ def atomic_create(path, writer):
     atomic_write(path, writer, new=True)
 
 
+def save_figure(fig, path, **kwargs):
+    """``fig.savefig`` into ``path`` atomically (the format from its extension; ``kwargs``
+    passed on): a run killed while drawing leaves the figure before it, or none, never half a
+    file."""
+    fmt = os.path.splitext(path)[1].lstrip(".") or None
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, **kwargs))
+
+
 def write_netcdf(ds, path, history=None, title=None):
     """Write ``ds`` atomically as CF-1.8 netCDF (see :mod:`pipeline.cf`).
 
@@ -132,12 +142,17 @@ def write_text(text, path):
     atomic_write(path, w)
 
 
+#: the store's directories (the layout above)
+STORE_DIRS = ("tasks", "packings", "checkpoints", "failed", "corrupt", "trajectories")
+
+
 class Store:
     def __init__(self, root):
         self.root = os.path.abspath(root)
-        for sub in ("tasks", "packings", "checkpoints", "failed", "corrupt", "trajectories"):
+        for sub in STORE_DIRS:
             os.makedirs(os.path.join(self.root, sub), exist_ok=True)
         self._lock_fh = None
+        self.swept = []  # the temporary files a killed run left, removed when this one took the store
 
     # -- paths ------------------------------------------------------------------------------------
     def task_path(self, h):
@@ -176,6 +191,7 @@ class Store:
         fh.truncate()
         fh.write(f"pid {os.getpid()} since {time.strftime('%Y-%m-%d %H:%M:%S')}")
         fh.flush()
+        self.swept = self.sweep()
         try:
             yield
         finally:
@@ -183,6 +199,23 @@ class Store:
             fh.truncate()
             fcntl.flock(fh, fcntl.LOCK_UN)
             fh.close()
+
+    def sweep(self):
+        """Remove the temporary files (``.tmp-*``) that a run killed inside :func:`atomic_write`
+        left beside the file it was writing (between creating it and renaming it onto its
+        target): never a result, which only ever appears whole under its own name.  Called by
+        :meth:`lock` once it holds the store, when no other run's writes can be under way (a
+        run's workers write only while its driver holds the lock).  Returns the paths removed."""
+        gone = []
+        for sub in ("", *STORE_DIRS, "figures"):
+            d = os.path.join(self.root, sub)
+            with contextlib.suppress(OSError):
+                for name in sorted(os.listdir(d)):
+                    if name.startswith(".tmp-"):
+                        with contextlib.suppress(OSError):
+                            os.unlink(os.path.join(d, name))
+                            gone.append(os.path.join(d, name))
+        return gone
 
     def is_locked(self):
         path = os.path.join(self.root, ".lock")

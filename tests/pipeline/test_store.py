@@ -334,3 +334,108 @@ def test_atomic_create_never_replaces_a_file_and_leaves_no_temporary_behind(tmp_
         atomic_create(str(path), lambda tmp: open(tmp, "w").write("second"))
     assert path.read_text() == "first"
     assert [p.name for p in tmp_path.iterdir()] == ["a.json"]
+
+
+_KILLED_WRITE = """
+import os, signal, sys
+from chainshear.pipeline.store import atomic_write
+
+def killed(tmp):
+    with open(tmp, "w") as fh:
+        fh.write("half a result")
+        fh.flush()
+    os.kill(os.getpid(), signal.SIGKILL)  # killed between writing the temporary file and renaming it
+
+atomic_write(sys.argv[1], killed)
+"""
+
+
+def test_a_write_killed_midway_leaves_the_old_file_whole_and_the_next_run_removes_its_temporary(tmp_path):
+    """SIGKILL inside ``atomic_write`` (no handler runs): the target keeps its old content and
+    the half-written temporary file stays beside it -- until the next run takes the store
+    (``Store.lock`` sweeps ``.tmp-*`` files), which removes it and nothing else."""
+    import signal
+    import subprocess
+    import sys
+
+    store = Store(str(tmp_path / "s"))
+    target = store.task_path("abc")
+    with open(target, "w") as fh:
+        fh.write("the old result")
+    keep = [os.path.join(store.root, "st.toml"), os.path.join(store.root, "tasks", "tmp-not-ours.nc")]
+    for path in keep:
+        with open(path, "w") as fh:
+            fh.write("kept")
+    proc = subprocess.run([sys.executable, "-c", _KILLED_WRITE, target], capture_output=True)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()
+    left = [n for n in os.listdir(os.path.dirname(target)) if n.startswith(".tmp-")]
+    assert len(left) == 1 and open(target).read() == "the old result"
+    stray = os.path.join(store.root, "figures", ".tmp-x.png")  # a figure's, and one at the top
+    os.makedirs(os.path.dirname(stray))
+    for path in (stray, os.path.join(store.root, ".tmp-y.nc")):
+        with open(path, "w") as fh:
+            fh.write("half")
+    with Store(store.root).lock():
+        pass
+    for d in ("", "tasks", "figures"):
+        assert not [n for n in os.listdir(os.path.join(store.root, d)) if n.startswith(".tmp-")], d
+    assert open(target).read() == "the old result" and all(open(p).read() == "kept" for p in keep)
+
+
+def test_a_run_refused_the_store_removes_nothing(tmp_path):
+    """The sweep runs only once the lock is held: a second run, refused while the first holds
+    the store, leaves the first run's temporary files (writes that may be under way) alone."""
+    from chainshear.pipeline.store import StoreBusy
+
+    root = str(tmp_path / "s")
+    with Store(root).lock():
+        live = os.path.join(root, "checkpoints", ".tmp-live.npz")  # a worker of the first run, writing
+        with open(live, "w") as fh:
+            fh.write("being written")
+        with pytest.raises(StoreBusy):
+            with Store(root).lock():
+                pass
+        assert os.path.exists(live)
+
+
+def test_a_study_run_says_which_temporary_files_it_removed(done):
+    st, out, good = done
+    stray = os.path.join(out, "tasks", ".tmp-abcd.nc")
+    with open(stray, "w") as fh:
+        fh.write("half")
+    said = []
+    run_study(st, out, scheduler="sync", plot=False, log=lambda *a: said.append(" ".join(map(str, a))))
+    assert not os.path.exists(stray)
+    assert any("removed 1 temporary file" in s and os.path.join("tasks", ".tmp-abcd.nc") in s for s in said), said
+    assert np.array_equal(_sigma(out), good)
+
+
+def test_a_figure_that_fails_to_draw_leaves_the_old_figure_whole_and_no_temporary_file(tmp_path):
+    """Figures are written as every other file is (``store.save_figure``): a failure while
+    drawing keeps the figure before it, and the format follows the name."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from chainshear.pipeline.store import save_figure
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    png, pdf = str(tmp_path / "f.png"), str(tmp_path / "f.pdf")
+    save_figure(fig, png, dpi=50)
+    save_figure(fig, pdf)
+    assert open(png, "rb").read(8) == b"\x89PNG\r\n\x1a\n" and open(pdf, "rb").read(5) == b"%PDF-"
+    before = open(png, "rb").read()
+
+    def broken(path, **kwargs):
+        with open(path, "wb") as fh:
+            fh.write(b"half a figure")
+        raise RuntimeError("the renderer failed")
+
+    fig.savefig = broken
+    with pytest.raises(RuntimeError):
+        save_figure(fig, png, dpi=50)
+    assert open(png, "rb").read() == before
+    assert not [n for n in os.listdir(tmp_path) if n.startswith(".tmp-")]
+    plt.close(fig)
