@@ -28,6 +28,7 @@ import fcntl
 import json
 import os
 import shutil
+import socket
 import tempfile
 import time
 
@@ -67,6 +68,36 @@ def _file_mode():
 FILE_MODE = _file_mode()
 
 
+#: how every temporary file of :func:`atomic_write` is named: ``.tmp-<host>-<pid>-<random><ext>``
+#: (the writer named, so that :meth:`Store.sweep` can tell a live write from one a kill left)
+TEMP_PREFIX = ".tmp-"
+#: a temporary file written on another host is taken as left by a kill once this old [s]
+FOREIGN_TEMP_AGE = 3600.0
+
+
+def _left_by_a_kill(path, name):
+    """Whether the temporary file ``name`` (at ``path``) is one no live process is writing: its
+    writer's process is gone (written on this host), or it is older than
+    :data:`FOREIGN_TEMP_AGE` (another host's), or it does not name its writer (written before
+    the temporary files named it)."""
+    host, sep, rest = name[len(TEMP_PREFIX):].rpartition("-")  # rest: <random><ext>
+    host, sep2, pid = host.rpartition("-")
+    if not (sep and sep2 and pid.isdigit()):
+        return True
+    if host != socket.gethostname():
+        try:
+            return time.time() - os.stat(path).st_mtime > FOREIGN_TEMP_AGE
+        except OSError:
+            return False
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except OSError:  # alive, another user's
+        return False
+    return False
+
+
 def atomic_write(path, writer, new=False):
     """Call ``writer(tmp_path)`` then move the finished file onto ``path`` atomically, with the
     permissions a plain write would give it (:data:`FILE_MODE`: a store shared by a group stays
@@ -75,7 +106,8 @@ def atomic_write(path, writer, new=False):
     one new name cannot replace each other's file (:func:`atomic_create`)."""
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.splitext(path)[1])
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=f"{TEMP_PREFIX}{socket.gethostname()}-{os.getpid()}-",
+                               suffix=os.path.splitext(path)[1])
     os.close(fd)
     try:
         writer(tmp)
@@ -201,20 +233,22 @@ class Store:
             fh.close()
 
     def sweep(self):
-        """Remove the temporary files (``.tmp-*``) that a run killed inside :func:`atomic_write`
-        left beside the file it was writing (between creating it and renaming it onto its
-        target): never a result, which only ever appears whole under its own name.  Called by
-        :meth:`lock` once it holds the store, when no other run's writes can be under way (a
-        run's workers write only while its driver holds the lock).  Returns the paths removed."""
+        """Remove the temporary files (``.tmp-*``) that a process killed inside
+        :func:`atomic_write` left beside the file it was writing (between creating it and
+        renaming it onto its target): never a result, which only ever appears whole under its
+        own name.  Only those no live process is writing (:func:`_left_by_a_kill`: ``plot``,
+        ``report`` and ``export`` write into a store without its lock).  Called by :meth:`lock`
+        once it holds the store.  Returns the paths removed."""
         gone = []
         for sub in ("", *STORE_DIRS, "figures"):
             d = os.path.join(self.root, sub)
             with contextlib.suppress(OSError):
                 for name in sorted(os.listdir(d)):
-                    if name.startswith(".tmp-"):
+                    path = os.path.join(d, name)
+                    if name.startswith(TEMP_PREFIX) and _left_by_a_kill(path, name):
                         with contextlib.suppress(OSError):
-                            os.unlink(os.path.join(d, name))
-                            gone.append(os.path.join(d, name))
+                            os.unlink(path)
+                            gone.append(path)
         return gone
 
     def is_locked(self):

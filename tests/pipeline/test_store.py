@@ -439,3 +439,32 @@ def test_a_figure_that_fails_to_draw_leaves_the_old_figure_whole_and_no_temporar
     assert open(png, "rb").read() == before
     assert not [n for n in os.listdir(tmp_path) if n.startswith(".tmp-")]
     plt.close(fig)
+
+
+def test_the_sweep_keeps_what_a_live_process_is_writing(tmp_path):
+    """``plot``, ``report`` and ``export`` write into a store without its lock, so a run taking
+    the store removes only temporary files no live process is writing: this process's is kept,
+    a finished process's removed; another host's is kept while fresh and removed once older
+    than ``FOREIGN_TEMP_AGE``; one that names no writer (written before they did) is removed."""
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    from chainshear.pipeline.store import FOREIGN_TEMP_AGE, TEMP_PREFIX
+
+    store = Store(str(tmp_path / "s"))
+    host = socket.gethostname()
+    gone_pid = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                              text=True).stdout.strip()  # a process that has finished
+    names = {"live": f"{TEMP_PREFIX}{host}-{os.getpid()}-abc123.nc", "dead": f"{TEMP_PREFIX}{host}-{gone_pid}-def456.nc",
+             "foreign fresh": f"{TEMP_PREFIX}node-07.cluster-4242-ghi789.npz",
+             "foreign old": f"{TEMP_PREFIX}node-07.cluster-4243-jkl012.npz", "unnamed": f"{TEMP_PREFIX}mno345.nc"}
+    paths = {k: os.path.join(store.root, "tasks", v) for k, v in names.items()}
+    for path in paths.values():
+        with open(path, "w") as fh:
+            fh.write("part")
+    old = time.time() - FOREIGN_TEMP_AGE - 60
+    os.utime(paths["foreign old"], (old, old))
+    assert sorted(store.sweep()) == sorted(paths[k] for k in ("dead", "foreign old", "unnamed"))
+    assert all(os.path.exists(paths[k]) for k in ("live", "foreign fresh"))
