@@ -40,3 +40,38 @@ def test_log_axes_with_an_x_range_get_a_positive_y_range():
     a = fig.axes[0]
     lo, hi = a.get_ylim()
     assert a.get_yscale() == "log" and 0 < lo < hi
+
+
+def test_an_animation_is_written_whole_as_every_figure_is(tmp_path, monkeypatch):
+    """``plots.animate`` (a study's ``animate = true``) writes its GIF through the store's atomic
+    write: a GIF under its name, no temporary file beside it, and an encoder failing halfway
+    through its file keeps the GIF before it whole."""
+    import os
+
+    import pytest
+
+    from chainshear.pipeline import plots
+
+    rng = np.random.default_rng(0)
+    snap = np.array([0.0, 0.5, 1.0])
+    p = xr.Dataset({"x": (("snapshot_strain", "particle"), rng.uniform(0, 8, (3, 12))),
+                    "y": (("snapshot_strain", "particle"), rng.uniform(0, 8, (3, 12))),
+                    "radius": ("particle", np.full(12, 0.5)),
+                    "chain_id": ("particle", np.r_[np.zeros(3, dtype=int), np.full(9, -1)])},
+                   coords={"snapshot_strain": snap})
+    path = str(tmp_path / "film.gif")
+    assert plots.animate(p, path) == path
+    before = open(path, "rb").read()
+    assert before[:4] == b"GIF8" and not [n for n in os.listdir(tmp_path) if n.startswith(".tmp-")]
+
+    def broken(writer):  # the encoder fails halfway through the file it writes
+        with open(writer.outfile, "wb") as fh:
+            fh.write(b"GIF89a, half of it")
+        raise RuntimeError("the encoder failed")
+
+    from matplotlib.animation import PillowWriter
+
+    monkeypatch.setattr(PillowWriter, "finish", broken)
+    with pytest.raises(RuntimeError):
+        plots.animate(p, path)
+    assert open(path, "rb").read() == before and not [n for n in os.listdir(tmp_path) if n.startswith(".tmp-")]
