@@ -334,10 +334,10 @@ def run_study(study, store_dir, scheduler="local", workers=None, quiet=False, re
     store = Store(store_dir)
     own = cluster is None
     cluster = cluster or Cluster(scheduler, workers)
-    with store.lock():
-        if store.swept and not quiet:
-            log(f"removed {len(store.swept)} temporary file(s) that a killed run left in {store.root} "
-                f"(never results: those appear only whole): {', '.join(os.path.relpath(p, store.root) for p in store.swept)}")
+    with store.lock() as swept:
+        if swept and not quiet:
+            log(f"removed {len(swept)} temporary file(s) that a killed run left in {store.root} "
+                f"(never results: those appear only whole): {', '.join(os.path.relpath(p, store.root) for p in swept)}")
         run = Run(study, store, cluster, quiet, log)
         plan(run, retry_failed)
         try:

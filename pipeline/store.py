@@ -75,13 +75,18 @@ TEMP_PREFIX = ".tmp-"
 FOREIGN_TEMP_AGE = 3600.0
 
 
+def _writer():
+    """This process as a temporary file names its writer: ``<host>-<pid>``."""
+    return f"{socket.gethostname()}-{os.getpid()}"
+
+
 def _left_by_a_kill(path, name):
     """Whether the temporary file ``name`` (at ``path``) is one no live process is writing: its
     writer's process is gone (written on this host), or it is older than
     :data:`FOREIGN_TEMP_AGE` (another host's), or it does not name its writer (written before
     the temporary files named it)."""
-    host, sep, rest = name[len(TEMP_PREFIX):].rpartition("-")  # rest: <random><ext>
-    host, sep2, pid = host.rpartition("-")
+    writer, sep, _ = name[len(TEMP_PREFIX):].rpartition("-")  # after it: <random><ext>
+    host, sep2, pid = writer.rpartition("-")
     if not (sep and sep2 and pid.isdigit()):
         return True
     if host != socket.gethostname():
@@ -106,8 +111,7 @@ def atomic_write(path, writer, new=False):
     one new name cannot replace each other's file (:func:`atomic_create`)."""
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=f"{TEMP_PREFIX}{socket.gethostname()}-{os.getpid()}-",
-                               suffix=os.path.splitext(path)[1])
+    fd, tmp = tempfile.mkstemp(dir=d, prefix=f"{TEMP_PREFIX}{_writer()}-", suffix=os.path.splitext(path)[1])
     os.close(fd)
     try:
         writer(tmp)
@@ -184,7 +188,6 @@ class Store:
         for sub in STORE_DIRS:
             os.makedirs(os.path.join(self.root, sub), exist_ok=True)
         self._lock_fh = None
-        self.swept = []  # the temporary files a killed run left, removed when this one took the store
 
     # -- paths ------------------------------------------------------------------------------------
     def task_path(self, h):
@@ -208,7 +211,9 @@ class Store:
     # -- lock -------------------------------------------------------------------------------------
     @contextlib.contextmanager
     def lock(self):
-        """Exclusive use of the store by one ``run``; a second one is refused, not queued."""
+        """Exclusive use of the store by one ``run``; a second one is refused, not queued.  Yields
+        the temporary files a killed process had left, removed once it holds the store
+        (:meth:`sweep`)."""
         path = os.path.join(self.root, ".lock")
         fh = open(path, "a+")
         try:
@@ -223,9 +228,8 @@ class Store:
         fh.truncate()
         fh.write(f"pid {os.getpid()} since {time.strftime('%Y-%m-%d %H:%M:%S')}")
         fh.flush()
-        self.swept = self.sweep()
         try:
-            yield
+            yield self.sweep()
         finally:
             fh.seek(0)
             fh.truncate()
